@@ -1,0 +1,1 @@
+"""bnb: a small branch-and-bound for disjunctive QPs over warm-started ProxQP relaxations."""
