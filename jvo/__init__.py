@@ -1,0 +1,32 @@
+"""jvo: risk-bounded motion planning of stochastic multi-agent systems with velocity obstacles.
+
+The library never changes JAX's global configuration at import; for solver-facing work enable
+float64 in your entry point: ``jax.config.update("jax_enable_x64", True)`` (the CLI, the tests,
+the bench scripts and the notebooks do).
+"""
+
+from importlib import metadata as _metadata
+
+from . import geometry as geometry
+from . import models as models
+from . import prediction as prediction
+from . import problem as problem
+from . import risk as risk
+from . import scenarios as scenarios
+from ._errors import JvoError as JvoError
+from ._errors import ParamsError as ParamsError
+from ._errors import ScenarioError as ScenarioError
+from ._errors import StateError as StateError
+from .params import Params as Params
+from .scenarios import Scenario as Scenario
+from .simulate import Run as Run
+
+try:
+    __version__ = _metadata.version("jvo")
+except _metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0+unknown"
+
+__all__ = [
+    "JvoError", "Params", "ParamsError", "Run", "Scenario", "ScenarioError", "StateError",
+    "geometry", "models", "prediction", "problem", "risk", "scenarios",
+]

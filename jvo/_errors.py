@@ -1,0 +1,17 @@
+"""The package's exception classes."""
+
+
+class JvoError(Exception):
+    """Base class of every error jvo raises on purpose."""
+
+
+class ParamsError(JvoError, ValueError):
+    """Invalid planner parameters (see `jvo.Params`)."""
+
+
+class ScenarioError(JvoError, ValueError):
+    """An invalid scenario: shapes, overlapping starts, goals inside obstacles, bad files."""
+
+
+class StateError(JvoError, ValueError):
+    """Team states that cannot be planned for (wrong shape, NaN or inf)."""

@@ -1,0 +1,198 @@
+"""Assembly of every agent's condensed QP and disjunction groups in ONE batched JAX step.
+
+Per agent ``i`` (decision ``U = [u_0; …; u_{N-1}]``, ``2N`` entries):
+
+- cost ``J = ½ Uᵀ H U + qᵀ U + const`` with ``H = 2(Suᵀ Q̄ Su + R̄)``, ``q = 2 Suᵀ Q̄ e``,
+  ``const = eᵀ Q̄ e``, ``e = Sx x̂_0 − X_ref`` (SPEC §2, constant included);
+- always-on rows: ``-v_max ≤ Lv x̂_k ≤ v_max`` (loosened to the reachable set when the observed
+  speed is already beyond the bound, so the rows are never infeasible on their own);
+- one group per (neighbour j, step k) of ``M`` rows ``n_m · Lv Su_k U ≥ c_m + g_m − n_m · Lv Sx_k x̂_0``
+  (SPEC §3–4), of which at least one must hold.
+
+`team_problems` returns these as arrays for the whole team (and any leading batch axes of runs);
+`jvo.planner` does the one numpy hand-off and builds `bnb.DisjunctiveQP` objects from them.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import geometry, risk
+from .params import Params
+from .prediction import covariances, prediction_matrices
+
+__all__ = ["QPMatrices", "TeamProblems", "qp_matrices", "team_problems"]
+
+
+class QPMatrices(NamedTuple):
+    """Per-model, per-horizon matrices shared by every agent and step (computed once).
+
+    Sx: (N, nx, nx); Su: (N, nx, nU); H: (nU, nU) cost Hessian; Qbar: (N, nx, nx) stage weights
+    (Q for k < N, QN at k = N); LvSx: (N, 2, nx); LvSu: (N, 2, nU); reach: (N, 2) [m/s] largest
+    velocity change reachable by step k with ``|u| ≤ u_max``; SigmaV: (N, 2, 2) velocity covariance
+    used for the back-off (capped at ``tightening_steps``); SigmaP: (N, 2, 2) position covariance.
+    """
+
+    Sx: jax.Array
+    Su: jax.Array
+    H: jax.Array
+    Qbar: jax.Array
+    LvSx: jax.Array
+    LvSu: jax.Array
+    reach: jax.Array
+    SigmaV: jax.Array
+    SigmaP: jax.Array
+
+
+class TeamProblems(NamedTuple):
+    """Every agent's QP data for one control step; leading axes ``...`` are runs.
+
+    q: (..., n, nU); const: (..., n); vel_lower, vel_upper: (..., n, 2N) bounds of the always-on
+    rows ``LvSu U``; vo_normals: (..., n, n, N, M, 2) unit normals of ego i, neighbour j, step k;
+    vo_lower: (..., n, n, N, M) lower bounds of the rows ``(n_m · LvSu_k) U``;
+    vo_backoff: (..., n, n, N, M) [m/s] chance tightening g included in ``vo_lower``;
+    mask: (..., n, n) neighbour sets B_i; overlap: (..., n, n, N) predicted overlaps (SPEC §3
+    fallback); ttc: (..., n, n) [s] time of closest approach; row_risk: (..., n) δ_ij of each agent.
+    """
+
+    q: jax.Array
+    const: jax.Array
+    vel_lower: jax.Array
+    vel_upper: jax.Array
+    vo_normals: jax.Array
+    vo_lower: jax.Array
+    vo_backoff: jax.Array
+    mask: jax.Array
+    overlap: jax.Array
+    ttc: jax.Array
+    row_risk: jax.Array
+
+
+def qp_matrices(params: Params) -> QPMatrices:
+    """The shared matrices of `QPMatrices` for ``params`` (float64)."""
+    m = params.model
+    N = params.horizon
+    A, B = jnp.asarray(m.A), jnp.asarray(m.B)
+    Sx, Su = prediction_matrices(A, B, N)
+    Sigma = covariances(A, jnp.asarray(params.W), jnp.asarray(params.P), N)
+    Qbar = jnp.concatenate(
+        [jnp.broadcast_to(jnp.asarray(params.Q), (N - 1, m.nx, m.nx)), jnp.asarray(params.QN)[None]]
+    )
+    Rbar = jnp.kron(jnp.eye(N), jnp.asarray(params.R))
+    H = 2.0 * (jnp.einsum("kai,kab,kbj->ij", Su, Qbar, Su) + Rbar)
+    H = 0.5 * (H + H.T)
+    Lv, Lp = jnp.asarray(m.Lv), jnp.asarray(m.Lp)
+    LvSu = jnp.einsum("ax,kxu->kau", Lv, Su)
+    steps = jnp.arange(N)
+    if params.tightening_steps is not None:
+        steps = jnp.minimum(steps, params.tightening_steps - 1)
+    SigmaV = jnp.einsum("ax,kxy,by->kab", Lv, Sigma, Lv)[steps]
+    SigmaP = jnp.einsum("ax,kxy,by->kab", Lp, Sigma, Lp)
+    return QPMatrices(
+        Sx=Sx, Su=Su, H=H, Qbar=Qbar,
+        LvSx=jnp.einsum("ax,kxy->kay", Lv, Sx), LvSu=LvSu,
+        reach=params.u_max * jnp.sum(jnp.abs(LvSu), axis=-1),
+        SigmaV=SigmaV, SigmaP=SigmaP,
+    )
+
+
+class _Static(NamedTuple):
+    """Hashable formulation options (static arguments of the jitted step)."""
+
+    horizon: int
+    tau: float
+    v_max: float
+    rule: str
+    sensing_radius: float
+    k_nearest: int
+    ttc_margin: float
+    near_radius: float
+    vo_inflation: float
+    vo_horizon: float | None
+    risk_allocation: str
+
+    @classmethod
+    def of(cls, p: Params) -> _Static:
+        return cls(
+            p.horizon, float(p.tau), float(p.v_max), p.neighbours, float(p.sensing_radius),
+            int(p.k_nearest), float(p.ttc_margin), float(p.near_radius), float(p.vo_inflation),
+            None if p.vo_horizon is None else float(p.vo_horizon), p.risk_allocation,
+        )
+
+
+def _team(states, refs, radii, deltas, mats: QPMatrices, s: _Static) -> TeamProblems:
+    """One run: states (n, nx) observed, refs (n, nx), radii (n,), deltas (n,)."""
+    n = states.shape[0]
+    N = s.horizon
+    with jax.named_scope("cost"):
+        free = jnp.einsum("kxy,iy->ikx", mats.Sx, states)  # shape: (n, N, nx)
+        err = free - refs[:, None, :]
+        q = 2.0 * jnp.einsum("kxu,kxy,iky->iu", mats.Su, mats.Qbar, err)
+        const = jnp.einsum("ikx,kxy,iky->i", err, mats.Qbar, err)
+    with jax.named_scope("velocity_bounds"):
+        v_free = jnp.einsum("kax,ix->ika", mats.LvSx, states)  # shape: (n, N, 2)
+        upper = jnp.maximum(s.v_max, v_free - mats.reach + 1e-9)
+        lower = jnp.minimum(-s.v_max, v_free + mats.reach - 1e-9)
+        vel_lower = (lower - v_free).reshape(n, 2 * N)
+        vel_upper = (upper - v_free).reshape(n, 2 * N)
+    with jax.named_scope("neighbours"):
+        pos, vel = states[:, :2], states[:, 2:4]
+        mask, ttc = geometry.neighbour_mask(
+            pos, vel, radii, s.rule, horizon_time=N * s.tau, sensing_radius=s.sensing_radius,
+            k_nearest=s.k_nearest, ttc_margin=s.ttc_margin, near_radius=s.near_radius,
+        )
+        row_risk = risk.allocate(deltas, jnp.sum(mask, axis=1), s.risk_allocation)
+    with jax.named_scope("velocity_obstacles"):
+        t = s.tau * jnp.arange(1, N + 1)  # shape: (N,)
+        p_rel = (pos[:, None] - pos[None])[:, :, None, :] + t[:, None] * (
+            vel[:, None] - vel[None]
+        )[:, :, None, :]  # shape: (n, n, N, 2)
+        r = (radii[:, None] + radii[None] + s.vo_inflation)[:, :, None]
+        idx = jnp.arange(n)
+        sign = jnp.where(idx[:, None] < idx[None], 1.0, -1.0)
+        fallback = jnp.stack([sign, jnp.zeros_like(sign)], axis=-1)[:, :, None, :]
+        v_j = jnp.broadcast_to(vel[None, :, None, :], p_rel.shape)
+        kernel = functools.partial(geometry.vo_halfplanes, t_cut=s.vo_horizon)
+        for _ in range(3):
+            kernel = jax.vmap(kernel)
+        normals, offsets, overlap = kernel(
+            p_rel, v_j, jnp.broadcast_to(r, p_rel.shape[:3]), jnp.broadcast_to(fallback, p_rel.shape)
+        )  # shapes: (n, n, N, M, 2), (n, n, N, M), (n, n, N)
+    with jax.named_scope("tightening"):
+        backoff = risk.tightening(
+            normals, mats.SigmaV[None, None, :, None], row_risk[:, None, None, None]
+        )
+        vo_lower = offsets + backoff - jnp.einsum("ijkmd,ikd->ijkm", normals, v_free)
+    return TeamProblems(
+        q=q, const=const, vel_lower=vel_lower, vel_upper=vel_upper, vo_normals=normals,
+        vo_lower=vo_lower, vo_backoff=backoff, mask=mask, overlap=overlap & mask[:, :, None],
+        ttc=ttc, row_risk=row_risk,
+    )
+
+
+@functools.partial(jax.jit, static_argnames="static")
+def _team_batched(states, refs, radii, deltas, mats, static):
+    fn = functools.partial(_team, mats=mats, s=static)
+    for _ in range(states.ndim - 2):
+        fn = jax.vmap(fn)
+    return fn(states, refs, radii, deltas)
+
+
+def team_problems(states, refs, radii, deltas, mats: QPMatrices, params: Params) -> TeamProblems:
+    """Every agent's QP data for one control step, for all agents (and runs) in one jitted call.
+
+    Args:
+        states: (..., n, nx) float64 observed states [m, m, m/s, m/s].
+        refs: (..., n, nx) reference states ``[goal, 0, 0]``.
+        radii: (..., n) [m]; deltas: (..., n) per-agent VO risk bounds δ_i.
+        mats: `qp_matrices(params)`; params: the formulation (its options are static).
+
+    Returns:
+        `TeamProblems` of jax arrays with the same leading axes.
+    """
+    return _team_batched(states, refs, radii, deltas, mats, _Static.of(params))

@@ -1,0 +1,109 @@
+"""The batched JAX step against a per-agent numpy loop, vmap over runs, and the tightening."""
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+import jvo
+from jvo import _numpy_reference as ref
+from jvo.problem import qp_matrices, team_problems
+from jvo.risk import tightening
+
+FIELDS = ("q", "const", "vel_lower", "vel_upper", "vo_normals", "vo_lower", "vo_backoff", "mask",
+          "overlap", "ttc", "row_risk")
+
+
+def _team_inputs(rng, n, spread=3.0, speed=3.0):
+    states = np.concatenate([rng.normal(size=(n, 2)) * spread, rng.normal(size=(n, 2)) * speed], 1)
+    refs = np.concatenate([rng.normal(size=(n, 2)) * spread, np.zeros((n, 2))], 1)
+    radii = rng.uniform(0.1, 0.3, size=n)
+    deltas = rng.uniform(0.01, 0.2, size=n)
+    return states, refs, radii, deltas
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        jvo.Params(horizon=6),
+        jvo.Params.paper(horizon=5),
+        jvo.Params(horizon=4, neighbours="knn", k_nearest=2, vo_horizon=1.5,
+                   risk_allocation="neighbour", tightening_steps=2),
+        jvo.Params(horizon=3, neighbours="radius", sensing_radius=2.5),
+    ],
+    ids=["default", "paper", "knn-truncated", "radius"],
+)
+def test_batched_step_equals_per_agent_loop(params):
+    rng = np.random.default_rng(7)
+    n = 5
+    states, refs, radii, deltas = _team_inputs(rng, n)
+    states[3, :2] = states[2, :2]  # coincident agents
+    states[4, :2] = states[2, :2] + [0.05, 0.0]  # overlapping
+    states[1, 2:] = [14.0, -12.0]  # beyond the speed bound
+    team = team_problems(states, refs, radii, deltas, qp_matrices(params), params)
+    for i in range(n):
+        expected = ref.agent_arrays(states, refs, radii, deltas, params, i)
+        for name in FIELDS:
+            got = np.asarray(getattr(team, name))[i]
+            if name in ("vo_normals", "vo_lower", "vo_backoff", "overlap", "ttc"):
+                # Compare only real neighbours (the diagonal is computed but never used).
+                keep = np.arange(n) != i
+                got, want = got[keep], np.asarray(expected[name])[keep]
+            else:
+                want = expected[name]
+            if got.dtype == bool:
+                np.testing.assert_array_equal(got, want, err_msg=f"{name} of agent {i}")
+            else:
+                np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9,
+                                           err_msg=f"{name} of agent {i}")
+
+
+def test_vmap_over_runs_equals_stacking():
+    params = jvo.Params(horizon=8)
+    mats = qp_matrices(params)
+    rng = np.random.default_rng(3)
+    runs = [_team_inputs(rng, 4) for _ in range(5)]
+    stacked = [np.stack(a) for a in zip(*runs, strict=True)]
+    batched = team_problems(*stacked, mats, params)
+    for b, run in enumerate(runs):
+        single = team_problems(*run, mats, params)
+        for name in FIELDS:
+            np.testing.assert_allclose(np.asarray(getattr(batched, name))[b],
+                                       np.asarray(getattr(single, name)), rtol=1e-12, atol=1e-12)
+
+
+def test_tightening_equals_normal_quantile_times_sigma():
+    rng = np.random.default_rng(0)
+    normals = rng.normal(size=(100, 2))
+    L = rng.normal(size=(100, 2, 2))
+    Sigma = L @ np.swapaxes(L, 1, 2)
+    delta = rng.uniform(1e-4, 0.49, size=100)
+    g = np.asarray(tightening(normals, Sigma, delta))
+    sigma = np.sqrt(np.einsum("ni,nij,nj->n", normals, Sigma, normals))
+    np.testing.assert_allclose(g, norm.ppf(1 - delta) * sigma, rtol=1e-10)
+
+
+def test_tightening_vanishes_without_noise_and_grows_as_risk_falls():
+    normals = np.array([[0.6, 0.8]] * 3)
+    Sigma = np.array([np.diag([0.04, 0.09])] * 3)
+    g = np.asarray(tightening(normals, Sigma, np.array([0.1, 0.01, 0.001])))
+    assert np.all(np.diff(g) > 0)
+    assert np.all(np.asarray(tightening(normals, np.zeros_like(Sigma), np.full(3, 0.01))) == 0)
+
+
+def test_cost_data_reproduces_the_true_cost():
+    params = jvo.Params(horizon=7)
+    mats = qp_matrices(params)
+    rng = np.random.default_rng(5)
+    states, refs, radii, deltas = _team_inputs(rng, 3)
+    team = team_problems(states, refs, radii, deltas, mats, params)
+    U = rng.normal(size=(7, 2))
+    H = np.asarray(mats.H)
+    x, J = states[0].copy(), 0.0
+    for k in range(7):
+        J += U[k] @ params.R @ U[k]
+        x = params.model.A @ x + params.model.B @ U[k]
+        e = x - refs[0]
+        J += e @ (params.Q if k < 6 else params.QN) @ e
+    u = U.ravel()
+    np.testing.assert_allclose(0.5 * u @ H @ u + np.asarray(team.q)[0] @ u + team.const[0], J,
+                               rtol=1e-11)
