@@ -1,0 +1,250 @@
+"""Figures of a closed-loop run (matplotlib).
+
+Every plotting function takes an ``ax`` (or ``axes``), creates one when it is None, and returns it.
+Agent ``i`` has the same colour in every figure (`agent_colors`). `save_figures` writes the standard
+set of PNGs of ``jvo run`` / ``jvo plot`` without touching pyplot's global state.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.collections import PatchCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon
+
+from ._errors import JvoError
+
+__all__ = [
+    "agent_colors",
+    "input_profile",
+    "obstacles",
+    "save_figures",
+    "snapshots",
+    "solve_times",
+    "trajectories",
+    "velocity_profile",
+]
+
+logger = logging.getLogger(__name__)
+
+_OBSTACLE_STYLE = {"facecolor": "0.6", "edgecolor": "0.3", "linewidth": 0.8, "zorder": 1}
+
+
+def _new_ax(ax):
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt  # only when the caller did not give an ax
+
+    return plt.subplots()[1]
+
+
+def agent_colors(n: int) -> np.ndarray:
+    """(n, 4) RGBA colours, one per agent, from a qualitative colormap (tab10, tab20, cycled)."""
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10" if n <= 10 else "tab20"]
+    return np.asarray([cmap(i % cmap.N) for i in range(n)])
+
+
+def _agent(run, agent: int) -> int:
+    if not 0 <= agent < run.n_agents:
+        raise JvoError(f"agent must be in [0, {run.n_agents}) for this run, got {agent}.")
+    return int(agent)
+
+
+def obstacles(polys: Sequence[np.ndarray], ax=None, **style):
+    """Draw convex polygons (each (m, 2) [m]) as filled grey patches; ``style`` overrides them."""
+    ax = _new_ax(ax)
+    if len(polys):
+        patches = [Polygon(np.asarray(p, dtype=float), closed=True) for p in polys]
+        ax.add_collection(PatchCollection(patches, **{**_OBSTACLE_STYLE, **style}))
+        ax.update_datalim(np.concatenate([np.asarray(p, dtype=float) for p in polys]))
+        ax.autoscale_view()
+    return ax
+
+
+def _discs(ax, centres: np.ndarray, radii: np.ndarray, colors: np.ndarray, **kw):
+    for c, r, col in zip(centres, radii, colors, strict=True):
+        ax.add_patch(Circle(tuple(c), float(r), facecolor=col, edgecolor="k", linewidth=0.5, **kw))
+    ax.update_datalim(np.concatenate([centres - radii[:, None], centres + radii[:, None]]))
+
+
+def trajectories(run, ax=None, *, discs: bool = True, title: str | None = None):
+    """All agents' paths, start (o) and goal (x) markers, their discs at the end, and the obstacles.
+
+    Args:
+        run: a `jvo.simulate.Run`; positions ``states[:, :, :2]`` [m].
+        ax: matplotlib Axes, or None for a new one.
+        discs: draw each agent's disc (radius ``run.radii``) at its final position.
+        title: axes title (default: the scenario name of ``run.info``).
+    """
+    ax = _new_ax(ax)
+    pos = np.asarray(run.states)[:, :, :2]
+    colors = agent_colors(run.n_agents)
+    obstacles(run.obstacles, ax)
+    for i, col in enumerate(colors):
+        ax.plot(pos[:, i, 0], pos[:, i, 1], color=col, linewidth=1.2, zorder=2)
+    ax.scatter(pos[0, :, 0], pos[0, :, 1], facecolors="none", edgecolors=colors, marker="o",
+               s=30, zorder=3, label="start")
+    ax.scatter(run.goals[:, 0], run.goals[:, 1], c=colors, marker="x", s=30, zorder=3, label="goal")
+    if discs:
+        _discs(ax, pos[-1], np.asarray(run.radii), colors, alpha=0.6, zorder=4)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title if title is not None else run.info.get("scenario", "trajectories"))
+    return ax
+
+
+def _index(run, t: float) -> int:
+    return int(np.clip(np.rint(t / run.tau), 0, run.states.shape[0] - 1))
+
+
+def snapshots(run, times: Sequence[float], axes=None, *, trail: float = 1.0):
+    """Agents' discs at the given times with a trail of their last ``trail`` seconds.
+
+    The paper's figure "snapshots of 20 agents at six timestamps". Each time [s] is rounded to the
+    nearest sample. Panels share limits (the whole run's extent) and show obstacles and goals.
+
+    Args:
+        run: a `jvo.simulate.Run`.
+        times: the snapshot times [s].
+        axes: a sequence of at least ``len(times)`` Axes, or None for a new figure (3 per row).
+        trail: trail length [s].
+
+    Returns:
+        The ndarray of Axes used (its ``[0].figure`` is the figure).
+    """
+    times = list(times)
+    if not times:
+        raise JvoError("snapshots needs at least one time [s].")
+    if axes is None:
+        import matplotlib.pyplot as plt
+
+        cols = min(3, len(times))
+        rows = -(-len(times) // cols)
+        _, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.2 * rows), squeeze=False,
+                               sharex=True, sharey=True, layout="constrained")
+    axes = np.asarray(axes, dtype=object).ravel()
+    if axes.size < len(times):
+        raise JvoError(f"got {axes.size} axes for {len(times)} snapshot times.")
+    pos = np.asarray(run.states)[:, :, :2]
+    radii = np.asarray(run.radii)
+    colors = agent_colors(run.n_agents)
+    pad = float(radii.max())
+    pts = np.concatenate([pos.reshape(-1, 2), run.goals, *map(np.asarray, run.obstacles)])
+    lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+    n_trail = max(1, int(round(trail / run.tau)))
+    for ax, t in zip(axes, times, strict=False):
+        k = _index(run, t)
+        obstacles(run.obstacles, ax)
+        ax.scatter(run.goals[:, 0], run.goals[:, 1], c=colors, marker="x", s=12, alpha=0.5)
+        seg = pos[max(0, k - n_trail):k + 1]
+        for i, col in enumerate(colors):
+            ax.plot(seg[:, i, 0], seg[:, i, 1], color=col, linewidth=1.0, alpha=0.7)
+        _discs(ax, pos[k], radii, colors, alpha=0.9, zorder=4)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_title(f"t = {k * run.tau:.2f} s")
+        spec = ax.get_subplotspec()
+        if spec is None or spec.is_last_row():
+            ax.set_xlabel("x [m]")
+        if spec is None or spec.is_first_col():
+            ax.set_ylabel("y [m]")
+    for ax in axes[len(times):]:
+        ax.set_visible(False)
+    return axes
+
+
+def velocity_profile(run, agent: int = 0, ax=None):
+    """vx, vy and speed [m/s] of one agent vs time [s], and its velocity commands (dashed)."""
+    ax = _new_ax(ax)
+    i = _agent(run, agent)
+    v = np.asarray(run.states)[:, i, 2:4]
+    t = run.times
+    ax.plot(t, v[:, 0], label="$v_x$")
+    ax.plot(t, v[:, 1], label="$v_y$")
+    ax.plot(t, np.linalg.norm(v, axis=1), color="k", label="speed")
+    if run.commands is not None:
+        cmd = np.asarray(run.commands)[:, i]
+        ax.step(t[:-1], cmd[:, 0], where="post", linestyle="--", color="C0", label="$v_x$ command")
+        ax.step(t[:-1], cmd[:, 1], where="post", linestyle="--", color="C1", label="$v_y$ command")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("velocity [m/s]")
+    ax.set_title(f"agent {i}: velocity")
+    ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def input_profile(run, agent: int = 0, ax=None):
+    """Applied inputs ax, ay [m/s²] of one agent vs time [s] (held over each step)."""
+    ax = _new_ax(ax)
+    i = _agent(run, agent)
+    u = np.asarray(run.inputs)[:, i]
+    t = run.times
+    u_held = np.concatenate([u, u[-1:]]) if len(u) else np.zeros((1, 2))
+    ax.step(t[:len(u_held)], u_held[:, 0], where="post", label="$a_x$")
+    ax.step(t[:len(u_held)], u_held[:, 1], where="post", label="$a_y$")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("input [m/s$^2$]")
+    ax.set_title(f"agent {i}: input")
+    ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def solve_times(run, ax=None):
+    """Per-step solve time [ms]: median over agents, with the min-max range over agents shaded."""
+    ax = _new_ax(ax)
+    ms = 1e3 * np.asarray(run.solve_time, dtype=float)  # shape: (T, n)
+    t = run.times[:-1]
+    if ms.size:
+        ax.fill_between(t, ms.min(axis=1), ms.max(axis=1), alpha=0.3, label="min-max over agents")
+        ax.plot(t, np.median(ms, axis=1), label="median over agents")
+        ax.legend(loc="best", fontsize="small")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("solve time [ms]")
+    ax.set_title("solve time per agent-step")
+    return ax
+
+
+def save_figures(run, out_dir: str | Path, agent: int = 0, dpi: int = 120) -> list[Path]:
+    """Write trajectories, snapshots (6 evenly spaced times), velocity, input and solve-time PNGs.
+
+    Figures are `matplotlib.figure.Figure` objects, not pyplot ones: nothing is left open and no
+    window pops up whatever the backend.
+
+    Returns:
+        The paths written, in that order, under ``out_dir`` (created if missing).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    duration = run.n_steps * run.tau
+    paths = []
+
+    def save(fig: Figure, name: str) -> None:
+        path = out / name
+        fig.savefig(path, dpi=dpi)
+        paths.append(path)
+
+    fig = Figure(figsize=(6, 6), layout="constrained")
+    trajectories(run, fig.add_subplot())
+    save(fig, "trajectories.png")
+    fig = Figure(figsize=(9.6, 6.4), layout="constrained")
+    axes = fig.subplots(2, 3, sharex=True, sharey=True)
+    snapshots(run, np.linspace(0.0, duration, 6), axes)
+    save(fig, "snapshots.png")
+    for name, draw in (("velocity.png", velocity_profile), ("input.png", input_profile)):
+        fig = Figure(figsize=(7, 3.5), layout="constrained")
+        draw(run, agent, fig.add_subplot())
+        save(fig, name)
+    fig = Figure(figsize=(7, 3.5), layout="constrained")
+    solve_times(run, fig.add_subplot())
+    save(fig, "solve_times.png")
+    logger.info("wrote %d figures under %s", len(paths), out)
+    return paths
