@@ -8,6 +8,7 @@ the bench scripts and the notebooks do).
 from importlib import metadata as _metadata
 
 from . import geometry as geometry
+from . import metrics as metrics
 from . import models as models
 from . import prediction as prediction
 from . import problem as problem
@@ -18,8 +19,11 @@ from ._errors import ParamsError as ParamsError
 from ._errors import ScenarioError as ScenarioError
 from ._errors import StateError as StateError
 from .params import Params as Params
+from .planner import Plan as Plan
+from .planner import Planner as Planner
 from .scenarios import Scenario as Scenario
 from .simulate import Run as Run
+from .simulate import simulate as simulate
 
 try:
     __version__ = _metadata.version("jvo")
@@ -27,6 +31,16 @@ except _metadata.PackageNotFoundError:  # pragma: no cover - running from a sour
     __version__ = "0+unknown"
 
 __all__ = [
-    "JvoError", "Params", "ParamsError", "Run", "Scenario", "ScenarioError", "StateError",
-    "geometry", "models", "prediction", "problem", "risk", "scenarios",
+    "JvoError", "Params", "ParamsError", "Plan", "Planner", "Run", "Scenario", "ScenarioError",
+    "StateError", "geometry", "metrics", "models", "plot", "prediction", "problem", "risk",
+    "scenarios", "simulate",
 ]
+
+
+def __getattr__(name):
+    # `jvo.plot` imports matplotlib: load it on first use, not at `import jvo`.
+    if name == "plot":
+        import importlib
+
+        return importlib.import_module(".plot", __name__)
+    raise AttributeError(f"module 'jvo' has no attribute {name!r}")

@@ -67,7 +67,7 @@ def agent_arrays(states, refs, radii, deltas, params: Params, agent: int) -> dic
         if j == agent:
             continue
         pr, wr = pos[agent] - pos[j], vel[agent] - vel[j]
-        t_star = 0.0 if wr @ wr == 0 else float(np.clip(-(pr @ wr) / (wr @ wr), 0.0, N * tau))
+        t_star = 0.0 if wr @ wr == 0 else float(np.clip(-(pr @ wr) / (wr @ wr), 0.0, p.filter_window))
         ttc[j] = t_star
         d_min = np.linalg.norm(pr + t_star * wr)
         if p.neighbours == "all":

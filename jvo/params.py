@@ -59,14 +59,19 @@ class Params:
         neighbours: ``"all"`` (the paper), ``"radius"`` (within ``sensing_radius``), ``"knn"``
             (``k_nearest`` closest), or ``"ttc"``: j counts when, at constant velocity from the
             observed states, the two discs come within ``r_i + r_j + ttc_margin`` during
-            ``[0, N·tau]``, or are already within ``near_radius``.
+            ``[0, ttc_window]``, or are already within ``near_radius``.
+        ttc_window: look-ahead [s] of the ``"ttc"`` filter; None means ``N·tau``, plus
+            ``vo_horizon`` when the VO is truncated (a neighbour then enters B_i while its third
+            row, "close the gap slower than in T", is still satisfiable at every horizon step).
         vo_inflation: added to ``r_i + r_j`` in the VO discs [m], to cover motion between samples.
         vo_horizon: time-truncated VO [s]: a third half-plane ``p̂·(v_i − v_j) ≥ −(d − r)/T`` per
             disjunction ("no collision within T at constant velocity"). None: the paper's cone.
 
     Solver:
         big_m: M of the big-M export (1e4).  node_limit, time_limit [s]: B&B limits per solve.
-        soft_weight: exact-penalty weight [cost per m/s] on the first step's slack (SPEC §6).
+        soft_node_limit: B&B node limit of the soft fallback (it starts from a complete side
+            choice, so a limit returns a plan; its gap is reported).
+        soft_weight: penalty weight [cost per m/s] on the first step's slack (SPEC §6, `jvo.soft`).
     """
 
     horizon: int = 20
@@ -87,12 +92,14 @@ class Params:
     k_nearest: int = 6
     ttc_margin: float = 0.1
     near_radius: float = 1.0
+    ttc_window: float | None = None
     vo_inflation: float = 0.1
     vo_horizon: float | None = None
     big_m: float = 1e4
     node_limit: int = 5000
+    soft_node_limit: int = 200
     time_limit: float = 1.0
-    soft_weight: float = 1e4
+    soft_weight: float = 1e3
     model: LinearModel | None = None
 
     def __post_init__(self):
@@ -128,6 +135,8 @@ class Params:
                 raise ParamsError(f"{name} must be a finite number >= 0 m, got {value!r}.")
         if int(self.k_nearest) != self.k_nearest or self.k_nearest < 1:
             raise ParamsError(f"k_nearest must be an integer >= 1, got {self.k_nearest!r}.")
+        if self.ttc_window is not None and not (np.isfinite(self.ttc_window) and self.ttc_window > 0):
+            raise ParamsError(f"ttc_window must be None or > 0 s, got {self.ttc_window!r}.")
         if self.vo_horizon is not None and not (np.isfinite(self.vo_horizon) and self.vo_horizon > 0):
             raise ParamsError(f"vo_horizon must be None or > 0 s, got {self.vo_horizon!r}.")
         if self.tightening_steps is not None and not (
@@ -136,8 +145,11 @@ class Params:
             raise ParamsError(
                 f"tightening_steps must be None or an integer >= 1, got {self.tightening_steps!r}."
             )
-        if int(self.node_limit) != self.node_limit or self.node_limit < 1:
-            raise ParamsError(f"node_limit must be an integer >= 1, got {self.node_limit!r}.")
+        for name in ("node_limit", "soft_node_limit"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ParamsError(f"{name} must be an integer >= 1, got {value!r}.")
+            object.__setattr__(self, name, int(value))
 
     @classmethod
     def paper(cls, **overrides) -> Params:
@@ -154,6 +166,13 @@ class Params:
         if "tau" in changes and "model" not in changes:
             changes["model"] = None
         return dataclasses.replace(self, **changes)
+
+    @property
+    def filter_window(self) -> float:
+        """The look-ahead [s] of the ``"ttc"`` neighbour filter (see ``ttc_window``)."""
+        if self.ttc_window is not None:
+            return float(self.ttc_window)
+        return self.horizon * self.tau + (self.vo_horizon or 0.0)
 
     @property
     def n_sides(self) -> int:

@@ -115,6 +115,7 @@ class _Static(NamedTuple):
     vo_inflation: float
     vo_horizon: float | None
     risk_allocation: str
+    filter_window: float
 
     @classmethod
     def of(cls, p: Params) -> _Static:
@@ -122,6 +123,7 @@ class _Static(NamedTuple):
             p.horizon, float(p.tau), float(p.v_max), p.neighbours, float(p.sensing_radius),
             int(p.k_nearest), float(p.ttc_margin), float(p.near_radius), float(p.vo_inflation),
             None if p.vo_horizon is None else float(p.vo_horizon), p.risk_allocation,
+            float(p.filter_window),
         )
 
 
@@ -143,7 +145,7 @@ def _team(states, refs, radii, deltas, mats: QPMatrices, s: _Static) -> TeamProb
     with jax.named_scope("neighbours"):
         pos, vel = states[:, :2], states[:, 2:4]
         mask, ttc = geometry.neighbour_mask(
-            pos, vel, radii, s.rule, horizon_time=N * s.tau, sensing_radius=s.sensing_radius,
+            pos, vel, radii, s.rule, horizon_time=s.filter_window, sensing_radius=s.sensing_radius,
             k_nearest=s.k_nearest, ttc_margin=s.ttc_margin, near_radius=s.near_radius,
         )
         row_risk = risk.allocate(deltas, jnp.sum(mask, axis=1), s.risk_allocation)

@@ -1,0 +1,269 @@
+"""The chance-constrained VO-MPC planner: one batched JAX step, then one B&B solve per agent.
+
+``plan_all(states)`` is one control step of the whole team: `jvo.problem.team_problems` computes
+every agent's QP data at once, a single hand-off brings it to numpy, and each agent's disjunctive
+QP goes to `bnb.solve`, warm-started with the sides it chose at the previous step (shifted by one).
+When an agent's hard problem is infeasible the planner solves the soft problem of SPEC §6.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import bnb
+
+from ._errors import StateError
+from .params import Params
+from .problem import TeamProblems, qp_matrices, team_problems
+from .scenarios import Scenario
+from .soft import soften
+
+__all__ = ["Plan", "PlanStats", "Planner", "AgentProblem"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanStats:
+    """Solver statistics of one agent's plan at one control step.
+
+    time: wall time [s] of the solve (its share of the batched assembly included);
+    nodes, qp_solves: B&B nodes and QP relaxations; soft: the soft fallback was used;
+    max_slack: largest slack [m/s] of a soft plan (0 when hard); gap: relative optimality gap;
+    n_neighbours: |B_i|; n_groups: disjunctions after filtering; overlaps: predicted overlaps
+    handled by the SPEC §3 fallback; warm_optimal: the warm-start sides were optimal.
+    """
+
+    time: float
+    nodes: int
+    qp_solves: int
+    soft: bool
+    max_slack: float
+    gap: float
+    n_neighbours: int
+    n_groups: int
+    overlaps: int
+    warm_optimal: bool | None = None
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Plan:
+    """One agent's plan: u (N, 2) [m/s²], x (N, 4) predicted means of x_1..x_N, the true cost of
+    SPEC §2 (constant included, slack penalties excluded), the solver status and `PlanStats`."""
+
+    u: np.ndarray
+    x: np.ndarray
+    objective: float
+    status: str
+    stats: PlanStats
+    sides: np.ndarray | None = None
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class AgentProblem:
+    """Agent i's disjunctive QP and the meaning of its groups.
+
+    qp: the `bnb.DisjunctiveQP` (decision U (2N,)); group_neighbour, group_step: (G,) the
+    neighbour j and horizon step k (0-based, i.e. x_{k+1}) of each group; backoff: (G, M) [m/s]
+    tightening of each grouped row; ttc: (G,) [s] time of closest approach of the pair;
+    n_always: always-on rows before the grouped ones.
+    """
+
+    qp: bnb.DisjunctiveQP
+    group_neighbour: np.ndarray
+    group_step: np.ndarray
+    backoff: np.ndarray
+    ttc: np.ndarray
+    n_always: int
+    overlaps: int
+
+
+def _to_numpy(tree: TeamProblems) -> TeamProblems:
+    """The one JAX → numpy hand-off of a control step, with the float64 check."""
+    if tree.vo_lower.dtype != np.float64:
+        raise TypeError(
+            "jvo needs float64 for solver-facing arrays but got "
+            f"{tree.vo_lower.dtype}; call jax.config.update('jax_enable_x64', True) first."
+        )
+    return TeamProblems(*jax.device_get(tuple(tree)))
+
+
+class Planner:
+    """Risk-bounded VO-MPC planner for the agents of ``scenario``.
+
+    Args:
+        params: the formulation (`jvo.Params()` defaults, or `jvo.Params.paper()`).
+        scenario: goals and radii of the team (starts are not used).
+        deltas: optional (n,) per-agent risk bounds δ_i (default ``params.delta`` for all).
+    """
+
+    name = "ours"
+
+    def __init__(self, params: Params, scenario: Scenario, deltas: Sequence[float] | None = None):
+        self.params = params
+        self.scenario = scenario
+        n = scenario.n_agents
+        self.deltas = np.full(n, params.delta) if deltas is None else np.asarray(deltas, float)
+        if self.deltas.shape != (n,) or np.any((self.deltas <= 0) | (self.deltas >= 0.5)):
+            raise StateError(f"deltas must be (n,) = ({n},) values in (0, 0.5), got {self.deltas}.")
+        self.mats = qp_matrices(params)
+        self._H = np.asarray(self.mats.H)
+        self._LvSu = np.asarray(self.mats.LvSu)  # shape: (N, 2, nU)
+        self._vel_rows = self._LvSu.reshape(2 * params.horizon, -1)
+        self._Su = np.asarray(self.mats.Su)
+        self._Sx = np.asarray(self.mats.Sx)
+        nu = params.model.nu
+        self._lb = np.full(params.horizon * nu, -params.u_max)
+        self._ub = np.full(params.horizon * nu, params.u_max)
+        self.dump_dir: Path | None = None  # when set, plan_all saves every problem (bnb npz)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the warm-start sides (call between independent runs)."""
+        n, N = self.scenario.n_agents, self.params.horizon
+        self._prev_sides = np.full((n, n, N), -1, dtype=np.int64)
+        self._step = 0
+
+    # ----------------------------------------------------------------- assembly
+    def _check(self, states) -> np.ndarray:
+        states = np.asarray(states, dtype=np.float64)
+        n, nx = self.scenario.n_agents, self.params.model.nx
+        if states.shape != (n, nx):
+            raise StateError(f"states must have shape (n, nx) = ({n}, {nx}), got {states.shape}.")
+        if not np.all(np.isfinite(states)):
+            bad = np.argwhere(~np.isfinite(states))
+            raise StateError(
+                f"states contain NaN or inf at (agent, component) {bad[:5].tolist()}; "
+                "the planner does not plan from non-finite states."
+            )
+        return states
+
+    def team(self, states) -> TeamProblems:
+        """Every agent's QP data for team ``states`` (n, 4), as numpy arrays (one JAX call)."""
+        states = self._check(states)
+        out = team_problems(
+            states, self.scenario.references, self.scenario.radii, self.deltas, self.mats, self.params
+        )
+        return _to_numpy(out)
+
+    def agent_problem(self, team: TeamProblems, agent: int) -> AgentProblem:
+        """Agent ``agent``'s disjunctive QP from the team arrays (numpy only)."""
+        i = agent
+        N, M = self.params.horizon, self.params.n_sides
+        js = np.flatnonzero(team.mask[i])
+        normals = team.vo_normals[i, js]  # shape: (nj, N, M, 2)
+        G = js.size * N
+        group_neighbour = np.repeat(js, N)
+        group_step = np.tile(np.arange(N), js.size)
+        rows = np.einsum("gmd,gdu->gmu", normals.reshape(G, M, 2), self._LvSu[group_step])
+        n_always = self._vel_rows.shape[0]
+        A = np.concatenate([self._vel_rows, rows.reshape(G * M, self._vel_rows.shape[1])])
+        l = np.concatenate([team.vel_lower[i], team.vo_lower[i, js].reshape(G * M)])
+        u = np.concatenate([team.vel_upper[i], np.full(G * M, np.inf)])
+        groups = n_always + np.arange(G * M).reshape(G, M)
+        qp = bnb.DisjunctiveQP(
+            self._H, team.q[i], A, l, u, groups, lb=self._lb, ub=self._ub,
+            const=float(team.const[i]),
+        )
+        return AgentProblem(
+            qp=qp, group_neighbour=group_neighbour, group_step=group_step,
+            backoff=team.vo_backoff[i, js].reshape(G, M), ttc=np.repeat(team.ttc[i, js], N),
+            n_always=n_always, overlaps=int(team.overlap[i, js].sum()),
+        )
+
+    # ----------------------------------------------------------------- solving
+    def _warm_sides(self, agent: int, prob: AgentProblem) -> np.ndarray:
+        k_next = prob.group_step + 1
+        prev = self._prev_sides[agent]
+        warm = np.where(
+            k_next < self.params.horizon,
+            prev[prob.group_neighbour, np.minimum(k_next, self.params.horizon - 1)], -1,
+        )
+        # The last step has no shifted predecessor: repeat the choice of the step before it.
+        last = prob.group_step == self.params.horizon - 1
+        warm[last] = prev[prob.group_neighbour[last], self.params.horizon - 1]
+        return warm
+
+    def _solve(self, prob: AgentProblem, agent: int, t_assembly: float) -> Plan:
+        p = self.params
+        t0 = time.perf_counter()
+        warm = self._warm_sides(agent, prob)
+        sol = bnb.solve(prob.qp, warm_sides=warm, node_limit=p.node_limit, time_limit=p.time_limit)
+        soft, max_slack = False, 0.0
+        U = sol.x
+        status = sol.status
+        nodes, qp_solves = sol.nodes, sol.qp_solves
+        if U is None:
+            soft_prob = soften(prob, p)
+            # Every side choice is feasible in the soft problem: complete the warm sides (the
+            # largest free-motion margin where there is none) so that B&B starts from a plan.
+            lower = prob.qp.l[prob.n_always:].reshape(prob.backoff.shape)
+            full = np.where(warm >= 0, warm, np.argmax(-lower, axis=1)) if warm.size else warm
+            ssol = bnb.solve(
+                soft_prob.qp, warm_sides=full, node_limit=p.soft_node_limit,
+                time_limit=p.time_limit,
+            )
+            nodes, qp_solves = nodes + ssol.nodes, qp_solves + ssol.qp_solves
+            soft, status = True, ssol.status
+            if ssol.x is None:  # cannot happen: the soft problem is feasible by construction
+                raise RuntimeError(f"soft problem of agent {agent} returned no plan: {ssol.status}")
+            U, max_slack = soft_prob.split(ssol.x)
+            sides = ssol.sides
+            gap = ssol.gap
+        else:
+            sides = sol.sides
+            gap = sol.gap
+        self._prev_sides[agent].fill(-1)
+        if sides is not None and sides.size:
+            self._prev_sides[agent, prob.group_neighbour, prob.group_step] = sides
+        qp = prob.qp
+        objective = float(0.5 * U @ qp.P @ U + qp.q @ U + qp.const)
+        nu = p.model.nu
+        x = (self._Sx @ self._x0[agent] + self._Su @ U)  # shape: (N, nx)
+        stats = PlanStats(
+            time=time.perf_counter() - t0 + t_assembly, nodes=int(nodes), qp_solves=int(qp_solves),
+            soft=soft, max_slack=float(max_slack), gap=float(gap if gap is not None else np.nan),
+            n_neighbours=int(np.unique(prob.group_neighbour).size),
+            n_groups=int(prob.group_step.size), overlaps=prob.overlaps,
+            warm_optimal=getattr(sol.stats, "warm_sides_optimal", None) if not soft else None,
+        )
+        return Plan(
+            u=U.reshape(p.horizon, nu), x=x, objective=objective,
+            status=("soft:" if soft else "") + status.name.lower(), stats=stats, sides=sides,
+        )
+
+    def plan(self, states, agent: int) -> Plan:
+        """Plan for one agent from team ``states`` (n, 4) float64 [m, m, m/s, m/s]."""
+        n = self.scenario.n_agents
+        if not 0 <= int(agent) < n:
+            raise StateError(f"agent must be in [0, {n}), got {agent}.")
+        t0 = time.perf_counter()
+        team = self.team(states)
+        self._x0 = np.asarray(states, dtype=np.float64)
+        prob = self.agent_problem(team, int(agent))
+        return self._solve(prob, int(agent), time.perf_counter() - t0)
+
+    def plan_all(self, states) -> list[Plan]:
+        """One control step of the whole team: a plan per agent (the batched step runs once)."""
+        t0 = time.perf_counter()
+        team = self.team(states)
+        self._x0 = np.asarray(states, dtype=np.float64)
+        n = self.scenario.n_agents
+        share = (time.perf_counter() - t0) / n
+        plans = []
+        for i in range(n):
+            t1 = time.perf_counter()
+            prob = self.agent_problem(team, i)
+            if self.dump_dir is not None:
+                self.dump_dir.mkdir(parents=True, exist_ok=True)
+                prob.qp.save(self.dump_dir / f"t{self._step:05d}_a{i:03d}.npz")
+            plans.append(self._solve(prob, i, share + time.perf_counter() - t1))
+        self._step += 1
+        return plans

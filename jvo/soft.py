@@ -1,0 +1,72 @@
+"""The soft problem of SPEC §6: what an agent flies when no side choice is feasible.
+
+Every grouped row of group g gets two non-negative slacks shared by the group's rows,
+
+    n_m · Lv Su_k U + s_risk,g + s_geom,g ≥ l_m,     0 ≤ s_risk,g ≤ max_m g_m,   0 ≤ s_geom,g,
+
+with the penalty ``w_g (s_risk,g + 10 · s_geom,g) + ½ ρ (s_risk,g² + s_geom,g²)``. ``s_risk`` gives up the chance
+tightening (the margin ``g`` of SPEC §4) and is used before ``s_geom``, which gives up the velocity
+obstacle itself; both are cheaper at far horizon steps and for neighbours whose closest approach
+is far in time: ``w_g = soft_weight / ((k_g + 1)(1 + ttc_g / 1 s))``. Only one row per group has to
+hold, so one pair of slacks per group suffices. Units: the rows have unit normals, so slacks are
+in m/s (m for polygon edges). The planner solves this problem only when the hard one has no
+solution, so the weights need not be exact-penalty large; they are kept moderate (and the small
+quadratic term ρ present) because ProxQP, an augmented-Lagrangian method, converges poorly on
+nearly-linear objectives with 1e6-sized gradients.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+import bnb
+
+from .params import Params
+
+__all__ = ["SoftProblem", "soften", "GEOMETRY_FACTOR"]
+
+GEOMETRY_FACTOR = 10.0
+_SLACK_RIDGE = 10.0
+_MAX_SLACK = 100.0  # [m/s] finite box for the geometry slack (velocities differ by < 30 m/s)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SoftProblem:
+    """The softened QP over ``[U; s_risk; s_geom]`` and how to split its solution."""
+
+    qp: bnb.DisjunctiveQP
+    n_u: int
+    n_groups: int
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, float]:
+        """(U, largest total slack of a group [m/s])."""
+        U = x[: self.n_u]
+        s = x[self.n_u :].reshape(2, self.n_groups).sum(axis=0)
+        return U, float(s.max(initial=0.0))
+
+
+def soften(prob, params: Params) -> SoftProblem:
+    """The soft version of an `jvo.planner.AgentProblem` (SPEC §6)."""
+    qp = prob.qp
+    n_u = qp.P.shape[0]
+    G = prob.group_step.size
+    M = prob.backoff.shape[1] if G else 0
+    weights = params.soft_weight / ((prob.group_step + 1.0) * (1.0 + prob.ttc))  # shape: (G,)
+    P = np.zeros((n_u + 2 * G, n_u + 2 * G))
+    P[:n_u, :n_u] = qp.P
+    P[n_u:, n_u:] = _SLACK_RIDGE * np.eye(2 * G)
+    q = np.concatenate([qp.q, weights, GEOMETRY_FACTOR * weights])
+    n_rows = qp.A.shape[0]
+    A = np.zeros((n_rows, n_u + 2 * G))
+    A[:, :n_u] = qp.A
+    grouped = prob.n_always + np.arange(G * M)
+    owner = np.repeat(np.arange(G), M)
+    A[grouped, n_u + owner] = 1.0
+    A[grouped, n_u + G + owner] = 1.0
+    lb = np.concatenate([qp.lb, np.zeros(2 * G)])
+    ub = np.concatenate([qp.ub, prob.backoff.max(axis=1) if G else [], np.full(G, _MAX_SLACK)])
+    groups = prob.n_always + np.arange(G * M).reshape(G, M)
+    soft = bnb.DisjunctiveQP(P, q, A, qp.l, qp.u, groups, lb=lb, ub=ub, const=qp.const)
+    return SoftProblem(qp=soft, n_u=n_u, n_groups=G)

@@ -1,0 +1,136 @@
+"""The planner: optimal against SCIP on the big-M export, robust to hostile team states."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import bnb
+import jvo
+from jvo.soft import soften
+
+pyscipopt = pytest.importorskip("pyscipopt")
+
+
+def scip_optimum(big_m) -> float:
+    """Solve a `bnb.BigM` export with SCIP; return the optimal objective."""
+    from tests.jvo.scip import scip_objective
+
+    return scip_objective(big_m)
+
+
+def _crossing_states(rng, n):
+    angles = 2 * np.pi * np.arange(n) / n + rng.uniform(-0.1, 0.1, n)
+    radius = rng.uniform(0.8, 2.0)
+    pos = radius * np.stack([np.cos(angles), np.sin(angles)], 1)
+    vel = -pos / np.linalg.norm(pos, axis=1, keepdims=True) * rng.uniform(0.5, 3.0, (n, 1))
+    return np.concatenate([pos, vel], 1)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_plan_is_optimal_against_scip(seed):
+    rng = np.random.default_rng(seed)
+    n = 4
+    scen = jvo.scenarios.antipodal_circle(n, 2.0, 0.2)
+    params = jvo.Params(horizon=8, neighbours="all") if seed % 2 else jvo.Params(horizon=8)
+    planner = jvo.Planner(params, scen)
+    states = _crossing_states(rng, n)
+    team = planner.team(states)
+    for agent in range(n):
+        prob = planner.agent_problem(team, agent)
+        sol = bnb.solve(prob.qp)
+        if sol.status == bnb.Status.INFEASIBLE:
+            qp = soften(prob, params).qp
+            sol = bnb.solve(qp)
+        else:
+            qp = prob.qp
+        assert sol.status == bnb.Status.OPTIMAL
+        ref = scip_optimum(qp.to_big_m(params.big_m))
+        assert sol.objective == pytest.approx(ref, rel=1e-6, abs=1e-6)
+
+
+def test_plan_reports_true_cost_and_consistent_prediction():
+    scen = jvo.scenarios.antipodal_circle(2, 2.0, 0.2)
+    params = jvo.Params(horizon=10)
+    planner = jvo.Planner(params, scen)
+    states = scen.initial_states
+    plan = planner.plan(states, agent=0)
+    x = states[0]
+    J = 0.0
+    for k in range(params.horizon):
+        x = params.model.A @ x + params.model.B @ plan.u[k]
+        np.testing.assert_allclose(plan.x[k], x, atol=1e-9)
+        e = x - scen.references[0]
+        J += e @ (params.Q if k < params.horizon - 1 else params.QN) @ e
+        J += plan.u[k] @ params.R @ plan.u[k]
+    assert plan.objective == pytest.approx(J, rel=1e-9)
+    assert np.all(np.abs(plan.u) <= params.u_max + 1e-6)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_states_raise_value_error(bad):
+    scen = jvo.scenarios.antipodal_circle(3, 2.0, 0.2)
+    planner = jvo.Planner(jvo.Params(horizon=5), scen)
+    states = scen.initial_states.copy()
+    states[1, 2] = bad
+    with pytest.raises(ValueError, match="NaN or inf"):
+        planner.plan_all(states)
+    with pytest.raises(ValueError, match="shape"):
+        planner.plan_all(states[:2])
+
+
+_FUZZ_N = 3
+_FUZZ_PLANNERS = {}
+
+
+def _fuzz_planner(kind):
+    if kind not in _FUZZ_PLANNERS:
+        scen = jvo.scenarios.antipodal_circle(_FUZZ_N, 1.5, 0.2)
+        params = {
+            "default": jvo.Params(horizon=5, time_limit=0.5),
+            "paper": jvo.Params.paper(horizon=5, time_limit=0.5),
+            "truncated": jvo.Params(horizon=5, vo_horizon=1.0, time_limit=0.5),
+        }[kind]
+        _FUZZ_PLANNERS[kind] = jvo.Planner(params, scen)
+    return _FUZZ_PLANNERS[kind]
+
+
+hostile = st.lists(
+    st.one_of(
+        st.floats(-3, 3),
+        st.sampled_from([0.0, 10.0, -10.0, 1e-12, 0.2, 0.4]),
+        st.floats(-14, 14),
+    ),
+    min_size=4 * _FUZZ_N, max_size=4 * _FUZZ_N,
+)
+
+
+@settings(deadline=None, max_examples=1000, suppress_health_check=[HealthCheck.too_slow])
+@given(values=hostile, kind=st.sampled_from(["default", "paper", "truncated"]),
+       copy_from=st.integers(-1, _FUZZ_N - 1), at_goal=st.booleans())
+def test_fuzz_plan_all_never_crashes_or_returns_nan(values, kind, copy_from, at_goal):
+    planner = _fuzz_planner(kind)
+    states = np.array(values, dtype=float).reshape(_FUZZ_N, 4)
+    if copy_from >= 0:  # coincident agents
+        states[(copy_from + 1) % _FUZZ_N, :2] = states[copy_from, :2]
+    if at_goal:
+        states[0, :2] = planner.scenario.goals[0]
+        states[0, 2:] = 0.0
+    plans = planner.plan_all(states)
+    assert len(plans) == _FUZZ_N
+    for plan in plans:
+        assert np.all(np.isfinite(plan.u)) and np.all(np.isfinite(plan.x))
+        assert np.isfinite(plan.objective)
+        assert np.all(np.abs(plan.u) <= planner.params.u_max + 1e-6)
+        assert plan.stats.max_slack >= 0
+
+
+def test_two_agent_head_on_swap_is_safe_and_reaches():
+    from jvo import metrics
+
+    scen = jvo.scenarios.antipodal_circle(2, 2.0, 0.2)
+    planner = jvo.Planner(jvo.Params(horizon=15), scen)
+    run = jvo.simulate(scen, planner, steps=80, seed=0)
+    m = metrics.summarize(run, scen)
+    assert m["safe"] and m["reached"]
+    assert m["min_distance"] >= 0.4
