@@ -1,1 +1,29 @@
-"""bnb: a small branch-and-bound for disjunctive QPs over warm-started ProxQP relaxations."""
+"""bnb: a small branch-and-bound for disjunctive QPs over warm-started ProxQP relaxations.
+
+    minimise ½ xᵀPx + qᵀx + const  s.t.  lb ≤ x ≤ ub,  l ≤ A x ≤ u on rows in no group,
+    and for every group at least one of its rows holds.
+
+>>> prob = bnb.DisjunctiveQP(P, q, A, l, u, groups, lb, ub)
+>>> sol = bnb.solve(prob)            # sol.x, sol.objective, sol.status, sol.sides, sol.stats
+"""
+
+from importlib import metadata as _metadata
+
+from ._errors import BnBError as BnBError
+from .bigm import BigM as BigM
+from .presolve import PresolveReport as PresolveReport
+from .problem import DisjunctiveQP as DisjunctiveQP
+from .search import solve as solve
+from .solution import Solution as Solution
+from .solution import Stats as Stats
+from .solution import Status as Status
+
+try:
+    __version__ = _metadata.version("jvo")
+except _metadata.PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0+unknown"
+
+__all__ = [
+    "BigM", "BnBError", "DisjunctiveQP", "PresolveReport", "Solution", "Stats", "Status", "solve",
+    "__version__",
+]

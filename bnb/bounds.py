@@ -1,0 +1,110 @@
+"""Valid lower bounds and infeasibility proofs from (possibly inexact) multipliers.
+
+For the node QP  min f(x) = ½xᵀPx + qᵀx  s.t.  l ≤ A x ≤ u,  lb ≤ x ≤ ub, and any row multipliers
+z (m,) split as z = z⁺ − z⁻ (z⁺ kept only where u is finite, z⁻ only where l is finite), weak
+duality gives for every feasible x
+
+    f(x) ≥ φ(x) − h,   φ(x) = ½xᵀPx + (q + Aᵀz)ᵀx,   h = z⁺ᵀu − z⁻ᵀl.
+
+φ is convex with Hessian P ⪰ λ I (λ = smallest eigenvalue), so around any x̄ in the box
+φ(x) ≥ φ(x̄) + ∇φ(x̄)ᵀd + ½λ‖d‖², d = x − x̄, which is separable and minimised over the box in
+closed form. The result is a lower bound whatever the accuracy of z and x̄; it is tight when they
+are optimal. The same algebra along a ray (z → ∞) proves infeasibility (Farkas).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _split(z: np.ndarray, l: np.ndarray, u: np.ndarray):
+    zp = np.where(np.isfinite(u), np.maximum(z, 0.0), 0.0)
+    zn = np.where(np.isfinite(l), np.maximum(-z, 0.0), 0.0)
+    h = zp @ np.where(zp > 0, u, 0.0) - zn @ np.where(zn > 0, l, 0.0)
+    return zp - zn, h
+
+
+def dual_bound(P, q, A, l, u, lb, ub, lam: float, x: np.ndarray, z: np.ndarray) -> float:
+    """Lower bound on the node QP (module docstring) from x (n,) and row multipliers z (m,).
+
+    P (n, n), q (n,), A (m, n), l, u (m,), lb, ub (n,), lam ≥ 0 a lower bound on P's eigenvalues.
+    Returns -inf when the box is unbounded along a direction the bound cannot control.
+    """
+    zz, h = _split(z, l, u)
+    xb = np.clip(x, lb, ub)
+    Px = P @ xb
+    c = q + A.T @ zz
+    g = Px + c
+    phi = 0.5 * (xb @ Px) + c @ xb
+    lo, hi = lb - xb, ub - xb
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        if lam > 0.0:
+            d = np.clip(-g / lam, lo, hi)
+            rest = g @ d + 0.5 * lam * (d @ d)
+        else:
+            d = np.where(g > 0, lo, np.where(g < 0, hi, 0.0))
+            rest = np.where(g != 0, g * d, 0.0).sum()
+    value = phi + rest - h
+    return float(value) if np.isfinite(value) else -np.inf
+
+
+def proves_infeasible(A, l, u, lb, ub, z: np.ndarray, rtol: float = 1e-9) -> bool:
+    """Does the ray z (m,) prove {l ≤ A x ≤ u, lb ≤ x ≤ ub} empty?
+
+    It does when min over the box of (Aᵀz)ᵀx exceeds h(z) = z⁺ᵀu − z⁻ᵀl (a Farkas certificate),
+    by more than `rtol` times the size of the terms (to stay clear of round-off).
+    """
+    zz, h = _split(z, l, u)
+    c = A.T @ zz
+    with np.errstate(invalid="ignore"):
+        terms = np.where(c > 0, c * lb, np.where(c < 0, c * ub, 0.0))
+    lo = terms.sum()
+    if not np.isfinite(lo):
+        return False
+    scale = np.abs(terms).sum() + np.abs(zz) @ np.where(np.isfinite(l), np.abs(l), 0.0) + np.abs(
+        zz
+    ) @ np.where(np.isfinite(u), np.abs(u), 0.0)
+    return bool(lo - h > rtol * max(scale, 1e-300))
+
+
+class ChildBounds:
+    """Closed-form bounds for "parent plus one more row", used to rank and prune children unsolved.
+
+    Needs P ≻ 0 (else `ok` is False and nothing is estimated). With G = [A; I] (the box as rows) and
+    any multipliers z (m + n,) of the parent, the dual function is d(z) = −½cᵀP⁻¹c − h(z),
+    c = q + Gᵀz, minimised at x₀ = −P⁻¹c. Adding a row a x ≥ b with multiplier μ ≥ 0 gives
+    d(z) + μ(b − aᵀx₀) − ½μ²aᵀP⁻¹a, maximised at μ = δ⁺/w: the child's bound is
+    d(z) + ½(δ⁺)²/w, δ = b − aᵀx₀, w = aᵀP⁻¹a (a x ≤ b likewise with δ = aᵀx₀ − b).
+    Valid for any z (weak duality), tight when z is optimal and only the new row becomes active.
+    """
+
+    def __init__(self, P, A, lam_min: float, rows: np.ndarray):
+        n = P.shape[0]
+        self.ok = lam_min > 1e-8 * max(1.0, float(np.abs(P).max()))
+        if not self.ok:
+            return
+        try:
+            self.chol = np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            self.ok = False
+            return
+        self.G = np.vstack([A, np.eye(n)])
+        Ar = A[rows]
+        Y = np.linalg.solve(self.chol, Ar.T)  # L⁻¹ aᵀ, so w = ‖L⁻¹ a‖²
+        self.w = (Y * Y).sum(0)
+        self.Ar = Ar
+
+    def parent(self, q, l, u, lb, ub, z: np.ndarray):
+        """(d(z), x₀ (n,)) for the parent with row bounds l, u (m,) and multipliers z (m + n,)."""
+        L, U = np.concatenate([l, lb]), np.concatenate([u, ub])
+        zz, h = _split(z, L, U)
+        c = q + self.G.T @ zz
+        y = np.linalg.solve(self.chol, c)
+        x0 = -np.linalg.solve(self.chol.T, y)
+        return float(-0.5 * (y @ y) - h), x0
+
+    def gain(self, x0: np.ndarray, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Bound increase of each child adding row idx[i] (index into `rows`) with lo ≤ a x ≤ hi."""
+        a = self.Ar[idx] @ x0
+        delta = np.maximum(np.maximum(lo - a, a - hi), 0.0)
+        return 0.5 * delta * delta / self.w[idx]

@@ -1,0 +1,122 @@
+"""Presolve on the variable box: drop what the box already decides.
+
+With [amin_r, amax_r] the range of A_r x over lb ≤ x ≤ ub (interval arithmetic):
+
+* a row *holds everywhere* when l_r ≤ amin_r and amax_r ≤ u_r: its group is always satisfied and is
+  dropped;
+* a row *holds nowhere* when amax_r < l_r or amin_r > u_r: it is removed from its group;
+* a group left with one row makes that row always on; a group left with none (or an always-on row
+  that holds nowhere) proves the problem infeasible.
+
+Every point of the box satisfies the reduced problem exactly when it satisfies the original one, so
+presolve never changes the optimum. Comparisons are exact (no tolerance).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .problem import DisjunctiveQP, row_ranges
+
+
+@dataclass(frozen=True)
+class PresolveReport:
+    """What presolve removed. Group and row ids refer to the original problem."""
+
+    groups_always_hold: tuple[int, ...] = ()
+    rows_never_hold: tuple[int, ...] = ()
+    groups_made_always_on: tuple[int, ...] = ()
+    infeasible: str | None = None
+    n_groups_before: int = 0
+    n_groups_after: int = 0
+
+    def summary(self) -> str:
+        """One line for logs."""
+        text = (
+            f"presolve: {self.n_groups_before} → {self.n_groups_after} groups "
+            f"({len(self.groups_always_hold)} always hold, {len(self.groups_made_always_on)} made "
+            f"always-on, {len(self.rows_never_hold)} rows that hold nowhere removed)"
+        )
+        return text + (f"; infeasible: {self.infeasible}" if self.infeasible else "")
+
+
+@dataclass(frozen=True, eq=False)
+class Reduced:
+    """The problem's structure after presolve (rows still index the original A).
+
+    always_rows: (k,) rows enforced at every node (original always-on rows + promoted ones).
+    group_rows, group_ptr: CSR of the remaining groups; group_ids (n_kept,) their original ids;
+    group_pos (len(group_rows),) each row's position in its original group.
+    fixed_pos: (n_groups,) position of the promoted row for groups made always-on, else -1.
+    """
+
+    always_rows: np.ndarray
+    group_rows: np.ndarray
+    group_ptr: np.ndarray
+    group_ids: np.ndarray
+    group_pos: np.ndarray
+    fixed_pos: np.ndarray
+    report: PresolveReport
+
+
+def identity(prob: DisjunctiveQP) -> Reduced:
+    """The unreduced structure (presolve switched off)."""
+    sizes = np.diff(prob.group_ptr)
+    return Reduced(
+        always_rows=prob.always_on, group_rows=prob.group_rows, group_ptr=prob.group_ptr,
+        group_ids=np.arange(prob.n_groups), group_pos=np.arange(prob.group_rows.size)
+        - np.repeat(prob.group_ptr[:-1], sizes), fixed_pos=np.full(prob.n_groups, -1),
+        report=PresolveReport(n_groups_before=prob.n_groups, n_groups_after=prob.n_groups),
+    )
+
+
+def presolve(prob: DisjunctiveQP) -> Reduced:
+    """Reduce `prob` on its box (see module docstring)."""
+    amin, amax = row_ranges(prob.A, prob.lb, prob.ub)
+    everywhere = (prob.l <= amin) & (amax <= prob.u)
+    nowhere = (amax < prob.l) | (amin > prob.u)
+    base = identity(prob)
+    bad = prob.always_on[nowhere[prob.always_on]]
+    if bad.size:
+        report = PresolveReport(
+            infeasible=f"always-on row {int(bad[0])} can hold nowhere in the box "
+            f"(A·x ∈ [{amin[bad[0]]:.6g}, {amax[bad[0]]:.6g}] vs [{prob.l[bad[0]]:.6g}, "
+            f"{prob.u[bad[0]]:.6g}])",
+            n_groups_before=prob.n_groups,
+        )
+        return Reduced(**{**base.__dict__, "report": report})
+    rows, ptr = prob.group_rows, prob.group_ptr
+    gid = np.repeat(np.arange(prob.n_groups), np.diff(ptr))
+    hold_any = np.zeros(prob.n_groups, bool)
+    np.logical_or.at(hold_any, gid, everywhere[rows])
+    keep_row = ~nowhere[rows] & ~hold_any[gid]
+    n_left = np.bincount(gid[keep_row], minlength=prob.n_groups)
+    empty = np.flatnonzero((n_left == 0) & ~hold_any)
+    infeasible = None
+    if empty.size:
+        infeasible = f"every row of group {int(empty[0])} can hold nowhere in the box"
+    promoted = np.flatnonzero(n_left == 1)
+    fixed_pos = np.full(prob.n_groups, -1)
+    single = keep_row & (n_left[gid] == 1)
+    fixed_pos[gid[single]] = base.group_pos[single]
+    branch_row = keep_row & (n_left[gid] >= 2)
+    kept = np.flatnonzero(n_left >= 2)
+    report = PresolveReport(
+        groups_always_hold=tuple(int(g) for g in np.flatnonzero(hold_any)),
+        rows_never_hold=tuple(int(r) for r in rows[nowhere[rows] & ~hold_any[gid]]),
+        groups_made_always_on=tuple(int(g) for g in promoted),
+        infeasible=infeasible,
+        n_groups_before=prob.n_groups,
+        n_groups_after=int(kept.size),
+    )
+    return Reduced(
+        always_rows=np.sort(np.concatenate([prob.always_on, rows[single]])),
+        group_rows=rows[branch_row],
+        group_ptr=np.concatenate([[0], np.cumsum(n_left[kept])]).astype(np.int64),
+        group_ids=kept,
+        group_pos=base.group_pos[branch_row],
+        fixed_pos=fixed_pos,
+        report=report,
+    )

@@ -1,0 +1,254 @@
+"""The disjunctive QP: data, validation, evaluation, and the `.npz` file format.
+
+    minimise    ½ xᵀPx + qᵀx + const
+    subject to  lb ≤ x ≤ ub,
+                l[r] ≤ A[r]·x ≤ u[r]                 for every row r in no group (always on),
+                ∃ r ∈ G: l[r] ≤ A[r]·x ≤ u[r]         for every group G (a disjunction).
+
+A row *holds* at x when l[r] ≤ A[r]·x ≤ u[r]. Infinite entries of l, u, lb, ub mean "no bound".
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._errors import BnBError
+
+#: Relative tolerance on the asymmetry and on the most negative eigenvalue of P.
+PSD_RTOL = 1e-9
+
+
+def _vector(name: str, value, size: int, default: float | None = None) -> np.ndarray:
+    if value is None:
+        return np.full(size, default, dtype=np.float64)
+    arr = np.array(value, dtype=np.float64).reshape(-1) if np.ndim(value) <= 1 else None
+    if arr is None or arr.shape != (size,):
+        raise BnBError(f"{name} must have shape ({size},), got shape {np.shape(value)}")
+    if np.isnan(arr).any():
+        raise BnBError(f"{name} contains NaN at index {int(np.flatnonzero(np.isnan(arr))[0])}")
+    return arr
+
+
+def _finite(name: str, arr: np.ndarray) -> None:
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = np.unravel_index(int(np.flatnonzero(bad)[0]), arr.shape)
+        raise BnBError(f"{name} must be finite, got {arr[idx]} at index {tuple(map(int, idx))}")
+
+
+def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validate `groups` and flatten it to CSR arrays (group_rows, group_ptr)."""
+    if isinstance(groups, np.ndarray) and groups.ndim == 2:
+        groups = list(groups)
+    if not isinstance(groups, Sequence | np.ndarray):
+        raise BnBError(
+            f"groups must be a sequence of int arrays of row indices, got {type(groups)}"
+        )
+    rows, ptr = [], [0]
+    for g, grp in enumerate(groups):
+        arr = np.asarray(grp)
+        if arr.ndim != 1 or arr.size == 0:
+            raise BnBError(f"group {g} must be a non-empty 1-D array of row indices, got {grp!r}")
+        if not np.issubdtype(arr.dtype, np.integer):
+            if not (np.issubdtype(arr.dtype, np.floating) and np.all(arr == np.round(arr))):
+                raise BnBError(f"group {g} must hold integer row indices, got {arr!r}")
+        arr = arr.astype(np.int64)
+        out = (arr < 0) | (arr >= m)
+        if out.any():
+            raise BnBError(
+                f"group {g} holds row index {int(arr[out][0])}, out of range: A has {m} rows "
+                f"(valid indices 0..{m - 1})"
+            )
+        rows.append(arr)
+        ptr.append(ptr[-1] + arr.size)
+    group_rows = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+    uniq, counts = np.unique(group_rows, return_counts=True)
+    if (counts > 1).any():
+        r = int(uniq[counts > 1][0])
+        owners = [g for g in range(len(ptr) - 1) if r in group_rows[ptr[g] : ptr[g + 1]]]
+        raise BnBError(
+            f"row {r} appears more than once in groups (groups {owners}): groups must be disjoint "
+            "and hold each row once"
+        )
+    return group_rows, np.asarray(ptr, dtype=np.int64)
+
+
+def row_ranges(A: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Interval arithmetic: the smallest and largest value of A[r]·x over the box lb ≤ x ≤ ub.
+
+    A (m, n), lb, ub (n,) → amin, amax (m,); ±inf where the box is unbounded along A[r].
+    """
+    pos, neg = A > 0, A < 0
+    with np.errstate(invalid="ignore"):
+        amin = np.where(pos, A * lb, 0.0).sum(1) + np.where(neg, A * ub, 0.0).sum(1)
+        amax = np.where(pos, A * ub, 0.0).sum(1) + np.where(neg, A * lb, 0.0).sum(1)
+    return amin, amax
+
+
+@dataclass(frozen=True, eq=False)
+class DisjunctiveQP:
+    """A convex QP with disjunctions "at least one row of this group holds" (see module docstring).
+
+    Args:
+        P: (n, n) symmetric positive semidefinite Hessian (within a relative 1e-9).
+        q: (n,) linear cost.
+        A: (m, n) constraint rows.
+        l, u: (m,) row bounds, l ≤ u, ±inf for "no bound".
+        groups: sequence of n_groups non-empty int arrays of row indices into A; disjoint.
+        lb, ub: (n,) variable box (default: unbounded).
+        const: constant added to the objective.
+
+    Attributes beyond the arguments: `group_rows` (flat row indices) and `group_ptr`
+    (n_groups + 1 offsets), so group g is `group_rows[group_ptr[g]:group_ptr[g + 1]]`;
+    `always_on` (sorted indices of rows in no group); `lambda_min` (smallest eigenvalue of P).
+    """
+
+    P: np.ndarray
+    q: np.ndarray
+    A: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    groups: tuple[np.ndarray, ...]
+    lb: np.ndarray | None = None
+    ub: np.ndarray | None = None
+    const: float = 0.0
+    group_rows: np.ndarray = field(init=False, repr=False)
+    group_ptr: np.ndarray = field(init=False, repr=False)
+    always_on: np.ndarray = field(init=False, repr=False)
+    lambda_min: float = field(init=False, repr=False)
+
+    def __post_init__(self):
+        P = np.array(self.P, dtype=np.float64)
+        if P.ndim != 2 or P.shape[0] != P.shape[1] or P.shape[0] == 0:
+            raise BnBError(f"P must be a square (n, n) matrix with n ≥ 1, got shape {P.shape}")
+        n = P.shape[0]
+        _finite("P", P)
+        scale = max(1.0, float(np.abs(P).max()))
+        asym = float(np.abs(P - P.T).max())
+        if asym > PSD_RTOL * scale:
+            raise BnBError(
+                f"P must be symmetric: max |P - Pᵀ| = {asym:.3g} > {PSD_RTOL * scale:.3g}"
+            )
+        P = 0.5 * (P + P.T)
+        eig = np.linalg.eigvalsh(P)
+        if eig[0] < -PSD_RTOL * max(1.0, abs(eig[-1])):
+            raise BnBError(
+                f"P must be positive semidefinite: its smallest eigenvalue is {eig[0]:.3g} "
+                "(a nonconvex QP is not supported)"
+            )
+        q = _vector("q", self.q, n)
+        _finite("q", q)
+        A = np.array(self.A, dtype=np.float64)
+        if A.ndim == 1 and A.size == 0:
+            A = A.reshape(0, n)
+        if A.ndim != 2 or A.shape[1] != n:
+            raise BnBError(f"A must have shape (m, {n}) to match P, got shape {A.shape}")
+        _finite("A", A)
+        m = A.shape[0]
+        l, u = _vector("l", self.l, m), _vector("u", self.u, m)
+        lb, ub = _vector("lb", self.lb, n, -np.inf), _vector("ub", self.ub, n, np.inf)
+        for lo, hi, name in ((l, u, "l > u"), (lb, ub, "lb > ub")):
+            bad = lo > hi
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise BnBError(f"{name} at index {i}: {lo[i]} > {hi[i]}")
+        const = float(self.const)
+        if not np.isfinite(const):
+            raise BnBError(f"const must be finite, got {const}")
+        group_rows, group_ptr = _groups_csr(self.groups, m)
+        in_group = np.zeros(m, bool)
+        in_group[group_rows] = True
+        n_groups = len(group_ptr) - 1
+        groups = tuple(group_rows[group_ptr[g] : group_ptr[g + 1]] for g in range(n_groups))
+        for name, value in dict(
+            P=P, q=q, A=A, l=l, u=u, lb=lb, ub=ub, const=const, groups=groups,
+            group_rows=group_rows, group_ptr=group_ptr, always_on=np.flatnonzero(~in_group),
+            lambda_min=max(0.0, float(eig[0])),
+        ).items():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+            object.__setattr__(self, name, value)
+
+    # -- sizes --------------------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of variables."""
+        return self.P.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Number of rows of A."""
+        return self.A.shape[0]
+
+    @property
+    def n_groups(self) -> int:
+        """Number of disjunction groups."""
+        return len(self.group_ptr) - 1
+
+    # -- evaluation ---------------------------------------------------------------------------
+    def objective(self, x: np.ndarray) -> float:
+        """½ xᵀPx + qᵀx + const at x (n,)."""
+        return float(0.5 * x @ self.P @ x + self.q @ x + self.const)
+
+    def row_violation(self, x: np.ndarray) -> np.ndarray:
+        """(m,) amount by which each row misses its bounds at x: max(l − A x, A x − u, 0)."""
+        a = self.A @ x
+        return np.maximum(np.maximum(self.l - a, a - self.u), 0.0)
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest violation at x (n,) of the box, the always-on rows and the groups.
+
+        A group's violation is the smallest violation of its rows.
+        """
+        v = self.row_violation(x)
+        parts = [np.maximum(np.maximum(self.lb - x, x - self.ub), 0.0), v[self.always_on]]
+        if self.n_groups:
+            parts.append(np.minimum.reduceat(v[self.group_rows], self.group_ptr[:-1]))
+        return float(max(p.max(initial=0.0) for p in parts))
+
+    def sides_at(self, x: np.ndarray) -> np.ndarray:
+        """(n_groups,) position within each group of its least violated row at x (first on ties)."""
+        v = self.row_violation(x)[self.group_rows]
+        ptr = self.group_ptr
+        return np.array([int(np.argmin(v[a:b])) for a, b in zip(ptr[:-1], ptr[1:], strict=True)],
+                        dtype=np.int64)
+
+    # -- files ----------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write an `.npz` with P, q, A, l, u, lb, ub, const, group_rows, group_ptr (CSR groups)."""
+        np.savez(
+            path, P=self.P, q=self.q, A=self.A, l=self.l, u=self.u, lb=self.lb, ub=self.ub,
+            const=np.float64(self.const), group_rows=self.group_rows, group_ptr=self.group_ptr,
+        )
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> DisjunctiveQP:
+        """Read a file written by `save` (or by anyone following its format)."""
+        with np.load(path) as f:
+            missing = {"P", "q", "A", "l", "u", "group_rows", "group_ptr"} - set(f.files)
+            if missing:
+                raise BnBError(f"{path}: missing arrays {sorted(missing)}; it holds {f.files}")
+            rows, ptr = f["group_rows"], f["group_ptr"]
+            if ptr.ndim != 1 or ptr.size < 1 or ptr[0] != 0 or ptr[-1] != rows.size or (
+                np.diff(ptr) < 0
+            ).any():
+                raise BnBError(
+                    f"{path}: group_ptr must rise from 0 to len(group_rows) = {rows.size}, "
+                    f"got {ptr}"
+                )
+            groups = [rows[a:b] for a, b in zip(ptr[:-1], ptr[1:], strict=True)]
+            get = {k: f[k] for k in ("lb", "ub") if k in f.files}
+            return cls(
+                f["P"], f["q"], f["A"], f["l"], f["u"], groups, get.get("lb"), get.get("ub"),
+                float(f["const"]) if "const" in f.files else 0.0,
+            )
+
+    def to_big_m(self, M: float = 1e4):
+        """The paper's big-M MIQP (see `bnb.BigM`): a binary per grouped row, Σ z ≥ 1 per group."""
+        from .bigm import to_big_m
+
+        return to_big_m(self, M)

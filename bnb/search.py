@@ -1,0 +1,185 @@
+"""The branch-and-bound: nodes, branching, pruning, incumbent, limits and statistics.
+
+A node fixes one row for some groups (and excludes the rows tried before it in those groups, see
+`bnb.tree`). Its relaxation enforces the always-on rows and the fixed rows
+and relaxes the rows of free groups to loose finite bounds (the box's range of A_r x, padded). The
+relaxation is solved by ProxQP, warm-started from the parent's primal-dual point, and bounded below
+by the Lagrangian bound of `bnb.bounds` (valid for inexact solutions). A relaxation whose point
+satisfies every free group (violation ≤ feas_tol in the problem's units) is a feasible leaf: its
+sides are fixed and the QP is polished to round-off to become an incumbent. Otherwise the search
+branches on the most violated free group (violation of a group = min over its rows), one child per
+row, warm side first, then least violated first. Depth-first until the first incumbent, then best
+bound, by default diving into the preferred child after each branching ("hybrid").
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import time
+
+import numpy as np
+
+from . import presolve as _presolve
+from ._errors import BnBError
+from .problem import DisjunctiveQP
+from .solution import Solution, Stats, Status
+from .tree import Tree
+
+logger = logging.getLogger(__name__)
+
+NODE_SELECTIONS = ("hybrid", "best_bound", "depth_first")
+BRANCHINGS = ("most_violated", "bound_gain")
+
+
+def _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection, feas_tol,
+                   branching):
+    if not isinstance(prob, DisjunctiveQP):
+        raise BnBError(f"prob must be a bnb.DisjunctiveQP, got {type(prob).__name__}")
+    if not (isinstance(node_limit, int | np.integer) and node_limit >= 1):
+        raise BnBError(f"node_limit must be a positive int, got {node_limit!r}")
+    if not time_limit > 0:
+        raise BnBError(f"time_limit must be positive seconds, got {time_limit!r}")
+    if not (gap_tol >= 0 and math.isfinite(gap_tol)):
+        raise BnBError(f"gap_tol must be a finite number ≥ 0, got {gap_tol!r}")
+    if not feas_tol > 0:
+        raise BnBError(f"feas_tol must be positive, got {feas_tol!r}")
+    if node_selection not in NODE_SELECTIONS:
+        raise BnBError(f"node_selection must be one of {NODE_SELECTIONS}, got {node_selection!r}")
+    if branching not in BRANCHINGS:
+        raise BnBError(f"branching must be one of {BRANCHINGS}, got {branching!r}")
+    if warm_sides is None:
+        return None
+    w = np.asarray(warm_sides)
+    if w.shape != (prob.n_groups,) or not (np.issubdtype(w.dtype, np.integer) or w.size == 0):
+        raise BnBError(
+            f"warm_sides must be an int array of shape ({prob.n_groups},) (one side per group, -1 "
+            f"for no preference), got shape {w.shape} dtype {w.dtype}"
+        )
+    sizes = np.diff(prob.group_ptr)
+    bad = (w < -1) | (w >= sizes)
+    if bad.any():
+        g = int(np.flatnonzero(bad)[0])
+        raise BnBError(
+            f"warm_sides[{g}] = {int(w[g])} but group {g} has {int(sizes[g])} rows: allowed -1 "
+            f"(no preference) or 0..{int(sizes[g]) - 1}"
+        )
+    return w.astype(np.int64)
+
+
+def solve(
+    prob: DisjunctiveQP,
+    warm_sides: np.ndarray | None = None,
+    node_limit: int = 100_000,
+    time_limit: float = math.inf,
+    gap_tol: float = 1e-7,
+    *,
+    presolve: bool = True,
+    node_selection: str = "hybrid",
+    branching: str = "most_violated",
+    feas_tol: float = 1e-6,
+    qp_eps_abs: float = 1e-7,
+    qp_max_iter: int = 1000,
+) -> Solution:
+    """Solve a disjunctive QP to global optimality by branch-and-bound.
+
+    Args:
+        prob: the problem.
+        warm_sides: (n_groups,) int, a guess of the side of each group (position within the group's
+            row list, -1 for no preference), e.g. the previous control step's sides shifted. Solved
+            first as one QP to seed the incumbent, and tried first when branching. Never changes the
+            optimum.
+        node_limit: most node relaxations to solve before returning `Status.NODE_LIMIT`.
+        time_limit: wall seconds before returning `Status.TIME_LIMIT` (checked between nodes).
+        gap_tol: prune nodes whose bound is within gap_tol · max(1, |incumbent|) of the incumbent.
+        presolve: drop groups and rows the box decides (see `bnb.presolve`).
+        node_selection: "hybrid" (depth-first to the first incumbent, then best bound with a dive
+            into the preferred child), "best_bound" or "depth_first".
+        feas_tol: a free group holds when one of its rows is violated by at most this (in the
+            problem's units).
+        qp_eps_abs, qp_max_iter: ProxQP's absolute accuracy and iteration limit at nodes.
+
+    Returns:
+        `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
+    """
+    t0 = time.perf_counter()
+    warm = _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection,
+                          feas_tol, branching)
+    red = _presolve.presolve(prob) if presolve else _presolve.identity(prob)
+    tree = Tree(prob, red, gap_tol=gap_tol, feas_tol=feas_tol, branching=branching,
+                eps_abs=qp_eps_abs, max_iter=qp_max_iter)
+    if red.report.infeasible:
+        logger.debug("%s", red.report.summary())
+        return tree.solution(Status.INFEASIBLE, t0, -math.inf, warm)
+    warm_row = tree.map_warm(warm)
+    root_warm = None
+    if warm_row is not None:
+        root_warm = tree.try_warm(warm_row, t0)
+    seq = 0
+    # open nodes: (key = lower bound, -depth, seq, node); a stack until the first incumbent
+    empty = np.zeros(0, np.int64)
+    stack: list = [(-math.inf, 0, seq, ((empty, empty), root_warm))]
+    heap: list = []
+    dive = None
+    lower_dropped = math.inf  # bounds of nodes left unresolved
+    status = None
+    while stack or heap or dive is not None:
+        if tree.nodes >= node_limit:
+            status = Status.NODE_LIMIT
+            break
+        if time.perf_counter() - t0 > time_limit:
+            status = Status.TIME_LIMIT
+            break
+        if dive is not None:
+            item, dive = dive, None
+        elif stack:
+            item = stack.pop()
+        else:
+            item = heapq.heappop(heap)
+        key, _, _, (node, wstart) = item
+        if key >= tree.threshold():
+            tree.note_pruned(key)
+            continue
+        out = tree.process(node, wstart, key, t0)
+        if out.unbounded:
+            status = Status.UNBOUNDED
+            break
+        if out.unresolved:
+            lower_dropped = min(lower_dropped, key)
+        if not out.children:
+            continue
+        depth = node[0].size + 1
+        items = []
+        for child, child_key in out.children:
+            seq += 1
+            items.append((child_key, -depth, seq, (child, out.warm)))
+        if not tree.has_incumbent or node_selection == "depth_first":
+            stack.extend(reversed(items))
+            continue
+        if stack:  # first incumbent found: from now on best bound
+            for it in stack:
+                heapq.heappush(heap, it)
+            stack = []
+        if node_selection == "hybrid":
+            dive = items[0]
+            items = items[1:]
+        for it in items:
+            heapq.heappush(heap, it)
+    if status is None:
+        if tree.unresolved:
+            status = Status.NUMERICAL
+        else:
+            status = Status.OPTIMAL if tree.has_incumbent else Status.INFEASIBLE
+        bound = min(tree.pruned_min, lower_dropped, tree.incumbent)
+    elif status is Status.UNBOUNDED:
+        bound = -math.inf
+    else:
+        open_keys = [it[0] for it in stack] + [it[0] for it in heap]
+        if dive is not None:
+            open_keys.append(dive[0])
+        bound = min([tree.pruned_min, lower_dropped, tree.incumbent, *open_keys])
+    return tree.solution(status, t0, bound, warm)
+
+
+__all__ = ["solve", "Solution", "Stats", "Status"]

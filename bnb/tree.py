@@ -1,0 +1,350 @@
+"""The work done at one node: relax, bound, check the leaf, polish, choose the branching group.
+
+`Tree` holds the state of one `bnb.solve` call (incumbent, counters, the ProxQP model);
+`search.solve` owns the node queue. A node is a pair of int arrays of indices into the kept group
+rows (`red.group_rows`): `fixed`, one row per fixed group that must hold, and `excluded`, rows of
+fixed groups that must *not* hold. Branching on a group with rows ordered r1, r2, … gives the
+children "r1 holds", "r2 holds and r1 does not", …: a partition of the group's feasible set, so no
+point is explored twice, and each later child is tighter. "r does not hold" is the closed reverse
+inequality (A_r x ≤ l_r for a row with only a lower bound, A_r x ≥ u_r for one with only an upper
+bound), again just a change of bounds; two-sided rows are never excluded.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bounds import ChildBounds, dual_bound, proves_infeasible
+from .polish import polish
+from .presolve import Reduced
+from .problem import DisjunctiveQP, row_ranges
+from .relaxation import QPStatus, Relaxation, lp_feasible, lp_unbounded
+from .solution import Solution, Stats, Status
+
+_EMPTY = np.zeros(0, np.int64)
+
+
+def argmin_per_group(values: np.ndarray, ptr: np.ndarray) -> np.ndarray:
+    """Index (into values) of the smallest entry of each CSR segment; first on ties."""
+    gid = np.repeat(np.arange(ptr.size - 1), np.diff(ptr))
+    order = np.lexsort((np.arange(values.size), values, gid))
+    return order[ptr[:-1]]
+
+
+@dataclass
+class Outcome:
+    """What processing a node produced (children are (fixed, excluded) pairs, best first)."""
+
+    bound: float
+    children: list
+    warm: tuple | None = None
+    unbounded: bool = False
+    unresolved: bool = False
+
+
+class Tree:
+    """State of one search; see module docstring."""
+
+    def __init__(self, prob: DisjunctiveQP, red: Reduced, *, gap_tol, feas_tol, eps_abs, max_iter,
+                 branching="most_violated"):
+        self.prob, self.red, self.feas_tol, self.gap_tol = prob, red, feas_tol, gap_tol
+        self.branching = branching
+        amin, amax = row_ranges(prob.A, prob.lb, prob.ub)
+        width = np.where(np.isfinite(amax - amin), amax - amin, 0.0)
+        pad = 1.0 + 0.1 * width
+        rl, ru = amin - pad, amax + pad  # loose, implied by the box; ±inf only if the box is open
+        self.L = np.where(np.isfinite(prob.l), prob.l, rl)
+        self.U = np.where(np.isfinite(prob.u), prob.u, ru)
+        self.base_l, self.base_u = rl.copy(), ru.copy()
+        ar = red.always_rows
+        self.base_l[ar], self.base_u[ar] = self.L[ar], self.U[ar]
+        P = prob.P
+        lam_max = float(np.abs(P).sum(1).max())
+        self.lam = max(0.0, prob.lambda_min - 1e-10 * lam_max)
+        self.gr, self.gp = red.group_rows, red.group_ptr
+        self.row_group = np.repeat(np.arange(self.gp.size - 1), np.diff(self.gp))
+        self.Ag = np.ascontiguousarray(prob.A[self.gr])
+        self.Lg, self.Ug = self.L[self.gr], self.U[self.gr]
+        lo_only = np.isfinite(prob.l[self.gr]) & ~np.isfinite(prob.u[self.gr])
+        up_only = ~np.isfinite(prob.l[self.gr]) & np.isfinite(prob.u[self.gr])
+        self.excludable = lo_only | up_only
+        # bounds of an excluded row (the closed complement of the row's one-sided constraint)
+        self.ex_l = np.where(lo_only, rl[self.gr], self.Ug)
+        self.ex_u = np.where(lo_only, self.Lg, ru[self.gr])
+        self.G = np.vstack([prob.A, np.eye(prob.n)])
+        self.all_rows = np.arange(self.gr.size)
+        self.est = ChildBounds(P, prob.A, self.lam, self.gr)
+        self.relax = Relaxation(P, prob.q, prob.A, prob.lb, prob.ub, self.base_l, self.base_u,
+                                eps_abs=eps_abs, max_iter=max_iter)
+        self.first_stage = min(max_iter, 15)
+        self.incumbent, self.x, self.inc_fixed = math.inf, None, None
+        self.warm_value, self.warm_row = None, None
+        self.nodes = self.qp_solves = self.qp_iterations = 0
+        self.qp_time = 0.0
+        self.root_bound = -math.inf
+        self.first_time = self.first_nodes = None
+        self.pruned_min = math.inf
+        self.max_depth = self.pruned_bound = self.pruned_infeasible = self.leaves = 0
+        self.unresolved = self.lp_checks = self.polish_failures = 0
+
+    # -- bookkeeping -------------------------------------------------------------------------------
+    @property
+    def has_incumbent(self) -> bool:
+        return self.x is not None
+
+    def threshold(self) -> float:
+        """Nodes with a bound at or above this cannot improve the incumbent enough to matter."""
+        return self.incumbent - self.gap_tol * max(1.0, abs(self.incumbent))
+
+    def note_pruned(self, bound: float) -> None:
+        self.pruned_bound += 1
+        self.pruned_min = min(self.pruned_min, bound)
+
+    def _bounds(self, fixed: np.ndarray, excluded: np.ndarray | None = None):
+        rows = self.gr[fixed]
+        l, u = self.base_l.copy(), self.base_u.copy()
+        l[rows], u[rows] = self.L[rows], self.U[rows]
+        if excluded is not None and excluded.size:
+            rows = self.gr[excluded]
+            l[rows], u[rows] = self.ex_l[excluded], self.ex_u[excluded]
+        return l, u
+
+    def _children(self, fixed, excluded, order) -> list:
+        out = []
+        for i, j in enumerate(order):
+            ex = order[:i][self.excludable[order[:i]]]
+            ex = np.concatenate([excluded, ex]) if ex.size else excluded
+            out.append((np.append(fixed, j), ex))
+        return out
+
+    def _qp(self, l, u, warm, eps_abs=None, max_iter=None):
+        res = self.relax.solve(l, u, warm, eps_abs, max_iter)
+        self.qp_solves += 1
+        self.qp_iterations += res.iterations
+        self.qp_time += res.seconds
+        return res
+
+    def map_warm(self, warm: np.ndarray | None):
+        """(n_kept_groups,) index into group_rows of each kept group's warm row, -1 for none."""
+        if warm is None:
+            return None
+        red = self.red
+        want = warm[red.group_ids][self.row_group]
+        match = red.group_pos == want
+        out = np.full(self.gp.size - 1, -1)
+        out[self.row_group[match]] = np.flatnonzero(match)
+        self.warm_row = out
+        return out
+
+    # -- nodes -------------------------------------------------------------------------------------
+    def try_warm(self, warm_row: np.ndarray, t0: float):
+        """Solve the QP with every preferred side fixed; a feasible result seeds the incumbent."""
+        fixed = warm_row[warm_row >= 0]
+        l, u = self._bounds(fixed)
+        res = self._qp(l, u, None)
+        if res.status is not QPStatus.SOLVED:
+            return None
+        self._leaf_or_branch(fixed, _EMPTY, res, t0, branch=False)
+        self.warm_value = self.incumbent if self.has_incumbent else None
+        return res.x, res.z
+
+    def process(self, node: tuple, warm, key: float, t0: float) -> Outcome:
+        """Solve the node's relaxation; prune it, record a leaf, or return its children.
+
+        ProxQP runs in stages: a short warm-started run (enough for most nodes), then a longer one
+        continuing from where it stopped, then a cold one. Between stages the current iterate is
+        checked: its Lagrangian bound may already prune the node, and its diverging multipliers may
+        already prove it infeasible (ProxQP's own detection is slow on these problems).
+        """
+        fixed, excluded = node
+        self.nodes += 1
+        self.max_depth = max(self.max_depth, fixed.size)
+        l, u = self._bounds(fixed, excluded)
+        prob = self.prob
+        res = None
+        for start, budget in ((warm, self.first_stage), ("continue", None), (None, None)):
+            if start == "continue":
+                start = (res.x, res.z) if np.isfinite(res.z).all() else warm
+            res = self._qp(l, u, start, max_iter=budget)
+            if res.status is QPStatus.SOLVED:
+                break
+            if res.status is QPStatus.UNBOUNDED or not np.isfinite(res.z).all():
+                continue
+            z = res.z[: prob.m]
+            if proves_infeasible(prob.A, l, u, prob.lb, prob.ub, z):
+                self.pruned_infeasible += 1
+                return Outcome(math.inf, [])
+            bound = self._bound(l, u, res.x, z)
+            if bound >= self.threshold():
+                self.note_pruned(bound)
+                return Outcome(bound, [])
+        if res.status is not QPStatus.SOLVED:
+            return self._troubled(fixed, excluded, res, l, u, key)
+        bound = max(self._bound(l, u, res.x, res.z[: prob.m]), key)
+        if fixed.size == 0:
+            self.root_bound = bound
+        if bound >= self.threshold():
+            self.note_pruned(bound)
+            return Outcome(bound, [])
+        children = self._leaf_or_branch(fixed, excluded, res, t0, key=bound, l=l, u=u)
+        return Outcome(bound, children, (res.x, res.z))
+
+    def _bound(self, l, u, x, z) -> float:
+        p = self.prob
+        return dual_bound(p.P, p.q, p.A, l, u, p.lb, p.ub, self.lam, x, z) + p.const
+
+    def _troubled(self, fixed, excluded, res, l, u, key) -> Outcome:
+        prob = self.prob
+        if res.status is QPStatus.INFEASIBLE and proves_infeasible(
+            prob.A, l, u, prob.lb, prob.ub, res.z[: prob.m]
+        ):
+            self.pruned_infeasible += 1
+            return Outcome(math.inf, [])
+        self.lp_checks += 1
+        feasible = lp_feasible(prob.A, l, u, prob.lb, prob.ub)
+        if feasible is False:
+            self.pruned_infeasible += 1
+            return Outcome(math.inf, [])
+        free = np.ones(self.gp.size - 1, bool)
+        free[self.row_group[fixed]] = False
+        if feasible and lp_unbounded(prob.P, prob.q, prob.A, l, u, prob.lb, prob.ub):
+            if not free.any():
+                return Outcome(-math.inf, [], unbounded=True)
+            g = int(np.flatnonzero(free)[0])
+            return Outcome(key, [(c, key) for c in self._children(fixed, excluded,
+                                                                  self._order(g, None))])
+        x = res.x if np.isfinite(res.x).all() else None
+        if x is not None and free.any():
+            gv = self._group_violation(x, fixed)
+            if gv.max() > self.feas_tol:
+                return Outcome(key, self._branch(fixed, excluded, x, gv, key))
+        self.unresolved += 1
+        return Outcome(key, [], unresolved=True)
+
+    def _group_violation(self, x, fixed):
+        a = self.Ag @ x
+        v = np.maximum(np.maximum(self.Lg - a, a - self.Ug), 0.0)
+        gv = np.minimum.reduceat(v, self.gp[:-1]) if v.size else np.zeros(0)
+        gv[self.row_group[fixed]] = 0.0
+        return gv
+
+    def _order(self, g: int, x) -> np.ndarray:
+        """Rows (indices into group_rows) of kept group g, warm side first, then least violated."""
+        idx = np.arange(self.gp[g], self.gp[g + 1])
+        if x is None:
+            v = np.zeros(idx.size)
+        else:
+            a = self.Ag[idx] @ x
+            v = np.maximum(np.maximum(self.Lg[idx] - a, a - self.Ug[idx]), 0.0)
+        not_warm = np.ones(idx.size)
+        if self.warm_row is not None and self.warm_row[g] >= 0:
+            not_warm[idx == self.warm_row[g]] = 0.0
+        return idx[np.lexsort((v, not_warm))]
+
+    def _branch(self, fixed, excluded, x, gv, key, l=None, u=None, z=None) -> list:
+        """Children ((fixed, excluded), key) of the node, preferred first (see module docstring).
+
+        With P ≻ 0 and multipliers z, each child's key is raised to the closed-form bound of
+        `bnb.bounds.ChildBounds`, and `branching="bound_gain"` picks the group whose worst child
+        gains most (ties and the P ⪰ 0 case: most violated).
+        """
+        est = self.est
+        d = x0 = None
+        if est.ok and z is not None:
+            d, x0 = est.parent(self.prob.q, l, u, self.prob.lb, self.prob.ub, z)
+            d += self.prob.const
+        g = int(np.argmax(gv))
+        if x0 is not None and self.branching == "bound_gain":
+            gain = est.gain(x0, self.all_rows, self.Lg, self.Ug)
+            score = np.minimum.reduceat(gain, self.gp[:-1])
+            score[gv <= self.feas_tol] = -1.0
+            if score.max() > 0.0:
+                g = int(np.argmax(score))
+        order = self._order(g, x)
+        children = self._children(fixed, excluded, order)
+        if x0 is None:
+            return [(c, key) for c in children]
+        fix_gain = est.gain(x0, order, self.Lg[order], self.Ug[order])
+        ex_gain = est.gain(x0, order, self.ex_l[order], self.ex_u[order])
+        ex_gain[~self.excludable[order]] = 0.0
+        best_ex = np.concatenate([[0.0], np.maximum.accumulate(ex_gain)[:-1]])
+        keys = np.maximum(key, d + np.maximum(fix_gain, best_ex))
+        return [(c, float(k)) for c, k in zip(children, keys, strict=True)]
+
+    def _leaf_or_branch(self, fixed, excluded, res, t0, branch=True, key=-math.inf, l=None,
+                        u=None):
+        gv = self._group_violation(res.x, fixed)
+        if gv.size and gv.max() > self.feas_tol:
+            if not branch:
+                return []
+            return self._branch(fixed, excluded, res.x, gv, key, l, u, res.z)
+        self.leaves += 1
+        a = self.Ag @ res.x
+        v = np.maximum(np.maximum(self.Lg - a, a - self.Ug), 0.0)
+        free = np.ones(self.gp.size - 1, bool)
+        free[self.row_group[fixed]] = False
+        pick = argmin_per_group(v, self.gp)[free] if v.size else np.zeros(0, np.int64)
+        leaf = np.concatenate([fixed, pick]).astype(np.int64)
+        self._accept(leaf, excluded, res, t0)
+        return []
+
+    def _accept(self, leaf, excluded, res, t0) -> None:
+        """Polish the all-sides-fixed QP of a feasible leaf and keep it if it is the best so far."""
+        prob = self.prob
+        l, u = self._bounds(leaf, excluded)
+        GL, GU = np.concatenate([l, prob.lb]), np.concatenate([u, prob.ub])
+        pol = polish(prob.P, prob.q, self.G, GL, GU, res.z, res.x)
+        x = pol.x if pol is not None else None
+        if x is None:
+            self.polish_failures += 1
+            again = self._qp(l, u, (res.x, res.z), eps_abs=1e-10)
+            x = again.x if again.status is QPStatus.SOLVED else res.x
+        if prob.violation(x) > self.feas_tol:
+            x = res.x
+            if prob.violation(x) > self.feas_tol:
+                return
+        value = prob.objective(x)
+        if value < self.incumbent:
+            self.incumbent, self.x, self.inc_fixed = value, x, leaf
+            if self.first_time is None:
+                self.first_time = time.perf_counter() - t0
+                self.first_nodes = self.nodes
+
+    # -- result ------------------------------------------------------------------------------------
+    def solution(self, status: Status, t0: float, bound: float, warm) -> Solution:
+        elapsed = time.perf_counter() - t0
+        sides = None
+        if self.x is not None:
+            prob, red = self.prob, self.red
+            sides = np.zeros(prob.n_groups, np.int64)
+            if prob.n_groups:
+                v = prob.row_violation(self.x)[prob.group_rows]
+                sides = argmin_per_group(v, prob.group_ptr) - prob.group_ptr[:-1]
+            promoted = red.fixed_pos >= 0
+            sides[promoted] = red.fixed_pos[promoted]
+            chosen = self.inc_fixed
+            sides[red.group_ids[self.row_group[chosen]]] = red.group_pos[chosen]
+        obj = self.incumbent if self.x is not None else math.inf
+        if status is Status.OPTIMAL:
+            bound = min(bound, obj)
+        gap = max(0.0, (obj - bound) / max(1.0, abs(obj))) if self.x is not None else math.inf
+        wv = self.warm_value
+        stats = Stats(
+            qp_iterations=self.qp_iterations, qp_time=self.qp_time,
+            python_time=elapsed - self.qp_time, root_bound=self.root_bound,
+            time_to_first_incumbent=self.first_time, nodes_to_first_incumbent=self.first_nodes,
+            warm_sides_given=warm is not None,
+            warm_sides_feasible=None if warm is None else wv is not None,
+            warm_sides_optimal=None if warm is None else (
+                wv is not None and wv <= obj + self.gap_tol * max(1.0, abs(obj))),
+            presolve=self.red.report, max_depth=self.max_depth,
+            pruned_by_bound=self.pruned_bound, pruned_infeasible=self.pruned_infeasible,
+            feasible_leaves=self.leaves, unresolved_nodes=self.unresolved,
+            lp_checks=self.lp_checks, polish_failures=self.polish_failures,
+        )
+        return Solution(x=self.x, objective=obj, status=status, sides=sides, nodes=self.nodes,
+                        qp_solves=self.qp_solves, gap=gap, bound=bound, time=elapsed, stats=stats)

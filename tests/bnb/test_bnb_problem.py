@@ -1,0 +1,124 @@
+"""DisjunctiveQP: validation, evaluation, file format, big-M export, public API."""
+
+import numpy as np
+import pytest
+from bnb_instances import mpc_instance, random_small
+
+import bnb
+
+
+def _data(n=3, m=4):
+    rng = np.random.default_rng(0)
+    Lm = rng.standard_normal((n, n))
+    return dict(P=Lm @ Lm.T + np.eye(n), q=rng.standard_normal(n), A=rng.standard_normal((m, n)),
+                l=-np.ones(m), u=np.ones(m), groups=[np.array([0, 1]), np.array([2])])
+
+
+def test_public_api():
+    for name in ("DisjunctiveQP", "solve", "Solution", "Status", "BigM", "BnBError", "Stats",
+                 "PresolveReport", "__version__"):
+        assert hasattr(bnb, name)
+        assert name in bnb.__all__
+    assert isinstance(bnb.__version__, str)
+    assert issubclass(bnb.BnBError, ValueError)
+    assert all(isinstance(s.value, str) and len(s.value) > 20 for s in bnb.Status)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(P=np.ones((3, 2))), r"P must be a square"),
+        (dict(P=np.diag([1.0, np.nan, 1.0])), r"P must be finite, got nan at index \(1, 1\)"),
+        (dict(P=np.array([[1.0, 2.0, 0], [0, 1, 0], [0, 0, 1]])), r"P must be symmetric"),
+        (dict(P=np.diag([1.0, -1.0, 1.0])), r"positive semidefinite.*-1"),
+        (dict(q=np.ones(2)), r"q must have shape \(3,\), got shape \(2,\)"),
+        (dict(q=np.array([1.0, np.inf, 0])), r"q must be finite, got inf at index \(1,\)"),
+        (dict(A=np.ones((4, 2))), r"A must have shape \(m, 3\)"),
+        (dict(A=np.full((4, 3), np.inf)), r"A must be finite"),
+        (dict(l=np.ones(3)), r"l must have shape \(4,\)"),
+        (dict(l=np.array([-1.0, 2.0, -1, -1])), r"l > u at index 1: 2.0 > 1.0"),
+        (dict(l=np.array([-1.0, np.nan, -1, -1])), r"l contains NaN at index 1"),
+        (dict(groups=[np.array([0, 7])]), r"group 0 holds row index 7, out of range: A has 4 rows"),
+        (dict(groups=[np.array([-1])]), r"out of range"),
+        (dict(groups=[np.array([], int)]), r"group 0 must be a non-empty"),
+        (dict(groups=[np.array([0, 1]), np.array([1, 2])]), r"row 1 appears more than once"),
+        (dict(groups=[np.array([0, 0])]), r"row 0 appears more than once"),
+        (dict(groups=[np.array([0.5])]), r"integer row indices"),
+        (dict(groups=42), r"groups must be a sequence"),
+    ],
+)
+def test_validation_errors(change, match):
+    data = {**_data(), **change}
+    with pytest.raises(bnb.BnBError, match=match):
+        bnb.DisjunctiveQP(**data)
+
+
+def test_box_and_const_validation():
+    with pytest.raises(bnb.BnBError, match=r"lb > ub at index 0"):
+        bnb.DisjunctiveQP(**_data(), lb=np.array([1.0, 0, 0]), ub=np.zeros(3))
+    with pytest.raises(bnb.BnBError, match=r"const must be finite"):
+        bnb.DisjunctiveQP(**_data(), const=np.inf)
+
+
+def test_accepts_psd_lists_and_no_groups():
+    prob = bnb.DisjunctiveQP([[1.0, 0], [0, 0]], [0, 1], [[1.0, 1.0]], [0.0], [np.inf], [],
+                             lb=[-1, -1], ub=[1, 1])
+    assert prob.n_groups == 0 and prob.always_on.tolist() == [0]
+    assert prob.lambda_min == 0.0
+    sol = bnb.solve(prob)
+    assert sol.status is bnb.Status.OPTIMAL
+    np.testing.assert_allclose(sol.x, [1.0, -1.0], atol=1e-7)
+
+
+def test_save_load_roundtrip(tmp_path):
+    prob = mpc_instance(N=6, n_neighbours=2, seed=3)
+    path = tmp_path / "inst.npz"
+    prob.save(path)
+    with np.load(path) as f:
+        assert set(f.files) == {"P", "q", "A", "l", "u", "lb", "ub", "const", "group_rows",
+                                "group_ptr"}
+    back = bnb.DisjunctiveQP.load(path)
+    for name in ("P", "q", "A", "l", "u", "lb", "ub", "group_rows", "group_ptr"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(prob, name))
+    assert back.const == prob.const
+    np.savez(tmp_path / "bad.npz", P=prob.P)
+    with pytest.raises(bnb.BnBError, match="missing arrays"):
+        bnb.DisjunctiveQP.load(tmp_path / "bad.npz")
+
+
+def test_big_m_is_exact_at_the_optimum():
+    rng = np.random.default_rng(5)
+    prob = random_small(rng, n=3, n_groups=2, rows_per_group=2, n_always=1)
+    big = prob.to_big_m(M=1e4)
+    nb = prob.group_rows.size
+    assert big.P.shape == (prob.n + nb,) * 2 and big.integer.sum() == nb
+    assert big.M_required <= 1e4
+    sol = bnb.solve(prob)
+    if sol.x is None:
+        return
+    # a big-M point from the solution: z = 1 exactly on the rows that hold
+    holds = prob.row_violation(sol.x)[prob.group_rows] <= 1e-9
+    y = np.concatenate([sol.x, holds.astype(float)])
+    a = big.A @ y
+    assert np.all(a >= big.l - 1e-7) and np.all(a <= big.u + 1e-7)
+    obj = 0.5 * y @ big.P @ y + big.q @ y + big.const
+    assert obj == pytest.approx(sol.objective, rel=1e-12)
+    sides = big.sides(y)
+    for g, rows in enumerate(prob.groups):
+        assert prob.row_violation(sol.x)[rows[sides[g]]] <= 1e-9
+    with pytest.raises(bnb.BnBError, match="M must be"):
+        prob.to_big_m(M=-1.0)
+
+
+def test_solve_option_errors():
+    prob = mpc_instance(N=4, n_neighbours=1, seed=0)
+    with pytest.raises(bnb.BnBError, match=r"warm_sides must be an int array of shape \(4,\)"):
+        bnb.solve(prob, warm_sides=np.zeros(3, int))
+    with pytest.raises(bnb.BnBError, match=r"warm_sides\[1\] = 2 but group 1 has 2 rows"):
+        bnb.solve(prob, warm_sides=np.array([0, 2, 0, 0]))
+    with pytest.raises(bnb.BnBError, match="node_limit"):
+        bnb.solve(prob, node_limit=0)
+    with pytest.raises(bnb.BnBError, match="node_selection"):
+        bnb.solve(prob, node_selection="random")
+    with pytest.raises(bnb.BnBError, match="prob must be"):
+        bnb.solve("not a problem")

@@ -1,0 +1,189 @@
+"""bnb.solve against brute force, plus infeasible, unbounded, limits, warm sides and presolve."""
+
+import math
+
+import numpy as np
+import pytest
+from bnb_instances import mpc_instance, random_small
+from bnb_references import brute_force, fixed_sides_qp
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import bnb
+
+REL = 1e-6
+
+
+def _close(a, b, rel=REL):
+    return abs(a - b) <= rel * max(1.0, abs(b))
+
+
+def _check_against_brute(prob, **kw):
+    ref = brute_force(prob)
+    sol = bnb.solve(prob, **kw)
+    if math.isinf(ref.objective):
+        assert sol.status is bnb.Status.INFEASIBLE, (sol, ref)
+        assert sol.x is None and sol.sides is None
+        return sol, ref
+    assert sol.status is bnb.Status.OPTIMAL, sol
+    assert _close(sol.objective, ref.objective), (sol.objective, ref.objective)
+    # the returned point is feasible in the problem's units, and its sides hold
+    assert prob.violation(sol.x) <= 1e-6
+    assert sol.objective == pytest.approx(prob.objective(sol.x), rel=1e-12, abs=1e-12)
+    v = prob.row_violation(sol.x)
+    for g, rows in enumerate(prob.groups):
+        assert v[rows[sol.sides[g]]] <= 1e-6
+    return sol, ref
+
+
+def _small(seed: int, box: float, psd: bool) -> bnb.DisjunctiveQP:
+    # sizes from the seed rather than from hypothesis, which favours the trivial corner (n = 1, no
+    # groups) when shrinking is not needed
+    rng = np.random.default_rng(seed)
+    n, ng, rpg, na = (int(rng.integers(1, 6)), int(rng.integers(1, 5)), int(rng.integers(1, 4)),
+                      int(rng.integers(0, 4)))
+    return random_small(rng, n, ng, rpg, na, box=box, psd=psd)
+
+
+small_problems = st.builds(
+    _small,
+    seed=st.integers(0, 2**32 - 1),
+    box=st.sampled_from([1.0, 2.0, 5.0]),
+    psd=st.booleans(),
+)
+
+
+@settings(max_examples=220, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(prob=small_problems)
+def test_matches_brute_force(prob):
+    _check_against_brute(prob)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(prob=small_problems, data=st.data())
+def test_warm_sides_presolve_and_selection_never_change_the_optimum(prob, data):
+    ref = bnb.solve(prob)
+    sizes = np.diff(prob.group_ptr)
+    warm = np.array([data.draw(st.integers(-1, int(s) - 1)) for s in sizes], dtype=np.int64)
+    for kw in (dict(warm_sides=warm), dict(presolve=False), dict(node_selection="best_bound"),
+               dict(node_selection="depth_first"), dict(branching="bound_gain"),
+               dict(warm_sides=warm, presolve=False, node_selection="depth_first")):
+        sol = bnb.solve(prob, **kw)
+        assert sol.status is ref.status, kw
+        if ref.x is not None:
+            assert _close(sol.objective, ref.objective), (kw, sol.objective, ref.objective)
+
+
+def test_unbounded_box_brute_force():
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        prob = random_small(rng, 3, 2, 2, 2, box=None)
+        _check_against_brute(prob)
+
+
+def test_infeasible_by_presolve_and_by_search():
+    # x in [-1, 1]; group: x ≥ 2 or x ≤ -2 → every row holds nowhere (presolve proves it)
+    P, q = np.eye(1), np.zeros(1)
+    A = np.array([[1.0], [1.0]])
+    prob = bnb.DisjunctiveQP(P, q, A, [2.0, -np.inf], [np.inf, -2.0], [np.array([0, 1])],
+                             lb=[-1.0], ub=[1.0])
+    sol = bnb.solve(prob)
+    assert sol.status is bnb.Status.INFEASIBLE and sol.x is None
+    assert sol.stats.presolve.infeasible
+    sol = bnb.solve(prob, presolve=False)
+    assert sol.status is bnb.Status.INFEASIBLE
+    # each side alone is possible in the box, but not together with the always-on rows
+    A = np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+    prob = bnb.DisjunctiveQP(np.eye(2), np.zeros(2), A, [1.5, 0.9, 0.9], [1.6, np.inf, np.inf],
+                             [np.array([1, 2])], lb=[-1, -1], ub=[1, 1])
+    # x1 + x2 ∈ [1.5, 1.6] and (x1 ≥ 0.9 or x2 ≥ 0.9) is feasible; tighten to make it not
+    prob2 = bnb.DisjunctiveQP(np.eye(2), np.zeros(2), A, [1.5, 0.9, 0.9], [1.55, np.inf, np.inf],
+                              [np.array([1, 2])], lb=[-0.7, -0.7], ub=[0.7, 0.7])
+    assert bnb.solve(prob).status is bnb.Status.OPTIMAL
+    for pre in (True, False):
+        sol = bnb.solve(prob2, presolve=pre)
+        assert sol.status is bnb.Status.INFEASIBLE and math.isinf(sol.objective)
+
+
+def test_infeasible_mpc_instance():
+    prob = mpc_instance(N=8, n_neighbours=2, seed=1)
+    # demand a velocity the input bound cannot reach within the first step on both sides
+    l = prob.l.copy()
+    g0 = prob.groups[0]
+    l[g0] = 50.0
+    bad = bnb.DisjunctiveQP(prob.P, prob.q, prob.A, l, prob.u, prob.groups, prob.lb, prob.ub)
+    assert bnb.solve(bad).status is bnb.Status.INFEASIBLE
+    assert bnb.solve(bad, presolve=False).status is bnb.Status.INFEASIBLE
+
+
+def test_unbounded():
+    # minimise -x2 with x2 free above, one group (x1 ≥ 1 or x1 ≤ -1): unbounded along +x2
+    P = np.diag([1.0, 0.0])
+    A = np.array([[1.0, 0.0], [1.0, 0.0]])
+    prob = bnb.DisjunctiveQP(P, [0.0, -1.0], A, [1.0, -np.inf], [np.inf, -1.0],
+                             [np.array([0, 1])], lb=[-5, 0], ub=[5, np.inf])
+    sol = bnb.solve(prob)
+    assert sol.status is bnb.Status.UNBOUNDED
+    assert sol.bound == -math.inf
+    # bounded once x2 ≤ 3: optimum x = (±1, 3)
+    prob = bnb.DisjunctiveQP(P, [0.0, -1.0], A, [1.0, -np.inf], [np.inf, -1.0],
+                             [np.array([0, 1])], lb=[-5, 0], ub=[5, 3])
+    sol = bnb.solve(prob)
+    assert sol.status is bnb.Status.OPTIMAL and sol.objective == pytest.approx(-2.5)
+
+
+def test_node_limit_returns_a_feasible_incumbent():
+    prob = mpc_instance(N=12, n_neighbours=4, seed=0)
+    full = bnb.solve(prob)
+    assert full.status is bnb.Status.OPTIMAL and full.nodes > 3
+    sol = bnb.solve(prob, warm_sides=full.sides, node_limit=2)
+    assert sol.status is bnb.Status.NODE_LIMIT and sol.nodes == 2
+    assert sol.x is not None and prob.violation(sol.x) <= 1e-6
+    assert sol.objective >= full.objective - 1e-6 * abs(full.objective)
+    assert 0.0 <= sol.gap < math.inf and sol.bound <= full.objective + 1e-6
+    # without warm sides the depth-first dive finds an incumbent before long
+    sol = bnb.solve(prob, node_limit=max(2, full.stats.nodes_to_first_incumbent))
+    assert sol.x is not None and prob.violation(sol.x) <= 1e-6
+    sol = bnb.solve(prob, node_limit=1)
+    assert sol.status is bnb.Status.NODE_LIMIT
+    sol = bnb.solve(prob, time_limit=1e-9)
+    assert sol.status is bnb.Status.TIME_LIMIT
+
+
+def test_warm_sides_stats_and_sides_convention():
+    prob = mpc_instance(N=10, n_neighbours=3, seed=2)
+    cold = bnb.solve(prob)
+    assert cold.sides.shape == (prob.n_groups,)
+    assert not cold.stats.warm_sides_given and cold.stats.warm_sides_optimal is None
+    warm = bnb.solve(prob, warm_sides=cold.sides)
+    assert warm.stats.warm_sides_feasible and warm.stats.warm_sides_optimal
+    assert warm.stats.nodes_to_first_incumbent == 0
+    assert _close(warm.objective, cold.objective)
+    # the previous step's sides shifted by one step (last step repeated), as the planner does
+    shifted = cold.sides.reshape(3, 10)
+    shifted = np.concatenate([shifted[:, 1:], shifted[:, -1:]], axis=1).ravel()
+    sol = bnb.solve(prob, warm_sides=shifted)
+    assert _close(sol.objective, cold.objective)
+    none = bnb.solve(prob, warm_sides=np.full(prob.n_groups, -1))
+    assert _close(none.objective, cold.objective)
+    rows = np.array([g[s] for g, s in zip(prob.groups, cold.sides, strict=True)])
+    ref = fixed_sides_qp(prob, rows)
+    assert _close(ref.objective, cold.objective, 1e-9)
+
+
+def test_statistics_are_consistent():
+    prob = mpc_instance(N=10, n_neighbours=3, seed=4)
+    sol = bnb.solve(prob)
+    s = sol.stats
+    assert sol.qp_solves >= sol.nodes >= 1
+    assert s.qp_iterations > 0 and 0 < s.qp_time <= sol.time
+    assert s.python_time == pytest.approx(sol.time - s.qp_time)
+    assert s.root_bound <= sol.objective + 1e-6
+    assert s.time_to_first_incumbent <= sol.time
+    assert sol.gap <= 1e-7 and sol.bound <= sol.objective
+    rep = s.presolve
+    assert rep.n_groups_before == prob.n_groups
+    assert rep.n_groups_after == prob.n_groups - len(rep.groups_always_hold) - len(
+        rep.groups_made_always_on)
+    assert "presolve:" in rep.summary()
+    assert "OPTIMAL" in repr(sol)
