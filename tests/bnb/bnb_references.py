@@ -173,3 +173,34 @@ def gurobi_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, time_limit: float = 60
     model.dispose()
     env.dispose()
     return out
+
+
+def daqp_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, ridge: float = 1e-9) -> Reference:
+    """DAQP's mixed-integer mode (binary "sense" on the z bounds) on the big-M MIQP.
+
+    DAQP wants a positive definite Hessian: the binaries get a `ridge` (it shifts the objective by
+    at most ridge·n_bin/2; the reported objective is re-solved at DAQP's sides anyway).
+    """
+    import daqp
+
+    big = prob.to_big_m(M)
+    nv = big.q.size
+    H = big.P.copy()
+    H[np.diag_indices(nv)] += np.where(big.integer, ridge, 0.0)
+    big_num = 1e30  # DAQP_INF
+    bu = np.concatenate([big.ub, big.u])
+    bl = np.concatenate([big.lb, big.l])
+    bu = np.where(np.isfinite(bu), bu, big_num)
+    bl = np.where(np.isfinite(bl), bl, -big_num)
+    sense = np.zeros(bu.size, dtype=np.int32)
+    sense[:nv][big.integer] = 16
+    t0 = time.perf_counter()
+    x, _, exitflag, info = daqp.solve(np.ascontiguousarray(H), big.q.copy(),
+                                      np.ascontiguousarray(big.A), bu, bl, sense)
+    seconds = time.perf_counter() - t0
+    nodes = int(info.get("nodes", 0)) if isinstance(info, dict) else None
+    if exitflag == -1:
+        return Reference(math.inf, None, None, seconds, nodes, "infeasible")
+    if exitflag < 1:
+        return Reference(math.nan, None, None, seconds, nodes, f"exitflag {exitflag}")
+    return _polished(prob, big, np.asarray(x), seconds, nodes, "optimal")
