@@ -89,8 +89,10 @@ class ChildBounds:
             self.ok = False
             return
         self.G = np.vstack([A, np.eye(n)])
+        Li = np.linalg.solve(self.chol, np.eye(n))  # L⁻¹, so P⁻¹ = L⁻ᵀL⁻¹
+        self.Pinv = Li.T @ Li
         Ar = A[rows]
-        Y = np.linalg.solve(self.chol, Ar.T)  # L⁻¹ aᵀ, so w = ‖L⁻¹ a‖²
+        Y = Li @ Ar.T  # L⁻¹ aᵀ, so w = ‖L⁻¹ a‖²
         self.w = (Y * Y).sum(0)
         self.Ar = Ar
 
@@ -99,9 +101,8 @@ class ChildBounds:
         L, U = np.concatenate([l, lb]), np.concatenate([u, ub])
         zz, h = _split(z, L, U)
         c = q + self.G.T @ zz
-        y = np.linalg.solve(self.chol, c)
-        x0 = -np.linalg.solve(self.chol.T, y)
-        return float(-0.5 * (y @ y) - h), x0
+        x0 = -(self.Pinv @ c)
+        return float(0.5 * (c @ x0) - h), x0
 
     def gain(self, x0: np.ndarray, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Bound increase of each child adding row idx[i] (index into `rows`) with lo ≤ a x ≤ hi."""

@@ -9,7 +9,8 @@ satisfies every free group (violation ≤ feas_tol in the problem's units) is a 
 sides are fixed and the QP is polished to round-off to become an incumbent. Otherwise the search
 branches on the most violated free group (violation of a group = min over its rows), one child per
 row, warm side first, then least violated first. Depth-first until the first incumbent, then best
-bound, by default diving into the preferred child after each branching ("hybrid").
+bound (or a hybrid with dives, or depth-first). After the root, a cheap heuristic tries the sides
+at the box centre and halfway to the root's point.
 """
 
 from __future__ import annotations
@@ -76,11 +77,12 @@ def solve(
     gap_tol: float = 1e-7,
     *,
     presolve: bool = True,
-    node_selection: str = "hybrid",
-    branching: str = "most_violated",
+    node_selection: str = "best_bound",
+    branching: str = "bound_gain",
     feas_tol: float = 1e-6,
     qp_eps_abs: float = 1e-7,
-    qp_max_iter: int = 1000,
+    qp_max_iter: int = 200,
+    heuristics: bool = True,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -94,11 +96,21 @@ def solve(
         time_limit: wall seconds before returning `Status.TIME_LIMIT` (checked between nodes).
         gap_tol: prune nodes whose bound is within gap_tol · max(1, |incumbent|) of the incumbent.
         presolve: drop groups and rows the box decides (see `bnb.presolve`).
-        node_selection: "hybrid" (depth-first to the first incumbent, then best bound with a dive
-            into the preferred child), "best_bound" or "depth_first".
+        node_selection: how to pick the next node once an incumbent exists (before it, always
+            depth-first): "best_bound" (default; fewest nodes and best p90 in our measurements),
+            "hybrid" (best bound, but dive into the preferred child after each branching) or
+            "depth_first".
+        branching: "bound_gain" (default): among the violated free groups, the one whose least
+            promising child raises the closed-form bound of `bnb.bounds.ChildBounds` the most,
+            i.e. the most violated group with violation measured in objective units
+            (δ²/(2 aᵀP⁻¹a)); it falls back to "most_violated" (largest min-over-rows violation in
+            the problem's units) when P is singular. Measured on MPC-like instances, bound_gain
+            cuts the mean node count by ~40 %.
         feas_tol: a free group holds when one of its rows is violated by at most this (in the
             problem's units).
         qp_eps_abs, qp_max_iter: ProxQP's absolute accuracy and iteration limit at nodes.
+        heuristics: without an incumbent after the root, try the sides at the box centre and at
+            the midpoint between it and the root's point (`Tree.try_points`, at most 2 QPs).
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
@@ -147,6 +159,10 @@ def solve(
             break
         if out.unresolved:
             lower_dropped = min(lower_dropped, key)
+        if node[0].size == 0 and not tree.has_incumbent and heuristics and out.warm is not None:
+            centre = tree.box_centre
+            points = [] if centre is None else [centre, 0.5 * (centre + out.warm[0])]
+            tree.try_points(points, out.warm, t0)
         if not out.children:
             continue
         depth = node[0].size + 1

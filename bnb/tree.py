@@ -81,6 +81,8 @@ class Tree:
         self.relax = Relaxation(P, prob.q, prob.A, prob.lb, prob.ub, self.base_l, self.base_u,
                                 eps_abs=eps_abs, max_iter=max_iter)
         self.first_stage = min(max_iter, 15)
+        finite = np.isfinite(prob.lb) & np.isfinite(prob.ub)
+        self.box_centre = 0.5 * (prob.lb + prob.ub) if finite.all() else None
         self.incumbent, self.x, self.inc_fixed = math.inf, None, None
         self.warm_value, self.warm_row = None, None
         self.nodes = self.qp_solves = self.qp_iterations = 0
@@ -151,6 +153,27 @@ class Tree:
         self._leaf_or_branch(fixed, _EMPTY, res, t0, branch=False)
         self.warm_value = self.incumbent if self.has_incumbent else None
         return res.x, res.z
+
+    def try_points(self, points: list, warm, t0: float) -> None:
+        """Primal heuristic: for each point (n,), fix every group at its least violated row there
+        and solve that one QP; a feasible result becomes an incumbent if it is the best so far.
+
+        `search.solve` calls it once after the root with the box centre and the midpoint between
+        it and the root relaxation's point: cheap, and it finds a plan when some "stay in the
+        middle" point (e.g. keeping the current velocity) already avoids everything, where a
+        depth-first dive guided by the relaxation can thrash for a long time.
+        """
+        for x in points:
+            if self.gr.size == 0 or not np.isfinite(x).all():
+                continue
+            a = self.Ag @ x
+            v = np.maximum(np.maximum(self.Lg - a, a - self.Ug), 0.0)
+            fixed = argmin_per_group(v, self.gp)
+            l, u = self._bounds(fixed)
+            res = self._qp(l, u, warm)
+            if res.status is QPStatus.SOLVED:
+                self.leaves += 1
+                self._accept(fixed, _EMPTY, res, t0)
 
     def process(self, node: tuple, warm, key: float, t0: float) -> Outcome:
         """Solve the node's relaxation; prune it, record a leaf, or return its children.
