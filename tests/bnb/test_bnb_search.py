@@ -66,7 +66,8 @@ def test_warm_sides_presolve_and_selection_never_change_the_optimum(prob, data):
     sizes = np.diff(prob.group_ptr)
     warm = np.array([data.draw(st.integers(-1, int(s) - 1)) for s in sizes], dtype=np.int64)
     for kw in (dict(warm_sides=warm), dict(presolve=False), dict(node_selection="best_bound"),
-               dict(node_selection="depth_first"), dict(branching="bound_gain"),
+               dict(node_selection="depth_first"), dict(node_selection="hybrid"),
+               dict(branching="most_violated"), dict(heuristics=False),
                dict(warm_sides=warm, presolve=False, node_selection="depth_first")):
         sol = bnb.solve(prob, **kw)
         assert sol.status is ref.status, kw
