@@ -31,18 +31,30 @@ TASKS = {
 def options(horizon: int) -> dict:
     """Named planner options (keyword changes to `jvo.Params.paper`)."""
     T = horizon * 0.05
-    lead = dict(neighbours="ttc", vo_inflation=0.1)
+    lead = dict(neighbours="ttc", vo_inflation=0.1, ttc_margin=0.1, ttc_window=horizon * 0.05)
     return {
         "paper": {},
         "radius-1m": dict(neighbours="radius", sensing_radius=1.0),
         "radius-4m": dict(neighbours="radius", sensing_radius=4.0),
         "knn-4": dict(neighbours="knn", k_nearest=4),
         "ttc": lead,
-        "ttc-trunc": dict(lead, vo_horizon=T),
-        "ttc-trunc-nrisk": dict(lead, vo_horizon=T, risk_allocation="neighbour"),
+        "ttc-trunc": dict(lead, vo_horizon=T, ttc_window=horizon * 0.05 + T),
+        "ttc-trunc-nrisk": dict(lead, vo_horizon=T, ttc_window=horizon * 0.05 + T,
+                                risk_allocation="neighbour"),
         "ttc-cap5": dict(lead, tightening_steps=5),
+        "ttc-nrisk": dict(lead, risk_allocation="neighbour"),
+        "ttc-early": dict(lead, ttc_margin=0.3, ttc_window=2.0),
+        "ttc-early-nrisk": dict(lead, ttc_margin=0.3, ttc_window=2.0, risk_allocation="neighbour"),
+        "ttc-early-nrisk-trunc": dict(lead, ttc_margin=0.3, ttc_window=2.0 + T,
+                                      risk_allocation="neighbour", vo_horizon=T),
+        "ttc-early-nrisk-cap5": dict(lead, ttc_margin=0.3, ttc_window=2.0,
+                                     risk_allocation="neighbour", tightening_steps=5),
         "default": None,  # jvo.Params() as shipped
     }
+
+
+def _one_thread():
+    os.environ.update(OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
 
 
 def run_one(job):
@@ -133,8 +145,7 @@ def main(argv=None):
     from tqdm import tqdm
 
     ctx = mp.get_context("spawn")
-    with ctx.Pool(args.workers, initializer=os.environ.update,
-                  initargs=({"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"},)) as pool:
+    with ctx.Pool(args.workers, initializer=_one_thread) as pool:
         for row in tqdm(pool.imap_unordered(run_one, jobs), total=len(jobs), desc="runs"):
             with store.open("a") as f:
                 f.write(json.dumps(row) + "\n")

@@ -12,41 +12,55 @@ from jvo.soft import soften
 pyscipopt = pytest.importorskip("pyscipopt")
 
 
-def scip_optimum(big_m) -> float:
-    """Solve a `bnb.BigM` export with SCIP; return the optimal objective."""
-    from tests.jvo.scip import scip_objective
+def scip_optimum(qp, M) -> float:
+    """SCIP's optimum of the big-M export of ``qp`` (tests/bnb's independent reference)."""
+    from tests.bnb.bnb_references import scip_big_m
 
-    return scip_objective(big_m)
+    ref = scip_big_m(qp, M=M, time_limit=120.0)
+    assert ref.status == "optimal", ref.status
+    return ref.objective
 
 
-def _crossing_states(rng, n):
+def _crossing_states(rng, n, speed=(0.5, 3.0), radius=(0.8, 2.0)):
     angles = 2 * np.pi * np.arange(n) / n + rng.uniform(-0.1, 0.1, n)
-    radius = rng.uniform(0.8, 2.0)
-    pos = radius * np.stack([np.cos(angles), np.sin(angles)], 1)
-    vel = -pos / np.linalg.norm(pos, axis=1, keepdims=True) * rng.uniform(0.5, 3.0, (n, 1))
+    r = rng.uniform(*radius)
+    pos = r * np.stack([np.cos(angles), np.sin(angles)], 1)
+    vel = -pos / np.linalg.norm(pos, axis=1, keepdims=True) * rng.uniform(*speed, (n, 1))
     return np.concatenate([pos, vel], 1)
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_plan_is_optimal_against_scip(seed):
-    rng = np.random.default_rng(seed)
+@pytest.mark.parametrize(
+    "params",
+    [jvo.Params(horizon=6), jvo.Params.paper(horizon=6), jvo.Params(horizon=6, vo_horizon=0.5)],
+    ids=["default", "paper", "truncated"],
+)
+def test_plan_is_optimal_against_scip(params):
+    """Feasible agent problems of random teams: bnb's optimum equals SCIP's big-M optimum."""
+    rng = np.random.default_rng(0)
     n = 4
     scen = jvo.scenarios.antipodal_circle(n, 2.0, 0.2)
-    params = jvo.Params(horizon=8, neighbours="all") if seed % 2 else jvo.Params(horizon=8)
     planner = jvo.Planner(params, scen)
-    states = _crossing_states(rng, n)
-    team = planner.team(states)
-    for agent in range(n):
-        prob = planner.agent_problem(team, agent)
-        sol = bnb.solve(prob.qp)
-        if sol.status == bnb.Status.INFEASIBLE:
-            qp = soften(prob, params).qp
-            sol = bnb.solve(qp)
-        else:
-            qp = prob.qp
-        assert sol.status == bnb.Status.OPTIMAL
-        ref = scip_optimum(qp.to_big_m(params.big_m))
-        assert sol.objective == pytest.approx(ref, rel=1e-6, abs=1e-6)
+    checked = 0
+    for _ in range(40):
+        pos = rng.uniform(-2.0, 2.0, size=(n, 2))
+        states = np.concatenate([pos, rng.normal(scale=1.0, size=(n, 2))], 1)
+        team = planner.team(states)
+        for agent in range(n):
+            prob = planner.agent_problem(team, agent)
+            if prob.qp.n_groups == 0:
+                continue
+            sol = bnb.solve(prob.qp)
+            if sol.status == bnb.Status.INFEASIBLE:
+                continue
+            assert sol.status == bnb.Status.OPTIMAL
+            assert sol.objective == pytest.approx(scip_optimum(prob.qp, params.big_m), rel=1e-6)
+            # The planner's own plan (no warm start) reaches the same optimum.
+            planner.reset()
+            assert planner.plan(states, agent).objective == pytest.approx(sol.objective, rel=1e-6)
+            checked += 1
+        if checked >= 8:
+            break
+    assert checked >= 8, f"only {checked} non-trivial feasible problems were compared"
 
 
 def test_plan_reports_true_cost_and_consistent_prediction():
