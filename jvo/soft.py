@@ -4,14 +4,15 @@ Every grouped row of group g gets two non-negative slacks shared by the group's 
 
     n_m · Lv Su_k U + s_risk,g + s_geom,g ≥ l_m,     0 ≤ s_risk,g ≤ max_m g_m,   0 ≤ s_geom,g,
 
-with the penalty ``w_g (s_risk,g + 10 · s_geom,g) + ½ ρ (s_risk,g² + s_geom,g²)``. ``s_risk`` gives up the chance
-tightening (the margin ``g`` of SPEC §4) and is used before ``s_geom``, which gives up the velocity
-obstacle itself; both are cheaper at far horizon steps and for neighbours whose closest approach
-is far in time: ``w_g = soft_weight / ((k_g + 1)(1 + ttc_g / 1 s))``. Only one row per group has to
-hold, so one pair of slacks per group suffices. Units: the rows have unit normals, so slacks are
-in m/s (m for polygon edges). The planner solves this problem only when the hard one has no
-solution, so the weights need not be exact-penalty large; they are kept moderate (and the small
-quadratic term ρ present) because ProxQP, an augmented-Lagrangian method, converges poorly on
+with the penalty ``w_g (s_risk,g + 10 · s_geom,g) + ½ ρ (s_risk,g² + s_geom,g²)``.
+``s_risk`` gives up the chance tightening (the margin ``g`` of SPEC §4) and is used before
+``s_geom``, which gives up the velocity obstacle itself; both are cheaper at far horizon steps
+and for neighbours whose closest approach is far in time:
+``w_g = soft_weight / ((k_g + 1)(1 + ttc_g / 1 s))``. Only one row per group has to hold, so one
+pair of slacks per group suffices. Units: the rows have unit normals, so slacks are in m/s
+(m for polygon edges). The planner solves this problem only when the hard one has no solution,
+so the weights need not be exact-penalty large; they are kept moderate (and the small quadratic
+term ρ present) because ProxQP, an augmented-Lagrangian method, converges poorly on
 nearly-linear objectives with 1e6-sized gradients.
 """
 

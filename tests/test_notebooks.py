@@ -1,6 +1,5 @@
 """The notebooks run end to end at a small size (JVO_NOTEBOOK_SMALL=1)."""
 
-import os
 from pathlib import Path
 
 import pytest

@@ -7,7 +7,6 @@ from hypothesis import strategies as st
 
 import bnb
 import jvo
-from jvo.soft import soften
 
 pyscipopt = pytest.importorskip("pyscipopt")
 
