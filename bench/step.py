@@ -110,17 +110,20 @@ def bench_step(sizes, horizons, batch, repeats):
 
 
 def bench_split(steps):
-    """Split the wall time of closed-loop control steps of the 20-agent circle."""
+    """Split the wall time of closed-loop control steps of the 20-agent circle (seed 0).
+
+    Replays the observed states of a closed-loop run through the planner's own path (warm sides
+    from the previous step, soft fallback), timing each stage.
+    """
     from jvo import planner as planner_mod
 
     scen = jvo.scenarios.antipodal_circle(20, 10.0, 0.1, duration=12.5)
     params = jvo.Params(horizon=25)
     pl = jvo.Planner(params, scen)
-    run = jvo.simulate(scen, pl, steps=steps, seed=0)  # warm up and get realistic states
+    run = jvo.simulate(scen, pl, steps=steps, seed=0)  # realistic states
     pl.reset()
     split = {"geometry": 0.0, "handoff": 0.0, "assembly": 0.0, "bnb": 0.0, "total": 0.0}
-    import bnb
-
+    per_agent = []
     for t in range(steps):
         x = run.observed[t]
         t0 = time.perf_counter()
@@ -128,15 +131,17 @@ def bench_split(steps):
             x, scen.references, scen.radii, pl.deltas, pl.mats, params))
         t1 = time.perf_counter()
         team = planner_mod._to_numpy(out)
+        pl._x0 = x
         t2 = time.perf_counter()
         for i in range(scen.n_agents):
             ta = time.perf_counter()
             prob = pl.agent_problem(team, i)
             tb = time.perf_counter()
-            bnb.solve(prob.qp, node_limit=params.node_limit, time_limit=params.time_limit)
+            pl._solve(prob, i, 0.0)
             tc = time.perf_counter()
             split["assembly"] += tb - ta
             split["bnb"] += tc - tb
+            per_agent.append(tc - ta + (t2 - t0) / scen.n_agents)
         t3 = time.perf_counter()
         split["geometry"] += t1 - t0
         split["handoff"] += t2 - t1
@@ -144,6 +149,8 @@ def bench_split(steps):
     split["python"] = split["total"] - split["geometry"] - split["handoff"] - split["assembly"] \
         - split["bnb"]
     per_step = {k: 1e3 * v / steps for k, v in split.items()}
+    per_step["agent_median"] = 1e3 * float(np.median(per_agent))
+    per_step["agent_p90"] = 1e3 * float(np.percentile(per_agent, 90))
     return per_step, run
 
 
@@ -168,7 +175,7 @@ def main(argv=None):
         split, _ = bench_split(steps=5)
     else:
         rows = bench_step([4, 20, 50], [10, 25, 50], batch=100, repeats=10)
-        split, _ = bench_split(steps=60)
+        split, _ = bench_split(steps=250)
     print(f"## Batched JAX team step vs per-agent numpy loop\n\n{header()}\n")
     print("| n | N | JAX step [ms] | numpy loop [ms] | speed-up | batch | JAX batch [ms] "
           "| numpy batch [ms] | batch speed-up |")
@@ -178,11 +185,12 @@ def main(argv=None):
               f"{r['speedup']:.1f}x | {r['batch']} | {r['jax_batch_ms']:.2f} | "
               f"{r['numpy_batch_ms']:.1f} | {r['batch_speedup']:.1f}x |")
     print("\n## One control step of the 20-agent circle (N = 25), ms per step\n")
-    print("| geometry (JAX) | hand-off | assembly | B&B | Python | total | per agent |")
-    print("|---|---|---|---|---|---|---|")
+    print("| geometry (JAX) | hand-off | assembly | B&B | Python | total | per agent (mean) "
+          "| per agent-step median / p90 |")
+    print("|---|---|---|---|---|---|---|---|")
     print(f"| {split['geometry']:.2f} | {split['handoff']:.2f} | {split['assembly']:.2f} | "
           f"{split['bnb']:.2f} | {split['python']:.2f} | {split['total']:.2f} | "
-          f"{split['total'] / 20:.2f} |")
+          f"{split['total'] / 20:.2f} | {split['agent_median']:.2f} / {split['agent_p90']:.2f} |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"header": header(), "step": rows, "split_ms": split}, indent=2))
 

@@ -29,6 +29,8 @@ __all__ = ["Plan", "PlanStats", "Planner", "AgentProblem"]
 
 log = logging.getLogger(__name__)
 
+_BRAKE = "brake"
+
 
 @dataclasses.dataclass(frozen=True)
 class PlanStats:
@@ -36,7 +38,8 @@ class PlanStats:
 
     time: wall time [s] of the solve (its share of the batched assembly included);
     nodes, qp_solves: B&B nodes and QP relaxations; soft: the soft fallback was used;
-    max_slack: largest slack [m/s] of a soft plan (0 when hard); gap: relative optimality gap;
+    max_slack: largest slack [m/s] of a soft plan (0 when hard, inf for the braking last resort);
+    gap: relative optimality gap;
     n_neighbours: |B_i|; n_groups: disjunctions after filtering; overlaps: predicted overlaps
     handled by the SPEC §3 fallback; warm_optimal: the warm-start sides were optimal.
     """
@@ -212,11 +215,17 @@ class Planner:
             )
             nodes, qp_solves = nodes + ssol.nodes, qp_solves + ssol.qp_solves
             soft, status = True, ssol.status
-            if ssol.x is None:  # cannot happen: the soft problem is feasible by construction
-                raise RuntimeError(f"soft problem of agent {agent} returned no plan: {ssol.status}")
-            U, max_slack = soft_prob.split(ssol.x)
-            sides = ssol.sides
-            gap = ssol.gap
+            if ssol.x is not None:
+                U, max_slack = soft_prob.split(ssol.x)
+                sides, gap = ssol.sides, ssol.gap
+            else:
+                # The soft problem is feasible by construction, but its first QP may not finish
+                # within the limits on very large problems: brake as hard as the bounds allow.
+                log.warning("agent %d: soft problem gave no plan (%s); braking", agent,
+                            ssol.status.name)
+                U, sides, gap = self._brake(agent), None, np.inf
+                max_slack = float("inf")  # no slack bound: the VO rows were not solved
+                status = _BRAKE
         else:
             sides = sol.sides
             gap = sol.gap
@@ -236,8 +245,22 @@ class Planner:
         )
         return Plan(
             u=U.reshape(p.horizon, nu), x=x, objective=objective,
-            status=("soft:" if soft else "") + status.name.lower(), stats=stats, sides=sides,
+            status=("soft:" if soft else "") + (status if isinstance(status, str) else
+                                                 status.name.lower()),
+            stats=stats, sides=sides,
         )
+
+    def _brake(self, agent: int) -> np.ndarray:
+        """Inputs that cancel the velocity as fast as ``|u| ≤ u_max`` allows (last resort)."""
+        p = self.params
+        x = self._x0[agent].copy()
+        U = np.zeros((p.horizon, p.model.nu))
+        B_v = p.model.Lv @ p.model.B  # shape: (2, nu)
+        for k in range(p.horizon):
+            v = p.model.Lv @ x
+            U[k] = np.clip(np.linalg.lstsq(B_v, -v, rcond=None)[0], -p.u_max, p.u_max)
+            x = p.model.A @ x + p.model.B @ U[k]
+        return U.ravel()
 
     def plan(self, states, agent: int) -> Plan:
         """Plan for one agent from team ``states`` (n, 4) float64 [m, m, m/s, m/s]."""

@@ -147,3 +147,23 @@ def test_two_agent_head_on_swap_is_safe_and_reaches():
     m = metrics.summarize(run, scen)
     assert m["safe"] and m["reached"]
     assert m["min_distance"] >= 0.4
+
+
+def test_planner_brakes_when_no_solver_returns_a_plan(monkeypatch):
+    """Last resort: when neither the hard nor the soft solve returns a point, the agent brakes."""
+    import types
+
+    scen = jvo.scenarios.antipodal_circle(3, 1.5, 0.2)
+    params = jvo.Params(horizon=6)
+    planner = jvo.Planner(params, scen)
+    nothing = types.SimpleNamespace(x=None, status=bnb.Status.TIME_LIMIT, nodes=1, qp_solves=1,
+                                    sides=None, gap=np.inf, stats=None)
+    monkeypatch.setattr(jvo.planner.bnb, "solve", lambda *a, **k: nothing)
+    states = scen.initial_states.copy()
+    states[:, 2:] = [[3.0, -4.0], [0.2, 0.0], [-12.0, 1.0]]
+    for i, plan in enumerate(planner.plan_all(states)):
+        assert plan.status == "soft:brake" and plan.stats.soft
+        assert plan.stats.max_slack == np.inf
+        speeds = np.linalg.norm(plan.x[:, 2:], axis=1)
+        assert np.all(np.diff(np.concatenate([[np.linalg.norm(states[i, 2:])], speeds])) <= 1e-12)
+        assert np.all(np.abs(plan.u) <= params.u_max)
