@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from bnb_instances import mpc_instance, random_small
 from bnb_references import brute_force, fixed_sides_qp
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import bnb
@@ -55,6 +55,9 @@ small_problems = st.builds(
 
 @settings(max_examples=220, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(prob=small_problems)
+# A semidefinite 1-variable case that CI found when the reference fell back to ProxQP (daqp was
+# not a test dependency) and wrongly called every side combination infeasible.
+@example(prob=_small(seed=4_133_228_370, box=2.0, psd=True))
 def test_matches_brute_force(prob):
     _check_against_brute(prob)
 
