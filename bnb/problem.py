@@ -42,6 +42,20 @@ def _finite(name: str, arr: np.ndarray) -> None:
 
 def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
     """Validate `groups` and flatten it to CSR arrays (group_rows, group_ptr)."""
+    if (isinstance(groups, np.ndarray) and groups.ndim == 2 and groups.shape[1] > 0
+            and np.issubdtype(groups.dtype, np.integer)):
+        # Equal-sized groups (the planner's (G, M) layout): validate without a Python loop.
+        G, M = groups.shape
+        group_rows = groups.astype(np.int64).ravel()
+        out = (group_rows < 0) | (group_rows >= m)
+        if out.any():
+            k = int(np.flatnonzero(out)[0])
+            raise BnBError(
+                f"group {k // M} holds row index {int(group_rows[k])}, out of range: A has {m} rows "
+                f"(valid indices 0..{m - 1})"
+            )
+        ptr = list(range(0, G * M + 1, M))
+        return _check_disjoint(group_rows, ptr)
     if isinstance(groups, np.ndarray) and groups.ndim == 2:
         groups = list(groups)
     if not isinstance(groups, Sequence | np.ndarray):
@@ -66,6 +80,10 @@ def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
         rows.append(arr)
         ptr.append(ptr[-1] + arr.size)
     group_rows = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+    return _check_disjoint(group_rows, ptr)
+
+
+def _check_disjoint(group_rows: np.ndarray, ptr: list) -> tuple[np.ndarray, np.ndarray]:
     uniq, counts = np.unique(group_rows, return_counts=True)
     if (counts > 1).any():
         r = int(uniq[counts > 1][0])

@@ -122,3 +122,19 @@ def test_solve_option_errors():
         bnb.solve(prob, node_selection="random")
     with pytest.raises(bnb.BnBError, match="prob must be"):
         bnb.solve("not a problem")
+
+
+def test_two_dimensional_groups_equal_the_list_form():
+    rng = np.random.default_rng(0)
+    P, q = np.eye(3), rng.normal(size=3)
+    A = rng.normal(size=(7, 3))
+    l, u = -np.ones(7), np.ones(7)
+    grid = np.array([[1, 2], [3, 4], [5, 6]])
+    a = bnb.DisjunctiveQP(P, q, A, l, u, grid)
+    b = bnb.DisjunctiveQP(P, q, A, l, u, [np.array(g) for g in grid])
+    np.testing.assert_array_equal(a.group_rows, b.group_rows)
+    np.testing.assert_array_equal(a.group_ptr, b.group_ptr)
+    with pytest.raises(bnb.BnBError, match="group 2 holds row index 9, out of range"):
+        bnb.DisjunctiveQP(P, q, A, l, u, np.array([[1, 2], [3, 4], [5, 9]]))
+    with pytest.raises(bnb.BnBError, match="more than once"):
+        bnb.DisjunctiveQP(P, q, A, l, u, np.array([[1, 2], [2, 4]]))
