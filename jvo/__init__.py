@@ -12,6 +12,7 @@ from . import metrics as metrics
 from . import models as models
 from . import prediction as prediction
 from . import problem as problem
+from . import registry as registry
 from . import risk as risk
 from . import scenarios as scenarios
 from ._errors import JvoError as JvoError
@@ -32,7 +33,7 @@ except _metadata.PackageNotFoundError:  # pragma: no cover - running from a sour
 
 __all__ = [
     "JvoError", "Params", "ParamsError", "Plan", "Planner", "Run", "Scenario", "ScenarioError",
-    "StateError", "geometry", "metrics", "models", "plot", "prediction", "problem", "risk",
+    "StateError", "geometry", "metrics", "models", "plot", "prediction", "problem", "registry", "risk",
     "scenarios", "simulate",
 ]
 

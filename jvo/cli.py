@@ -1,16 +1,21 @@
-"""The ``jvo`` command line: ``jvo run …``, ``jvo plot RUN_DIR``."""
+"""The ``jvo`` command line: ``jvo run …``, ``jvo plot RUN_DIR`` and the subcommands of ``jvo._cli_*``.
+
+Further subcommands live in modules ``jvo/_cli_<name>.py`` that define ``register(subparsers)``
+(argparse only at import; heavy imports inside the command functions); `main` finds them.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import logging
 import sys
 from pathlib import Path
 
-log = logging.getLogger("jvo")
+from .registry import PLANNER_NAMES as PLANNERS
 
-PLANNERS = ("ours", "paper")
+log = logging.getLogger("jvo")
 
 
 def _setup_jax():
@@ -30,7 +35,8 @@ def _circle_defaults(n: int) -> dict:
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planner", default="ours", choices=PLANNERS,
-                   help="'ours' (the project's defaults) or 'paper' (the literal formulation)")
+                   help="'ours' (the project's defaults), 'paper' (the literal formulation), or a "
+                   "baseline: 'vo' (pure velocity obstacle), 'pbmpc' (position-based MPC), 'orca'")
     p.add_argument("--horizon", type=int, help="prediction steps N")
     p.add_argument("--duration", type=float, help="simulated time [s]")
     p.add_argument("--seed", type=int, default=0)
@@ -83,7 +89,7 @@ def cmd_run(args) -> int:
     params = _params(args, horizon)
     out = args.out or Path("runs") / f"{scen.name}_{args.planner}_seed{args.seed}"
     out.mkdir(parents=True, exist_ok=True)
-    planner = jvo.Planner(params, scen)
+    planner = jvo.registry.make_planner(args.planner, params, scen)
     if args.dump_problems:
         planner.dump_dir = out / "problems"
     steps = max(1, round(duration / params.tau))
@@ -109,6 +115,15 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _subcommand_modules():
+    import pkgutil
+
+    import jvo
+
+    names = sorted(m.name for m in pkgutil.iter_modules(jvo.__path__) if m.name.startswith("_cli_"))
+    return [importlib.import_module(f"jvo.{name}") for name in names]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="jvo", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true")
@@ -124,6 +139,8 @@ def main(argv=None) -> int:
     plot_p.add_argument("run_dir", type=Path)
     plot_p.add_argument("--agent", type=int, default=0, help="agent of the profile figures")
     plot_p.set_defaults(func=cmd_plot)
+    for module in _subcommand_modules():
+        module.register(sub)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")

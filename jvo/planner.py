@@ -25,7 +25,7 @@ from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
 from .soft import soften
 
-__all__ = ["Plan", "PlanStats", "Planner", "AgentProblem"]
+__all__ = ["Plan", "PlanStats", "Planner", "AgentProblem", "batched_teams"]
 
 log = logging.getLogger(__name__)
 
@@ -148,12 +148,14 @@ class Planner:
             )
         return states
 
+    def _team_inputs(self) -> tuple:
+        """The per-run arguments of `team_problems` after ``states`` (references, radii, deltas)."""
+        return (self.scenario.references, self.scenario.radii, self.deltas)
+
     def team(self, states) -> TeamProblems:
         """Every agent's QP data for team ``states`` (n, 4), as numpy arrays (one JAX call)."""
         states = self._check(states)
-        out = team_problems(
-            states, self.scenario.references, self.scenario.radii, self.deltas, self.mats, self.params
-        )
+        out = team_problems(states, *self._team_inputs(), self.mats, self.params)
         return _to_numpy(out)
 
     def agent_problem(self, team: TeamProblems, agent: int) -> AgentProblem:
@@ -274,12 +276,30 @@ class Planner:
         return self._solve(prob, int(agent), time.perf_counter() - t0)
 
     def plan_all(self, states) -> list[Plan]:
-        """One control step of the whole team: a plan per agent (the batched step runs once)."""
+        """One control step of the whole team: a plan per agent (the batched step runs once).
+
+        Args:
+            states: (n, 4) float64 [m, m, m/s, m/s] observed team states.
+
+        Returns:
+            n `Plan` objects, in agent order.
+        """
         t0 = time.perf_counter()
         team = self.team(states)
-        self._x0 = np.asarray(states, dtype=np.float64)
+        return self.plan_team(team, states, assembly_time=time.perf_counter() - t0)
+
+    def plan_team(self, team: TeamProblems, states, assembly_time: float = 0.0) -> list[Plan]:
+        """One control step from team arrays already computed (e.g. by `batched_teams`).
+
+        Args:
+            team: numpy `TeamProblems` of this planner's team at ``states`` (no batch axes).
+            states: (n, 4) float64 observed team states the arrays were computed from.
+            assembly_time: wall time [s] of the batched step, shared equally by the agents.
+        """
+        states = self._check(states)
+        self._x0 = states
         n = self.scenario.n_agents
-        share = (time.perf_counter() - t0) / n
+        share = assembly_time / n
         plans = []
         for i in range(n):
             t1 = time.perf_counter()
@@ -290,3 +310,33 @@ class Planner:
             plans.append(self._solve(prob, i, share + time.perf_counter() - t1))
         self._step += 1
         return plans
+
+
+def batched_teams(planners: Sequence[Planner], states) -> list[TeamProblems]:
+    """The team arrays of several independent runs in ONE jitted call (lockstep studies).
+
+    Args:
+        planners: B planners with equal ``params`` and team size (their scenarios may differ).
+        states: (B, n, 4) float64 observed states, one team per planner.
+
+    Returns:
+        B numpy `TeamProblems`, ``out[b]`` equal to ``planners[b].team(states[b])``.
+    """
+    if not planners:
+        return []
+    p0 = planners[0]
+    same = p0.params.to_dict()
+    if any(
+        (p.params is not p0.params and p.params.to_dict() != same)
+        or p.scenario.n_agents != p0.scenario.n_agents
+        for p in planners
+    ):
+        raise StateError("batched_teams needs planners with equal params and team size.")
+    states = np.asarray(states, dtype=np.float64)
+    if states.shape[0] != len(planners):
+        raise StateError(f"states must have shape (B={len(planners)}, n, nx), got {states.shape}.")
+    for p, s in zip(planners, states, strict=True):
+        p._check(s)
+    inputs = [np.stack(arrs) for arrs in zip(*(p._team_inputs() for p in planners), strict=True)]
+    out = _to_numpy(team_problems(states, *inputs, p0.mats, p0.params))
+    return [TeamProblems(*(a[b] for a in out)) for b in range(len(planners))]
