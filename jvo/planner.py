@@ -59,7 +59,11 @@ class PlanStats:
 @dataclasses.dataclass(frozen=True, eq=False)
 class Plan:
     """One agent's plan: u (N, 2) [m/s²], x (N, 4) predicted means of x_1..x_N, the true cost of
-    SPEC §2 (constant included, slack penalties excluded), the solver status and `PlanStats`."""
+    SPEC §2 (constant included, slack penalties excluded), the solver status and `PlanStats`.
+
+    sides: (G,) the chosen row of each disjunction (None without B&B); command: (2,) [m/s] the
+    velocity command of velocity-command planners (baselines), None for acceleration planners.
+    """
 
     u: np.ndarray
     x: np.ndarray
@@ -67,6 +71,7 @@ class Plan:
     status: str
     stats: PlanStats
     sides: np.ndarray | None = None
+    command: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
