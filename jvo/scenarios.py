@@ -7,12 +7,14 @@ A scenario holds *what* the team must do; how it plans (horizon, risk bounds, ..
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 
-from ._errors import ScenarioError
+from ._errors import ParamsError, ScenarioError
+from .obstacles import check_polygon, signed_distance
 
-__all__ = ["Scenario", "antipodal_circle"]
+__all__ = ["Scenario", "antipodal_circle", "load", "save"]
 
 
 def _as_array(name: str, value, shape: tuple) -> np.ndarray:
@@ -33,9 +35,20 @@ class Scenario:
         starts: (n, 2) float64 [m] initial positions (the agents start at rest).
         goals: (n, 2) float64 [m] goal positions; the reference state is ``[goal, 0, 0]``.
         radii: (n,) float64 [m] agent disc radii, all > 0.
-        obstacles: tuple of (m_o, 2) float64 [m] counter-clockwise vertex arrays of convex polygons.
+        obstacles: tuple of (m_o, 2) float64 [m] counter-clockwise vertex arrays of convex polygons
+            (see `jvo.obstacles`; a non-convex obstacle is a list of convex parts).
         name: a label used in figures and result tables.
         duration: default simulated time [s] (used by the CLI when ``--duration`` is not given).
+        deltas, epsilons: optional (n,) per-agent VO / obstacle risk bounds δ_i, ε_i in (0, 0.5)
+            (default: ``Params.delta`` / ``Params.epsilon`` for every agent).
+        planner: `jvo.Params` field overrides stored with the scenario (e.g. ``{"horizon": 20}``);
+            see `params`.
+        noise: scale of the process noise covariance W (plant and planner), 1 = the paper's.
+        description: free text (scenario files describe their map here).
+
+    Raises:
+        ScenarioError: bad shapes, NaN, non-positive radii, overlapping starts, invalid polygons
+            (`jvo.obstacles.check_polygon`), a start or goal whose disc meets an obstacle.
     """
 
     starts: np.ndarray
@@ -44,6 +57,11 @@ class Scenario:
     obstacles: tuple = ()
     name: str = "scenario"
     duration: float = 5.0
+    deltas: np.ndarray | None = None
+    epsilons: np.ndarray | None = None
+    planner: dict = dataclasses.field(default_factory=dict)
+    noise: float = 1.0
+    description: str = ""
 
     def __post_init__(self):
         starts = np.asarray(self.starts)
@@ -59,14 +77,28 @@ class Scenario:
         if not (np.isfinite(self.duration) and self.duration > 0):
             raise ScenarioError(f"duration must be a positive number of seconds, got {self.duration}.")
         obstacles = tuple(
-            _as_array(f"obstacles[{o}]", poly, np.shape(poly)) for o, poly in enumerate(self.obstacles)
+            check_polygon(poly, f"obstacles[{o}]") for o, poly in enumerate(self.obstacles)
         )
-        for o, poly in enumerate(obstacles):
-            if poly.ndim != 2 or poly.shape[1] != 2 or poly.shape[0] < 3:
-                raise ScenarioError(
-                    f"obstacles[{o}] must be an (m, 2) vertex array with m >= 3, got {poly.shape}."
-                )
         object.__setattr__(self, "obstacles", obstacles)
+        for name in ("deltas", "epsilons"):
+            value = getattr(self, name)
+            if value is not None:
+                arr = _as_array(name, np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)), (n,))
+                if np.any((arr <= 0.0) | (arr >= 0.5)):
+                    raise ScenarioError(f"{name} must be risk bounds in (0, 0.5), got {arr.tolist()}.")
+                object.__setattr__(self, name, arr)
+        object.__setattr__(self, "planner", dict(self.planner))
+        if not (np.isfinite(self.noise) and self.noise > 0):
+            raise ScenarioError(f"noise (the scale of W) must be > 0, got {self.noise}.")
+        for o, poly in enumerate(obstacles):
+            for what, points in (("starts", self.starts), ("goals", self.goals)):
+                clear = signed_distance(points, poly) - self.radii
+                if np.any(clear < 0.0):
+                    i = int(np.argmin(clear))
+                    raise ScenarioError(
+                        f"agent {i}'s {what[:-1]} {points[i].tolist()} is inside obstacles[{o}] "
+                        f"(clearance {clear[i]:.3f} m < 0 with radius {self.radii[i]} m)."
+                    )
         d = np.linalg.norm(self.starts[:, None] - self.starts[None], axis=-1)
         gap = d - (self.radii[:, None] + self.radii[None])
         np.fill_diagonal(gap, np.inf)
@@ -90,6 +122,29 @@ class Scenario:
     def references(self) -> np.ndarray:
         """(n, 4) float64: the reference states ``[goal_x, goal_y, 0, 0]`` of SPEC §2."""
         return np.concatenate([self.goals, np.zeros_like(self.goals)], axis=1)
+
+    def params(self, base=None, **overrides):
+        """The planner parameters of this scenario: ``base`` (default `jvo.Params()`) with the
+        scenario's ``planner`` overrides, then ``overrides``, and W scaled by ``noise``.
+
+        Raises:
+            ScenarioError: an override is not a valid `jvo.Params` field or value.
+        """
+        from .params import Params
+
+        base = Params() if base is None else base
+        changes = {**self.planner, **overrides}
+        try:
+            params = base.replace(**changes)
+        except (TypeError, ParamsError) as exc:
+            raise ScenarioError(f"scenario {self.name!r}: invalid planner parameters: {exc}") from exc
+        if self.noise != 1.0:
+            params = params.replace(W=np.asarray(params.W) * self.noise)
+        return params
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
 
 
 def antipodal_circle(
@@ -127,3 +182,236 @@ def antipodal_circle(
         name=f"circle{n}",
         duration=float(duration),
     )
+
+
+# ------------------------------------------------------------------------------------- files
+_TOP_KEYS = {"name", "description", "duration", "planner", "noise", "agents", "circle", "obstacles"}
+_AGENT_KEYS = {"start", "goal", "radius", "delta", "epsilon"}
+_CIRCLE_KEYS = {"agents", "radius", "agent_radius", "phase"}
+_OBSTACLE_KEYS = {"vertices", "parts", "name"}
+_NOISE_KEYS = {"scale"}
+_TEAM_WIDE = {"v_max", "u_max", "tau", "horizon", "model", "Q", "QN", "R", "W", "P"}
+
+
+class _Reader:
+    """Typed access to a parsed TOML table whose errors name the file and the key."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def fail(self, key: str, problem: str):
+        raise ScenarioError(f"{self.path}: {key}: {problem}")
+
+    def keys(self, table, allowed: set, where: str) -> None:
+        if not isinstance(table, dict):
+            self.fail(where, f"expected a table, got {type(table).__name__}")
+        unknown = sorted(set(table) - allowed)
+        if unknown:
+            self.fail(f"{where}.{unknown[0]}" if where else unknown[0],
+                      f"unknown key (allowed: {', '.join(sorted(allowed))})")
+
+    def number(self, table, key: str, where: str, default=None, positive=False) -> float:
+        if key not in table:
+            if default is None:
+                self.fail(f"{where}{key}", "missing")
+            return default
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+            self.fail(f"{where}{key}", f"expected a finite number, got {value!r}")
+        if positive and value <= 0:
+            self.fail(f"{where}{key}", f"must be > 0, got {value!r}")
+        return float(value)
+
+    def points(self, value, key: str, count: int | None = None) -> np.ndarray:
+        ok = isinstance(value, list) and all(
+            isinstance(p, list) and len(p) == 2
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p)
+            for p in value
+        )
+        if not ok:
+            self.fail(key, f"expected a list of [x, y] number pairs, got {value!r}")
+        if count is not None and len(value) != count:
+            self.fail(key, f"expected {count} points, got {len(value)}")
+        return np.array(value, dtype=np.float64).reshape(-1, 2)
+
+    def point(self, value, key: str) -> np.ndarray:
+        return self.points([value] if isinstance(value, list) and len(value) == 2 and all(
+            isinstance(c, int | float) and not isinstance(c, bool) for c in value) else value,
+            key, 1)[0]
+
+
+def load(path) -> Scenario:
+    """Read a scenario file (TOML).
+
+    Schema (every key but the agents is optional; unknown keys are errors)::
+
+        name = "corridor"                  # label of figures and tables (default: file stem)
+        description = "..."                # free text: what the map is and why
+        duration = 8.0                     # [s] default simulated time
+
+        [planner]                          # jvo.Params overrides, e.g. horizon = 20, epsilon = 0.01
+        [noise]
+        scale = 1.0                        # W is scaled by this (plant and planner)
+
+        [[agents]]                         # one table per agent ...
+        start = [-5.0, 0.0]                # [m]
+        goal = [5.0, 0.0]                  # [m]
+        radius = 0.2                       # [m] (default 0.2)
+        delta = 0.1                        # optional per-agent VO risk δ_i
+        epsilon = 0.01                     # optional per-agent obstacle risk ε_i
+
+        [circle]                           # ... or the antipodal circle instead of [[agents]]
+        agents = 6
+        radius = 4.0                       # [m] circle radius R
+        agent_radius = 0.2                 # [m]
+
+        [[obstacles]]                      # a convex polygon, vertices counter-clockwise [m] ...
+        vertices = [[0, 0], [1, 0], [1, 1], [0, 1]]
+        [[obstacles]]                      # ... or a non-convex one as a list of convex parts
+        parts = [[[0, 0], [2, 0], [2, 1], [0, 1]], [[0, 1], [1, 1], [1, 3], [0, 3]]]
+
+    Planner parameters are team-wide (one `jvo.Params`); per agent, only start, goal, radius,
+    δ_i and ε_i can differ.
+
+    Raises:
+        ScenarioError: a message naming the file, the key and the problem.
+    """
+    import sys
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+    rd = _Reader(path)
+    rd.keys(data, _TOP_KEYS, "")
+    name = data.get("name", path.stem)
+    if not isinstance(name, str):
+        rd.fail("name", f"expected a string, got {name!r}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        rd.fail("description", f"expected a string, got {description!r}")
+    if ("agents" in data) == ("circle" in data):
+        rd.fail("agents", "give either [[agents]] tables or one [circle] table")
+    if "circle" in data:
+        c = data["circle"]
+        rd.keys(c, _CIRCLE_KEYS, "circle")
+        n = c.get("agents")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            rd.fail("circle.agents", f"expected a positive integer, got {n!r}")
+        base = antipodal_circle(
+            n, rd.number(c, "radius", "circle.", positive=True),
+            rd.number(c, "agent_radius", "circle.", 0.2, positive=True),
+            phase=rd.number(c, "phase", "circle.", 0.0),
+        )
+        starts, goals, radii = base.starts, base.goals, base.radii
+        deltas = epsilons = None
+    else:
+        agents = data["agents"]
+        if not isinstance(agents, list) or not agents:
+            rd.fail("agents", "expected a non-empty array of [[agents]] tables")
+        starts, goals, radii, d_list, e_list = [], [], [], [], []
+        for i, a in enumerate(agents):
+            where = f"agents[{i}]"
+            rd.keys(a, _AGENT_KEYS | _TEAM_WIDE, where)
+            team_wide = sorted(set(a) & _TEAM_WIDE)
+            if team_wide:
+                rd.fail(f"{where}.{team_wide[0]}", "planner parameters are team-wide: set them in "
+                        "[planner] (per agent: start, goal, radius, delta, epsilon)")
+            for key in ("start", "goal"):
+                if key not in a:
+                    rd.fail(f"{where}.{key}", "missing")
+            starts.append(rd.point(a["start"], f"{where}.start"))
+            goals.append(rd.point(a["goal"], f"{where}.goal"))
+            radii.append(rd.number(a, "radius", f"{where}.", 0.2, positive=True))
+            d_list.append(rd.number(a, "delta", f"{where}.", np.nan))
+            e_list.append(rd.number(a, "epsilon", f"{where}.", np.nan))
+        deltas, epsilons = np.array(d_list), np.array(e_list)
+        for label, arr in (("delta", deltas), ("epsilon", epsilons)):
+            if np.isnan(arr).any() and not np.isnan(arr).all():
+                rd.fail(f"agents[{int(np.flatnonzero(np.isnan(arr))[0])}].{label}",
+                        "give it for every agent or for none")
+        deltas = None if np.isnan(deltas).all() else deltas
+        epsilons = None if np.isnan(epsilons).all() else epsilons
+    obstacles = []
+    raw_obstacles = data.get("obstacles", [])
+    if not isinstance(raw_obstacles, list):
+        rd.fail("obstacles", "expected an array of [[obstacles]] tables")
+    for o, ob in enumerate(raw_obstacles):
+        where = f"obstacles[{o}]"
+        rd.keys(ob, _OBSTACLE_KEYS, where)
+        if ("vertices" in ob) == ("parts" in ob):
+            rd.fail(where, "give either vertices (a convex polygon) or parts (convex pieces)")
+        parts = [ob["vertices"]] if "vertices" in ob else ob["parts"]
+        if not isinstance(parts, list) or not parts:
+            rd.fail(f"{where}.parts", "expected a non-empty list of vertex lists")
+        for k, part in enumerate(parts):
+            key = f"{where}.vertices" if "vertices" in ob else f"{where}.parts[{k}]"
+            poly = rd.points(part, key)
+            try:
+                obstacles.append(check_polygon(poly, key))
+            except ScenarioError as exc:
+                raise ScenarioError(f"{path}: {exc}") from None
+    planner = data.get("planner", {})
+    rd.keys(planner, set(_params_fields()), "planner")
+    noise = data.get("noise", {})
+    rd.keys(noise, _NOISE_KEYS, "noise")
+    try:
+        scen = Scenario(
+            starts=np.array(starts), goals=np.array(goals), radii=np.array(radii),
+            obstacles=tuple(obstacles), name=name,
+            duration=rd.number(data, "duration", "", 5.0, positive=True),
+            deltas=deltas, epsilons=epsilons, planner=planner,
+            noise=rd.number(noise, "scale", "noise.", 1.0, positive=True), description=description,
+        )
+        scen.params()  # validates the [planner] table
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
+    return scen
+
+
+def _params_fields() -> list[str]:
+    from .params import Params
+
+    return [f.name for f in dataclasses.fields(Params) if f.name != "model"]
+
+
+def save(scenario: Scenario, path) -> Path:
+    """Write ``scenario`` as a scenario file (TOML) that `load` reads back to an equal scenario.
+
+    Agents are written as explicit ``[[agents]]`` tables (a ``[circle]`` is expanded). Returns
+    the path.
+    """
+    import tomli_w
+
+    path = Path(path)
+    data: dict = {"name": scenario.name, "duration": float(scenario.duration)}
+    if scenario.description:
+        data["description"] = scenario.description
+    if scenario.planner:
+        data["planner"] = dict(scenario.planner)
+    if scenario.noise != 1.0:
+        data["noise"] = {"scale": float(scenario.noise)}
+    agents = []
+    for i in range(scenario.n_agents):
+        a = {"start": scenario.starts[i].tolist(), "goal": scenario.goals[i].tolist(),
+             "radius": float(scenario.radii[i])}
+        if scenario.deltas is not None:
+            a["delta"] = float(scenario.deltas[i])
+        if scenario.epsilons is not None:
+            a["epsilon"] = float(scenario.epsilons[i])
+        agents.append(a)
+    data["agents"] = agents
+    if scenario.obstacles:
+        data["obstacles"] = [{"vertices": np.asarray(p).tolist()} for p in scenario.obstacles]
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(tomli_w.dumps(data))
+    tmp.replace(path)
+    return path

@@ -1,0 +1,119 @@
+"""Scenarios: polygon validation, scenario files (TOML) and their schema errors."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jvo
+from jvo import obstacles as obs
+
+ROOT = Path(__file__).resolve().parents[2]
+SQUARE = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]
+
+
+@pytest.mark.parametrize("name", ["circle4", "circle6", "circle20"])
+def test_shipped_scenario_files_load_and_round_trip(name, tmp_path):
+    scen = jvo.scenarios.load(ROOT / "scenarios" / f"{name}.toml")
+    assert scen.name == name and scen.description
+    again = jvo.scenarios.load(jvo.scenarios.save(scen, tmp_path / "s.toml"))
+    for field in ("starts", "goals", "radii"):
+        np.testing.assert_array_equal(getattr(again, field), getattr(scen, field))
+    assert len(again.obstacles) == len(scen.obstacles)
+    for a, b in zip(again.obstacles, scen.obstacles, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert again.planner == scen.planner and again.duration == scen.duration
+    assert again.params().horizon == scen.params().horizon
+
+
+def test_circle_files_match_the_paper_tasks():
+    c6 = jvo.scenarios.load(ROOT / "scenarios" / "circle6.toml")
+    ref = jvo.scenarios.antipodal_circle(6, 4.0, 0.2)
+    np.testing.assert_allclose(c6.starts, ref.starts)
+    np.testing.assert_allclose(c6.goals, ref.goals)
+    assert c6.params().horizon == 20
+    c20 = jvo.scenarios.load(ROOT / "scenarios" / "circle20.toml")
+    assert c20.n_agents == 20 and c20.radii[0] == 0.1 and c20.params().horizon == 25
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+AGENT = '[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\n'
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("nme = 'x'\n" + AGENT, r"bad.toml: nme: unknown key"),
+        ("name = 'x'\n", r"bad.toml: agents: give either"),
+        ('[[agents]]\nstart = [0, 0]\n', r"agents\[0\].goal: missing"),
+        ('[[agents]]\nstart = [0]\ngoal = [1, 1]\n', r"agents\[0\].start: expected a list"),
+        (AGENT + "radius = -1\n", r"agents\[0\].radius: must be > 0"),
+        (AGENT + "u_max = 3\n", r"agents\[0\].u_max: planner parameters are team-wide"),
+        (AGENT + "[planner]\nhorizn = 3\n", r"planner.horizn: unknown key"),
+        (AGENT + "[planner]\nhorizon = -3\n", r"invalid planner parameters: horizon"),
+        (AGENT + "[noise]\nscale = 0\n", r"noise.scale: must be > 0"),
+        (AGENT + "[[obstacles]]\nvertices = [[2, -1], [2, 1], [3, 1], [3, -1]]\n",
+         r"obstacles\[0\].vertices is clockwise"),
+        (AGENT + "[[obstacles]]\nvertices = [[2, -1], [3, -1], [3, 1], [2.9, 0], [2, 1]]\n",
+         r"not strictly convex"),
+        (AGENT + "[[obstacles]]\nvertices = [[-1, -1], [1, -1], [1, 1], [-1, 1]]\n",
+         r"agent 0's start \[0.0, 0.0\] is inside obstacles\[0\]"),
+        (AGENT + "[[obstacles]]\nvertices = [[4, -1], [6, -1], [6, 1], [4, 1]]\n",
+         r"agent 0's goal .* is inside obstacles\[0\]"),
+        ("[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\ndelta = 0.1\n"
+         "[[agents]]\nstart = [0, 2]\ngoal = [5, 2]\n", r"agents\[1\].delta: give it for every"),
+        ("x = [1,\n", r"not valid TOML"),
+    ],
+)
+def test_schema_errors_name_file_key_and_problem(tmp_path, text, match):
+    with pytest.raises(jvo.ScenarioError, match=match):
+        jvo.scenarios.load(_write(tmp_path, text))
+
+
+def test_non_convex_obstacle_as_convex_parts(tmp_path):
+    text = AGENT + (
+        "[[obstacles]]\nparts = [[[2, 1], [4, 1], [4, 2], [2, 2]], [[2, 2], [3, 2], [3, 4], [2, 4]]]\n"
+    )
+    scen = jvo.scenarios.load(_write(tmp_path, text))
+    assert len(scen.obstacles) == 2
+
+
+@pytest.mark.parametrize(
+    "poly, match",
+    [
+        (SQUARE[::-1], "clockwise"),
+        ([[0, 0], [1, 0], [1, 0], [0, 1]], "degenerate edge"),
+        ([[0, 0], [1, 0], [2, 0], [1, 1]], "collinear"),
+        ([[0, 0], [2, 0], [1, 0.5], [2, 2], [0, 2]], "reflex vertex"),
+        ([[0, 0], [1, 0]], "m >= 3"),
+        ([[0, 0], [1, np.nan], [0, 1]], "NaN"),
+    ],
+)
+def test_invalid_polygons_are_rejected(poly, match):
+    with pytest.raises(jvo.ScenarioError, match=match):
+        obs.check_polygon(poly)
+
+
+def test_star_pentagram_is_rejected():
+    ang = np.pi / 2 + 4 * np.pi / 5 * np.arange(5)  # visits the pentagon's vertices two apart
+    with pytest.raises(jvo.ScenarioError, match="winds 2"):
+        obs.check_polygon(np.stack([np.cos(ang), np.sin(ang)], axis=1))
+
+
+def test_per_agent_risk_and_noise_reach_the_params(tmp_path):
+    text = (
+        "[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\ndelta = 0.05\nepsilon = 0.001\n"
+        "[[agents]]\nstart = [0, 2]\ngoal = [5, 2]\ndelta = 0.2\nepsilon = 0.02\n"
+        "[planner]\nhorizon = 12\n[noise]\nscale = 4\n"
+    )
+    scen = jvo.scenarios.load(_write(tmp_path, text))
+    np.testing.assert_array_equal(scen.deltas, [0.05, 0.2])
+    np.testing.assert_array_equal(scen.epsilons, [0.001, 0.02])
+    params = scen.params()
+    assert params.horizon == 12
+    np.testing.assert_allclose(np.diag(params.W), 4 * np.diag(jvo.Params().W))
