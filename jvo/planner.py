@@ -20,6 +20,7 @@ import numpy as np
 import bnb
 
 from ._errors import StateError
+from .obstacles import pack
 from .params import Params
 from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
@@ -78,19 +79,50 @@ class Plan:
 class AgentProblem:
     """Agent i's disjunctive QP and the meaning of its groups.
 
-    qp: the `bnb.DisjunctiveQP` (decision U (2N,)); group_neighbour, group_step: (G,) the
-    neighbour j and horizon step k (0-based, i.e. x_{k+1}) of each group; backoff: (G, M) [m/s]
-    tightening of each grouped row; ttc: (G,) [s] time of closest approach of the pair;
-    n_always: always-on rows before the grouped ones.
+    qp: the `bnb.DisjunctiveQP` (decision U (2N,)). Its first ``n_always`` rows are the velocity
+    bounds; then come the grouped rows, group g being rows ``n_always + group_ptr[g] …
+    n_always + group_ptr[g+1] − 1``: first the VO groups (neighbour, step; M rows each), then the
+    polygon groups (obstacle, step; one row per edge).
+
+    group_neighbour: (G,) neighbour j of a VO group, −1 for a polygon group;
+    group_obstacle: (G,) polygon o of a polygon group, −1 for a VO group;
+    group_step: (G,) horizon step k (0-based, i.e. x_{k+1});
+    group_ptr: (G+1,) offsets of the groups into the grouped rows;
+    backoff: (R,) tightening of each grouped row [m/s for VO rows, m for edges];
+    ttc: (G,) [s] time of closest approach of a VO pair, 0 for polygons (most urgent);
+    overlaps: predicted-overlap pairs handled by the SPEC §3 fallback.
     """
 
     qp: bnb.DisjunctiveQP
     group_neighbour: np.ndarray
+    group_obstacle: np.ndarray
     group_step: np.ndarray
+    group_ptr: np.ndarray
     backoff: np.ndarray
     ttc: np.ndarray
     n_always: int
     overlaps: int
+
+    @property
+    def n_vo_groups(self) -> int:
+        return int(np.sum(self.group_neighbour >= 0))
+
+    def group_max(self, values: np.ndarray) -> np.ndarray:
+        """(G,) maximum of per-grouped-row ``values`` (R,) within each group."""
+        if self.group_step.size == 0:
+            return np.zeros(0)
+        return np.maximum.reduceat(values, self.group_ptr[:-1])
+
+    def group_argmax(self, values: np.ndarray) -> np.ndarray:
+        """(G,) position within its group of each group's largest ``values`` (R,) entry."""
+        G = self.group_step.size
+        if G == 0:
+            return np.zeros(0, dtype=np.int64)
+        sizes = np.diff(self.group_ptr)
+        owner = np.repeat(np.arange(G), sizes)
+        pad = np.full((G, int(sizes.max())), -np.inf)
+        pad[owner, np.arange(values.size) - self.group_ptr[owner]] = values
+        return np.argmax(pad, axis=1)
 
 
 def _to_numpy(tree: TeamProblems) -> TeamProblems:
@@ -109,24 +141,34 @@ class Planner:
     Args:
         params: the formulation (`jvo.Params()` defaults, or `jvo.Params.paper()`).
         scenario: goals and radii of the team (starts are not used).
-        deltas: optional (n,) per-agent risk bounds δ_i (default ``params.delta`` for all).
+        deltas: optional (n,) per-agent VO risk bounds δ_i (default: the scenario's, else
+            ``params.delta`` for all).
+        epsilons: optional (n,) per-agent obstacle risk bounds ε_i (default: the scenario's, else
+            ``params.epsilon``).
     """
 
     name = "ours"
 
-    def __init__(self, params: Params, scenario: Scenario, deltas: Sequence[float] | None = None):
+    def __init__(self, params: Params, scenario: Scenario, deltas: Sequence[float] | None = None,
+                 epsilons: Sequence[float] | None = None):
         self.params = params
         self.scenario = scenario
         n = scenario.n_agents
-        self.deltas = np.full(n, params.delta) if deltas is None else np.asarray(deltas, float)
-        if self.deltas.shape != (n,) or np.any((self.deltas <= 0) | (self.deltas >= 0.5)):
-            raise StateError(f"deltas must be (n,) = ({n},) values in (0, 0.5), got {self.deltas}.")
+        for name, given, own, default in (("deltas", deltas, scenario.deltas, params.delta),
+                                          ("epsilons", epsilons, scenario.epsilons, params.epsilon)):
+            value = given if given is not None else own
+            arr = np.full(n, default) if value is None else np.asarray(value, float)
+            if arr.shape != (n,) or np.any((arr <= 0) | (arr >= 0.5)):
+                raise StateError(f"{name} must be (n,) = ({n},) values in (0, 0.5), got {arr}.")
+            setattr(self, name, arr)
+        self._obstacles = pack(scenario.obstacles)
         self.mats = qp_matrices(params)
         self._H = np.asarray(self.mats.H)
         self._LvSu = np.asarray(self.mats.LvSu)  # shape: (N, 2, nU)
         self._vel_rows = self._LvSu.reshape(2 * params.horizon, -1)
         self._Su = np.asarray(self.mats.Su)
         self._Sx = np.asarray(self.mats.Sx)
+        self._LpSu = np.asarray(self.mats.LpSu)  # shape: (N, 2, nU)
         nu = params.model.nu
         self._lb = np.full(params.horizon * nu, -params.u_max)
         self._ub = np.full(params.horizon * nu, params.u_max)
@@ -137,6 +179,7 @@ class Planner:
         """Forget the warm-start sides (call between independent runs)."""
         n, N = self.scenario.n_agents, self.params.horizon
         self._prev_sides = np.full((n, n, N), -1, dtype=np.int64)
+        self._prev_obs_sides = np.full((n, len(self.scenario.obstacles), N), -1, dtype=np.int64)
         self._step = 0
 
     # ----------------------------------------------------------------- assembly
@@ -153,14 +196,17 @@ class Planner:
             )
         return states
 
-    def _team_inputs(self) -> tuple:
-        """The per-run arguments of `team_problems` after ``states`` (references, radii, deltas)."""
-        return (self.scenario.references, self.scenario.radii, self.deltas)
+    def _team_inputs(self) -> dict:
+        """The per-run keyword arguments of `team_problems` besides ``states``."""
+        normals, offsets, valid = self._obstacles
+        return dict(refs=self.scenario.references, radii=self.scenario.radii, deltas=self.deltas,
+                    epsilons=self.epsilons, obs_normals=normals, obs_offsets=offsets,
+                    obs_valid=valid)
 
     def team(self, states) -> TeamProblems:
         """Every agent's QP data for team ``states`` (n, 4), as numpy arrays (one JAX call)."""
         states = self._check(states)
-        out = team_problems(states, *self._team_inputs(), self.mats, self.params)
+        out = team_problems(states, mats=self.mats, params=self.params, **self._team_inputs())
         return _to_numpy(out)
 
     def agent_problem(self, team: TeamProblems, agent: int) -> AgentProblem:
@@ -169,37 +215,60 @@ class Planner:
         N, M = self.params.horizon, self.params.n_sides
         js = np.flatnonzero(team.mask[i])
         normals = team.vo_normals[i, js]  # shape: (nj, N, M, 2)
-        G = js.size * N
-        group_neighbour = np.repeat(js, N)
-        group_step = np.tile(np.arange(N), js.size)
-        rows = np.einsum("gmd,gdu->gmu", normals.reshape(G, M, 2), self._LvSu[group_step])
+        G_vo = js.size * N
+        vo_rows = np.einsum("gmd,gdu->gmu", normals.reshape(G_vo, M, 2),
+                            self._LvSu[np.tile(np.arange(N), js.size)]).reshape(G_vo * M, self._H.shape[0])
+        # Polygon groups: the active (step, obstacle) pairs, one row per valid edge.
+        ks, os = np.nonzero(team.obs_active[i])  # shape: (G_o,) each
+        sel = team.obs_valid[os]  # shape: (G_o, E)
+        gi, es = np.nonzero(sel)
+        kr, orow = ks[gi], os[gi]
+        obs_rows = np.einsum("rd,rdu->ru", team.obs_normals[orow, es], self._LpSu[kr]).reshape(
+            es.size, self._H.shape[0])
+        sizes = np.concatenate([np.full(G_vo, M), sel.sum(axis=1)]).astype(np.int64)
+        group_ptr = np.concatenate([[0], np.cumsum(sizes)])
         n_always = self._vel_rows.shape[0]
-        A = np.concatenate([self._vel_rows, rows.reshape(G * M, self._vel_rows.shape[1])])
-        l = np.concatenate([team.vel_lower[i], team.vo_lower[i, js].reshape(G * M)])
-        u = np.concatenate([team.vel_upper[i], np.full(G * M, np.inf)])
-        groups = n_always + np.arange(G * M).reshape(G, M)
+        A = np.concatenate([self._vel_rows, vo_rows, obs_rows])
+        l = np.concatenate([team.vel_lower[i], team.vo_lower[i, js].reshape(G_vo * M),
+                            team.obs_lower[i, kr, orow, es]])
+        u = np.concatenate([team.vel_upper[i], np.full(A.shape[0] - n_always, np.inf)])
+        groups = bnb.Groups(n_always + np.arange(group_ptr[-1]), group_ptr)
         qp = bnb.DisjunctiveQP(
             self._H, team.q[i], A, l, u, groups, lb=self._lb, ub=self._ub,
             const=float(team.const[i]),
         )
+        G_o = ks.size
         return AgentProblem(
-            qp=qp, group_neighbour=group_neighbour, group_step=group_step,
-            backoff=team.vo_backoff[i, js].reshape(G, M), ttc=np.repeat(team.ttc[i, js], N),
+            qp=qp,
+            group_neighbour=np.concatenate([np.repeat(js, N), np.full(G_o, -1)]),
+            group_obstacle=np.concatenate([np.full(G_vo, -1), os]),
+            group_step=np.concatenate([np.tile(np.arange(N), js.size), ks]),
+            group_ptr=group_ptr,
+            backoff=np.concatenate([team.vo_backoff[i, js].reshape(G_vo * M),
+                                    team.obs_backoff[i, kr, orow, es]]),
+            ttc=np.concatenate([np.repeat(team.ttc[i, js], N), np.zeros(G_o)]),
             n_always=n_always, overlaps=int(team.overlap[i, js].sum()),
         )
 
     # ----------------------------------------------------------------- solving
     def _warm_sides(self, agent: int, prob: AgentProblem) -> np.ndarray:
-        k_next = prob.group_step + 1
-        prev = self._prev_sides[agent]
-        warm = np.where(
-            k_next < self.params.horizon,
-            prev[prob.group_neighbour, np.minimum(k_next, self.params.horizon - 1)], -1,
-        )
-        # The last step has no shifted predecessor: repeat the choice of the step before it.
-        last = prob.group_step == self.params.horizon - 1
-        warm[last] = prev[prob.group_neighbour[last], self.params.horizon - 1]
+        """The previous step's sides shifted by one step (the last step repeats its predecessor's)."""
+        N = self.params.horizon
+        shifted = np.minimum(prob.group_step + 1, N - 1)
+        vo = prob.group_neighbour >= 0
+        warm = np.empty(prob.group_step.size, dtype=np.int64)
+        warm[vo] = self._prev_sides[agent, prob.group_neighbour[vo], shifted[vo]]
+        warm[~vo] = self._prev_obs_sides[agent, prob.group_obstacle[~vo], shifted[~vo]]
         return warm
+
+    def _remember(self, agent: int, prob: AgentProblem, sides: np.ndarray | None) -> None:
+        self._prev_sides[agent].fill(-1)
+        self._prev_obs_sides[agent].fill(-1)
+        if sides is None or not sides.size:
+            return
+        vo = prob.group_neighbour >= 0
+        self._prev_sides[agent, prob.group_neighbour[vo], prob.group_step[vo]] = sides[vo]
+        self._prev_obs_sides[agent, prob.group_obstacle[~vo], prob.group_step[~vo]] = sides[~vo]
 
     def _solve(self, prob: AgentProblem, agent: int, t_assembly: float) -> Plan:
         p = self.params
@@ -214,8 +283,8 @@ class Planner:
             soft_prob = soften(prob, p)
             # Every side choice is feasible in the soft problem: complete the warm sides (the
             # largest free-motion margin where there is none) so that B&B starts from a plan.
-            lower = prob.qp.l[prob.n_always:].reshape(prob.backoff.shape)
-            full = np.where(warm >= 0, warm, np.argmax(-lower, axis=1)) if warm.size else warm
+            lower = prob.qp.l[prob.n_always:]
+            full = np.where(warm >= 0, warm, prob.group_argmax(-lower))
             ssol = bnb.solve(
                 soft_prob.qp, warm_sides=full, node_limit=p.soft_node_limit,
                 time_limit=p.time_limit,
@@ -236,9 +305,7 @@ class Planner:
         else:
             sides = sol.sides
             gap = sol.gap
-        self._prev_sides[agent].fill(-1)
-        if sides is not None and sides.size:
-            self._prev_sides[agent, prob.group_neighbour, prob.group_step] = sides
+        self._remember(agent, prob, sides)
         qp = prob.qp
         objective = float(0.5 * U @ qp.P @ U + qp.q @ U + qp.const)
         nu = p.model.nu
@@ -246,7 +313,7 @@ class Planner:
         stats = PlanStats(
             time=time.perf_counter() - t0 + t_assembly, nodes=int(nodes), qp_solves=int(qp_solves),
             soft=soft, max_slack=float(max_slack), gap=float(gap if gap is not None else np.nan),
-            n_neighbours=int(np.unique(prob.group_neighbour).size),
+            n_neighbours=int(np.unique(prob.group_neighbour[prob.group_neighbour >= 0]).size),
             n_groups=int(prob.group_step.size), overlaps=prob.overlaps,
             warm_optimal=getattr(sol.stats, "warm_sides_optimal", None) if not soft else None,
         )
@@ -342,6 +409,7 @@ def batched_teams(planners: Sequence[Planner], states) -> list[TeamProblems]:
         raise StateError(f"states must have shape (B={len(planners)}, n, nx), got {states.shape}.")
     for p, s in zip(planners, states, strict=True):
         p._check(s)
-    inputs = [np.stack(arrs) for arrs in zip(*(p._team_inputs() for p in planners), strict=True)]
-    out = _to_numpy(team_problems(states, *inputs, p0.mats, p0.params))
+    per_run = [p._team_inputs() for p in planners]
+    inputs = {key: np.stack([r[key] for r in per_run]) for key in per_run[0]}
+    out = _to_numpy(team_problems(states, mats=p0.mats, params=p0.params, **inputs))
     return [TeamProblems(*(a[b] for a in out)) for b in range(len(planners))]

@@ -7,7 +7,12 @@ Per agent ``i`` (decision ``U = [u_0; …; u_{N-1}]``, ``2N`` entries):
 - always-on rows: ``-v_max ≤ Lv x̂_k ≤ v_max`` (loosened to the reachable set when the observed
   speed is already beyond the bound, so the rows are never infeasible on their own);
 - one group per (neighbour j, step k) of ``M`` rows ``n_m · Lv Su_k U ≥ c_m + g_m − n_m · Lv Sx_k x̂_0``
-  (SPEC §3–4), of which at least one must hold.
+  (SPEC §3–4), of which at least one must hold;
+- one group per (polygon o, step k) of ``m_o`` rows ``a_n · Lp Su_k U ≥ c_n + r_i + g_n − a_n · Lp Sx_k x̂_0``
+  (edge half-planes inflated by the agent radius, `jvo.obstacles`), tightened with the position
+  covariance, ``g_n = Φ⁻¹(1 − ε_on) sqrt(a_nᵀ Σp_k a_n)``, ``ε_on = ε_i / (m_o · |obstacles|)``
+  (SPEC §4: per step, Boole over the obstacles, and over the edges of each as the SPEC's
+  allocation). Groups that hold for every input in the box ``|u| ≤ u_max`` are marked inactive.
 
 `team_problems` returns these as arrays for the whole team (and any leading batch axes of runs);
 `jvo.planner` does the one numpy hand-off and builds `bnb.DisjunctiveQP` objects from them.
@@ -34,7 +39,9 @@ class QPMatrices(NamedTuple):
     Sx: (N, nx, nx); Su: (N, nx, nU); H: (nU, nU) cost Hessian; Qbar: (N, nx, nx) stage weights
     (Q for k < N, QN at k = N); LvSx: (N, 2, nx); LvSu: (N, 2, nU); reach: (N, 2) [m/s] largest
     velocity change reachable by step k with ``|u| ≤ u_max``; SigmaV: (N, 2, 2) velocity covariance
-    used for the back-off (capped at ``tightening_steps``); SigmaP: (N, 2, 2) position covariance.
+    used for the back-off (capped at ``tightening_steps``); SigmaP: (N, 2, 2) position covariance
+    (never capped: obstacle rows keep their guarantee at every step); LpSx: (N, 2, nx);
+    LpSu: (N, 2, nU).
     """
 
     Sx: jax.Array
@@ -46,6 +53,8 @@ class QPMatrices(NamedTuple):
     reach: jax.Array
     SigmaV: jax.Array
     SigmaP: jax.Array
+    LpSx: jax.Array
+    LpSu: jax.Array
 
 
 class TeamProblems(NamedTuple):
@@ -57,6 +66,13 @@ class TeamProblems(NamedTuple):
     vo_backoff: (..., n, n, N, M) [m/s] chance tightening g included in ``vo_lower``;
     mask: (..., n, n) neighbour sets B_i; overlap: (..., n, n, N) predicted overlaps (SPEC §3
     fallback); ttc: (..., n, n) [s] time of closest approach; row_risk: (..., n) δ_ij of each agent.
+
+    Polygon rows (O convex polygons padded to E edges; absent when the scenario has none, O = 0):
+    obs_normals: (..., O, E, 2) unit outward edge normals a_n; obs_valid: (..., O, E) False on
+    padding; obs_lower: (..., n, N, O, E) [m] lower bounds of the rows ``(a_n · LpSu_k) U``;
+    obs_backoff: (..., n, N, O, E) [m] the tightening g_n included in ``obs_lower``;
+    obs_active: (..., n, N, O) the group can be violated by some input in the box;
+    obs_risk: (..., n, O) ε_on of each agent's rows on polygon o.
     """
 
     q: jax.Array
@@ -70,6 +86,12 @@ class TeamProblems(NamedTuple):
     overlap: jax.Array
     ttc: jax.Array
     row_risk: jax.Array
+    obs_normals: jax.Array
+    obs_valid: jax.Array
+    obs_lower: jax.Array
+    obs_backoff: jax.Array
+    obs_active: jax.Array
+    obs_risk: jax.Array
 
 
 def qp_matrices(params: Params) -> QPMatrices:
@@ -97,6 +119,7 @@ def qp_matrices(params: Params) -> QPMatrices:
         LvSx=jnp.einsum("ax,kxy->kay", Lv, Sx), LvSu=LvSu,
         reach=params.u_max * jnp.sum(jnp.abs(LvSu), axis=-1),
         SigmaV=SigmaV, SigmaP=SigmaP,
+        LpSx=jnp.einsum("ax,kxy->kay", Lp, Sx), LpSu=jnp.einsum("ax,kxu->kau", Lp, Su),
     )
 
 
@@ -106,6 +129,7 @@ class _Static(NamedTuple):
     horizon: int
     tau: float
     v_max: float
+    u_max: float
     rule: str
     sensing_radius: float
     k_nearest: int
@@ -119,15 +143,38 @@ class _Static(NamedTuple):
     @classmethod
     def of(cls, p: Params) -> _Static:
         return cls(
-            p.horizon, float(p.tau), float(p.v_max), p.neighbours, float(p.sensing_radius),
+            p.horizon, float(p.tau), float(p.v_max), float(p.u_max), p.neighbours, float(p.sensing_radius),
             int(p.k_nearest), float(p.ttc_margin), float(p.near_radius), float(p.vo_inflation),
             None if p.vo_horizon is None else float(p.vo_horizon), p.risk_allocation,
             float(p.filter_window),
         )
 
 
-def _team(states, refs, radii, deltas, mats: QPMatrices, s: _Static) -> TeamProblems:
-    """One run: states (n, nx) observed, refs (n, nx), radii (n,), deltas (n,)."""
+def _obstacle_rows(states, radii, epsilons, normals, offsets, valid, mats: QPMatrices, s: _Static):
+    """Tightened polygon-edge rows of every agent, step and polygon (see the module docstring)."""
+    O = offsets.shape[0]
+    p_free = jnp.einsum("kax,ix->ika", mats.LpSx, states)  # shape: (n, N, 2)
+    n_edges = jnp.maximum(jnp.sum(valid, axis=1), 1)  # shape: (O,)
+    obs_risk = epsilons[:, None] / (n_edges[None, :] * max(O, 1))  # shape: (n, O)
+    backoff = risk.tightening(
+        normals[None, None], mats.SigmaP[None, :, None, None], obs_risk[:, None, :, None]
+    )  # shape: (n, N, O, E)
+    lower = (
+        offsets[None, None] + radii[:, None, None, None] + backoff
+        - jnp.einsum("oed,ikd->ikoe", normals, p_free)
+    )
+    # Smallest value of the row over the input box: -u_max Σ_u |(a_n · LpSu_k)_u|.
+    row_min = -s.u_max * jnp.sum(jnp.abs(jnp.einsum("oed,kdu->koeu", normals, mats.LpSu)), axis=-1)
+    always = jnp.any(valid[None, None] & (row_min[None] >= lower), axis=-1)  # shape: (n, N, O)
+    lower = jnp.where(valid[None, None], lower, 0.0)
+    backoff = jnp.where(valid[None, None], backoff, 0.0)
+    return lower, backoff, ~always, obs_risk
+
+
+def _team(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_valid,
+          mats: QPMatrices, s: _Static) -> TeamProblems:
+    """One run: states (n, nx) observed, refs (n, nx), radii (n,), deltas (n,), epsilons (n,),
+    polygons (O, E, 2) normals, (O, E) offsets and valid flags."""
     n = states.shape[0]
     N = s.horizon
     with jax.named_scope("cost"):
@@ -169,22 +216,31 @@ def _team(states, refs, radii, deltas, mats: QPMatrices, s: _Static) -> TeamProb
             normals, mats.SigmaV[None, None, :, None], row_risk[:, None, None, None]
         )
         vo_lower = offsets + backoff - jnp.einsum("ijkmd,ikd->ijkm", normals, v_free)
+    with jax.named_scope("obstacles"):
+        obs_lower, obs_backoff, obs_active, obs_risk = _obstacle_rows(
+            states, radii, epsilons, obs_normals, obs_offsets, obs_valid, mats, s
+        )
     return TeamProblems(
         q=q, const=const, vel_lower=vel_lower, vel_upper=vel_upper, vo_normals=normals,
         vo_lower=vo_lower, vo_backoff=backoff, mask=mask, overlap=overlap & mask[:, :, None],
-        ttc=ttc, row_risk=row_risk,
+        ttc=ttc, row_risk=row_risk, obs_normals=obs_normals, obs_valid=obs_valid,
+        obs_lower=obs_lower, obs_backoff=obs_backoff, obs_active=obs_active, obs_risk=obs_risk,
     )
 
 
 @functools.partial(jax.jit, static_argnames="static")
-def _team_batched(states, refs, radii, deltas, mats, static):
+def _team_batched(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_valid,
+                  mats, static):
     fn = functools.partial(_team, mats=mats, s=static)
     for _ in range(states.ndim - 2):
         fn = jax.vmap(fn)
-    return fn(states, refs, radii, deltas)
+    return fn(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_valid)
 
 
-def team_problems(states, refs, radii, deltas, mats: QPMatrices, params: Params) -> TeamProblems:
+def team_problems(
+    states, refs, radii, deltas, mats: QPMatrices, params: Params, *,
+    epsilons=None, obs_normals=None, obs_offsets=None, obs_valid=None,
+) -> TeamProblems:
     """Every agent's QP data for one control step, for all agents (and runs) in one jitted call.
 
     Args:
@@ -192,8 +248,19 @@ def team_problems(states, refs, radii, deltas, mats: QPMatrices, params: Params)
         refs: (..., n, nx) reference states ``[goal, 0, 0]``.
         radii: (..., n) [m]; deltas: (..., n) per-agent VO risk bounds δ_i.
         mats: `qp_matrices(params)`; params: the formulation (its options are static).
+        epsilons: (..., n) per-agent obstacle risk bounds ε_i (default ``params.epsilon``).
+        obs_normals, obs_offsets, obs_valid: (..., O, E, 2), (..., O, E), (..., O, E) polygons
+            from `jvo.obstacles.pack` (default: no obstacles).
 
     Returns:
         `TeamProblems` of jax arrays with the same leading axes.
     """
-    return _team_batched(states, refs, radii, deltas, mats, _Static.of(params))
+    batch = jnp.shape(radii)[:-1]
+    if epsilons is None:
+        epsilons = jnp.full(jnp.shape(radii), params.epsilon)
+    if obs_normals is None:
+        obs_normals = jnp.zeros((*batch, 0, 3, 2))
+        obs_offsets = jnp.zeros((*batch, 0, 3))
+        obs_valid = jnp.zeros((*batch, 0, 3), dtype=bool)
+    return _team_batched(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_valid,
+                         mats, _Static.of(params))

@@ -30,7 +30,7 @@ __all__ = ["SoftProblem", "soften", "GEOMETRY_FACTOR"]
 
 GEOMETRY_FACTOR = 10.0
 _SLACK_RIDGE = 10.0
-_MAX_SLACK = 100.0  # [m/s] finite box for the geometry slack (velocities differ by < 30 m/s)
+_MAX_SLACK = 100.0  # [m/s or m] finite box for the geometry slack (velocities differ by < 30 m/s)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -53,7 +53,6 @@ def soften(prob, params: Params) -> SoftProblem:
     qp = prob.qp
     n_u = qp.P.shape[0]
     G = prob.group_step.size
-    M = prob.backoff.shape[1] if G else 0
     weights = params.soft_weight / ((prob.group_step + 1.0) * (1.0 + prob.ttc))  # shape: (G,)
     P = np.zeros((n_u + 2 * G, n_u + 2 * G))
     P[:n_u, :n_u] = qp.P
@@ -62,12 +61,13 @@ def soften(prob, params: Params) -> SoftProblem:
     n_rows = qp.A.shape[0]
     A = np.zeros((n_rows, n_u + 2 * G))
     A[:, :n_u] = qp.A
-    grouped = prob.n_always + np.arange(G * M)
-    owner = np.repeat(np.arange(G), M)
+    R = prob.group_ptr[-1]
+    grouped = prob.n_always + np.arange(R)
+    owner = np.repeat(np.arange(G), np.diff(prob.group_ptr))
     A[grouped, n_u + owner] = 1.0
     A[grouped, n_u + G + owner] = 1.0
     lb = np.concatenate([qp.lb, np.zeros(2 * G)])
-    ub = np.concatenate([qp.ub, prob.backoff.max(axis=1) if G else [], np.full(G, _MAX_SLACK)])
-    groups = prob.n_always + np.arange(G * M).reshape(G, M)
+    ub = np.concatenate([qp.ub, prob.group_max(prob.backoff), np.full(G, _MAX_SLACK)])
+    groups = bnb.Groups(grouped, prob.group_ptr)
     soft = bnb.DisjunctiveQP(P, q, A, qp.l, qp.u, groups, lb=lb, ub=ub, const=qp.const)
     return SoftProblem(qp=soft, n_u=n_u, n_groups=G)
