@@ -13,6 +13,7 @@ from ._errors import BnBError as BnBError
 from .bigm import BigM as BigM
 from .presolve import PresolveReport as PresolveReport
 from .problem import DisjunctiveQP as DisjunctiveQP
+from .problem import Groups as Groups
 from .search import solve as solve
 from .solution import Solution as Solution
 from .solution import Stats as Stats
@@ -24,6 +25,6 @@ except _metadata.PackageNotFoundError:  # running from a source tree that is not
     __version__ = "0+unknown"
 
 __all__ = [
-    "BigM", "BnBError", "DisjunctiveQP", "PresolveReport", "Solution", "Stats", "Status", "solve",
+    "BigM", "BnBError", "DisjunctiveQP", "Groups", "PresolveReport", "Solution", "Stats", "Status", "solve",
     "__version__",
 ]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,8 +41,41 @@ def _finite(name: str, arr: np.ndarray) -> None:
         raise BnBError(f"{name} must be finite, got {arr[idx]} at index {tuple(map(int, idx))}")
 
 
+class Groups(NamedTuple):
+    """Groups in compressed form: group g is ``rows[ptr[g]:ptr[g + 1]]``.
+
+    rows: (R,) int row indices into A; ptr: (n_groups + 1,) int offsets, ptr[0] = 0,
+    ptr[-1] = R, strictly increasing (no empty group). Validated without a per-group loop, for
+    callers (the planner) that build many groups of different sizes.
+    """
+
+    rows: np.ndarray
+    ptr: np.ndarray
+
+
 def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
     """Validate `groups` and flatten it to CSR arrays (group_rows, group_ptr)."""
+    if isinstance(groups, Groups):
+        rows = np.asarray(groups.rows)
+        ptr = np.asarray(groups.ptr)
+        if rows.ndim != 1 or ptr.ndim != 1 or ptr.size < 1 or not (
+            np.issubdtype(rows.dtype, np.integer) and np.issubdtype(ptr.dtype, np.integer)
+        ):
+            raise BnBError("Groups(rows, ptr) needs 1-D integer arrays with ptr of size >= 1")
+        if ptr[0] != 0 or ptr[-1] != rows.size or np.any(np.diff(ptr) <= 0):
+            raise BnBError(
+                f"Groups.ptr must start at 0, end at len(rows) = {rows.size} and increase strictly "
+                f"(no empty group), got {ptr.tolist()[:10]}..."
+            )
+        out = (rows < 0) | (rows >= m)
+        if out.any():
+            k = int(np.flatnonzero(out)[0])
+            g = int(np.searchsorted(ptr, k, side="right") - 1)
+            raise BnBError(
+                f"group {g} holds row index {int(rows[k])}, out of range: A has {m} rows "
+                f"(valid indices 0..{m - 1})"
+            )
+        return _check_disjoint(rows.astype(np.int64), ptr.astype(np.int64).tolist())
     if (isinstance(groups, np.ndarray) and groups.ndim == 2 and groups.shape[1] > 0
             and np.issubdtype(groups.dtype, np.integer)):
         # Equal-sized groups (the planner's (G, M) layout): validate without a Python loop.
@@ -116,7 +150,8 @@ class DisjunctiveQP:
         q: (n,) linear cost.
         A: (m, n) constraint rows.
         l, u: (m,) row bounds, l ≤ u, ±inf for "no bound".
-        groups: sequence of n_groups non-empty int arrays of row indices into A; disjoint.
+        groups: sequence of n_groups non-empty int arrays of row indices into A, disjoint; or a
+            (G, M) int array of equal-sized groups; or a `Groups` (CSR) tuple.
         lb, ub: (n,) variable box (default: unbounded).
         const: constant added to the objective.
 

@@ -16,7 +16,7 @@ def _data(n=3, m=4):
 
 def test_public_api():
     for name in ("DisjunctiveQP", "solve", "Solution", "Status", "BigM", "BnBError", "Stats",
-                 "PresolveReport", "__version__"):
+                 "PresolveReport", "Groups", "__version__"):
         assert hasattr(bnb, name)
         assert name in bnb.__all__
     assert isinstance(bnb.__version__, str)
@@ -138,3 +138,22 @@ def test_two_dimensional_groups_equal_the_list_form():
         bnb.DisjunctiveQP(P, q, A, l, u, np.array([[1, 2], [3, 4], [5, 9]]))
     with pytest.raises(bnb.BnBError, match="more than once"):
         bnb.DisjunctiveQP(P, q, A, l, u, np.array([[1, 2], [2, 4]]))
+
+
+def test_csr_groups_equal_the_list_form_and_are_validated():
+    data = _data(m=6)
+    lists = [np.array([0, 1, 2]), np.array([3]), np.array([4, 5])]
+    ref = bnb.DisjunctiveQP(**{**data, "groups": lists})
+    csr = bnb.DisjunctiveQP(**{**data, "groups": bnb.Groups(np.arange(6), np.array([0, 3, 4, 6]))})
+    np.testing.assert_array_equal(csr.group_rows, ref.group_rows)
+    np.testing.assert_array_equal(csr.group_ptr, ref.group_ptr)
+    assert all(np.array_equal(a, b) for a, b in zip(csr.groups, ref.groups, strict=True))
+    for rows, ptr, match in [
+        (np.arange(6), np.array([0, 3, 3, 6]), "increase strictly"),
+        (np.arange(6), np.array([0, 3, 5]), "end at len"),
+        (np.array([0, 1, 9]), np.array([0, 1, 3]), "group 1 holds row index 9"),
+        (np.array([0, 1, 1]), np.array([0, 1, 3]), "more than once"),
+        (np.arange(3.0), np.array([0, 3]), "integer"),
+    ]:
+        with pytest.raises(bnb.BnBError, match=match):
+            bnb.DisjunctiveQP(**{**data, "groups": bnb.Groups(rows, ptr)})
