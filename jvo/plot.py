@@ -22,7 +22,9 @@ __all__ = [
     "agent_colors",
     "input_profile",
     "obstacles",
+    "paths_by_parameter",
     "save_figures",
+    "save_paths_by_parameter",
     "snapshots",
     "solve_times",
     "trajectories",
@@ -99,6 +101,66 @@ def trajectories(run, ax=None, *, discs: bool = True, title: str | None = None):
     ax.set_ylabel("y [m]")
     ax.set_title(title if title is not None else run.info.get("scenario", "trajectories"))
     return ax
+
+
+def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title: str | None = None,
+                       inflate: bool = True):
+    """Several runs of the same scenario on one map, one colour per run (the paper's corridor
+    figure: the paths for each risk bound ε).
+
+    Args:
+        runs: `jvo.simulate.Run` records of the same scenario (same obstacles, starts, goals).
+        labels: one legend label per run (e.g. ``"ε = 0.01"``).
+        ax: matplotlib Axes, or None for a new one.
+        title: axes title (default: the scenario name).
+        inflate: also outline each obstacle grown by the first agent's radius (the region its
+            centre must avoid; the square-cut union of edge half-planes of `jvo.obstacles`).
+    """
+    if len(runs) != len(labels) or not runs:
+        raise JvoError(f"paths_by_parameter needs one label per run, got {len(runs)} runs and "
+                       f"{len(labels)} labels.")
+    ax = _new_ax(ax)
+    first = runs[0]
+    obstacles(first.obstacles, ax)
+    if inflate and len(first.obstacles):
+        from .obstacles import halfplanes
+
+        r = float(np.asarray(first.radii)[0])
+        for poly in first.obstacles:
+            a, c = halfplanes(poly)
+            # Vertices of the grown polygon {p: a p <= c + r}: intersections of consecutive lines.
+            a2, c2 = np.roll(a, -1, axis=0), np.roll(c, -1)
+            grown = np.array([np.linalg.solve(np.stack([a[k], a2[k]]), [c[k] + r, c2[k] + r])
+                              for k in range(len(a))])
+            ax.add_patch(Polygon(grown, closed=True, fill=False, edgecolor="0.4", linestyle=":",
+                                 linewidth=0.8, zorder=1))
+    colors = [f"C{k % 10}" for k in range(len(runs))]
+    for run, label, col in zip(runs, labels, colors, strict=True):
+        pos = np.asarray(run.states)[:, :, :2]
+        for i in range(pos.shape[1]):
+            ax.plot(pos[:, i, 0], pos[:, i, 1], color=col, linewidth=1.4, zorder=2,
+                    label=label if i == 0 else None)
+    pos0 = np.asarray(first.states)[0, :, :2]
+    ax.scatter(pos0[:, 0], pos0[:, 1], facecolors="none", edgecolors="k", marker="o", s=30, zorder=3)
+    ax.scatter(first.goals[:, 0], first.goals[:, 1], c="k", marker="x", s=30, zorder=3)
+    ax.legend(loc="best", fontsize="small")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title if title is not None else first.info.get("scenario", "paths"))
+    return ax
+
+
+def save_paths_by_parameter(runs: Sequence, labels: Sequence[str], path: str | Path, *,
+                            title: str | None = None, dpi: int = 120) -> Path:
+    """Write `paths_by_parameter` as a PNG at ``path`` (parent folders created). Returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = Figure(figsize=(8, 5), layout="constrained")
+    paths_by_parameter(runs, labels, fig.add_subplot(), title=title)
+    fig.savefig(path, dpi=dpi)
+    return path
 
 
 def _index(run, t: float) -> int:
