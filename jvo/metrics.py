@@ -33,6 +33,8 @@ __all__ = [
     "PairDistances",
     "arrival",
     "closest_approach",
+    "command_inputs",
+    "command_smoothness",
     "format_summary",
     "mean_squared_jerk",
     "obstacle_clearance",
@@ -41,6 +43,7 @@ __all__ = [
     "segment_polygon_clearance",
     "summarize",
     "total_variation",
+    "track_commands",
 ]
 
 logger = logging.getLogger(__name__)
@@ -120,6 +123,67 @@ def path_length_ratio(states, goals) -> np.ndarray:
 
 
 
+def command_inputs(commands, v0, tau: float) -> np.ndarray:
+    """The accelerations that realise velocity commands instantly (a single integrator).
+
+    ``a_t = (c_t − c_{t−1}) / tau`` with ``c_{−1} = v0``: the input a double integrator needs to
+    hold each command from the step it is given (the "raw commands" of `command_smoothness`).
+
+    Args:
+        commands: (T, n, 2) float64 [m/s]; v0: (n, 2) [m/s] initial velocities; tau [s].
+
+    Returns:
+        (T, n, 2) [m/s²].
+    """
+    c = np.asarray(commands, dtype=np.float64)
+    prev = np.concatenate([np.asarray(v0, dtype=np.float64)[None], c[:-1]])
+    return (c - prev) / tau
+
+
+def track_commands(commands, v0, tau: float, u_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity commands through the acceleration-limited double integrator (open loop, no noise).
+
+    ``u_t = clip((c_t − v_t)/tau, −u_max, u_max)`` per axis, ``v_{t+1} = v_t + tau·u_t`` from
+    ``v_0 = v0``: the same input bound as the MPC planners' (SPEC §7), so that the smoothness of a
+    velocity-command planner is measured on inputs a double-integrator agent could apply.
+
+    Args:
+        commands: (T, n, 2) float64 [m/s]; v0: (n, 2) [m/s]; tau [s]; u_max [m/s²].
+
+    Returns:
+        inputs: (T, n, 2) [m/s²]; velocities: (T+1, n, 2) [m/s].
+    """
+    c = np.asarray(commands, dtype=np.float64)
+    v = np.empty((c.shape[0] + 1,) + c.shape[1:])
+    v[0] = v0
+    u = np.empty_like(c)
+    for t in range(c.shape[0]):
+        u[t] = np.clip((c[t] - v[t]) / tau, -u_max, u_max)
+        v[t + 1] = v[t] + tau * u[t]
+    return u, v
+
+
+def command_smoothness(commands, v0, tau: float, u_max: float) -> dict:
+    """SPEC §9 smoothness of velocity commands, raw and through the limited double integrator.
+
+    ``raw``: of `command_inputs` (the velocity applied instantly, whatever acceleration it takes);
+    ``tracked``: of the inputs of `track_commands` (``|u| ≤ u_max``), plus the RMS lag
+    ``lag_rms`` [m/s] of the tracked velocity behind the command. Each has ``mean_squared_jerk``
+    [m²/s⁶] and ``total_variation`` [m/s², per agent, mean over agents].
+    """
+    raw = command_inputs(commands, v0, tau)
+    tracked, v = track_commands(commands, v0, tau, u_max)
+    lag = np.asarray(commands, dtype=np.float64) - v[1:]
+    out = {}
+    for name, u in (("raw", raw), ("tracked", tracked)):
+        out[name] = {
+            "mean_squared_jerk": _num(mean_squared_jerk(u, tau)),
+            "total_variation": _num(total_variation(u).mean()) if len(u) else None,
+        }
+    out["tracked"]["lag_rms"] = _num(np.sqrt(np.mean(np.sum(lag * lag, axis=-1))))
+    return out
+
+
 def _num(x) -> float | None:
     """A finite float, or None (JSON null) for NaN / inf."""
     x = float(x)
@@ -167,18 +231,22 @@ def _count_stats(counts: np.ndarray) -> dict:
     return {"mean": _num(c.mean()), "max": int(c.max())}
 
 
-def summarize(run, scenario=None) -> dict:
+def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
     """Every SPEC §9 metric of a run as a JSON-able dict (floats, ints, bools, lists; NaN -> None).
 
     Args:
         run: a `jvo.simulate.Run` (states (T+1, n, 4), inputs (T, n, 2), agent-step statistics).
         scenario: the `jvo.Scenario` it ran; None uses ``run.goals``, ``run.radii`` and
             ``run.obstacles``.
+        u_max: input bound [m/s²] of `command_smoothness` (runs with velocity commands only);
+            None reads it from ``run.info["params"]`` (10 m/s², SPEC §7, if absent).
 
     Returns:
         A dict with at least the ``metrics.json`` keys of DESIGN.md (``safe``, ``reached``,
         ``success``, ``min_distance``, ``min_obstacle_clearance``, ``mean_squared_jerk``,
-        ``soft_steps``, ``solve_time_ms``) and the diagnostics listed in the module docs.
+        ``soft_steps``, ``solve_time_ms``) and the diagnostics listed in the module docs; for runs
+        of velocity-command planners (``run.commands`` set) also ``command_smoothness`` (see
+        `command_smoothness`), None otherwise.
 
     Raises:
         StateError: states or inputs of the wrong shape, or containing NaN / inf.
@@ -232,7 +300,13 @@ def summarize(run, scenario=None) -> dict:
         "soft_fraction": _num(soft.mean()) if soft.size else 0.0,
         "max_slack": _num(np.max(run.max_slack)) if np.size(run.max_slack) else 0.0,
         "overlaps": int(np.sum(run.overlaps)),
+        "command_smoothness": None,
     }
+    if run.commands is not None:
+        if u_max is None:
+            u_max = float(run.info.get("params", {}).get("u_max", 10.0))
+        metrics["command_smoothness"] = command_smoothness(run.commands, states[0, :, 2:4], tau,
+                                                           u_max)
     if collisions:
         logger.info("run collided: %d contacts, min gap %.4f m", collisions, pairs.gap)
     return metrics
@@ -269,4 +343,11 @@ def format_summary(metrics: dict) -> str:
         f"soft steps: {m['soft_steps']} ({_fmt(100 * (m['soft_fraction'] or 0.0), '.2f')} %)   max "
         f"slack {_fmt(m['max_slack'], '.3g')}   overlaps: {m['overlaps']}",
     ]
+    cs = m.get("command_smoothness")
+    if cs:
+        lines.append(
+            f"velocity commands: mean sq. jerk raw {_fmt(cs['raw']['mean_squared_jerk'], '.3g')}, "
+            f"through the limited double integrator {_fmt(cs['tracked']['mean_squared_jerk'], '.3g')}"
+            f" m^2/s^6 (lag {_fmt(cs['tracked']['lag_rms'], '.3g', ' m/s')} rms)"
+        )
     return "\n".join(lines)

@@ -253,3 +253,37 @@ def test_single_agent_run_has_null_distances():
     m = metrics.summarize(make_run(pos))
     assert m["min_distance"] is None and m["min_gap"] is None and m["safe"] and m["success"]
     json.dumps(m, allow_nan=False)
+
+
+def test_command_smoothness_raw_and_through_the_limited_double_integrator():
+    tau, u_max = 0.05, 10.0
+    # one agent: at rest, then a 1 m/s command held for 5 steps, then back to rest
+    commands = np.zeros((10, 1, 2))
+    commands[2:7, 0, 0] = 1.0
+    v0 = np.zeros((1, 2))
+    raw = metrics.command_inputs(commands, v0, tau)
+    assert raw[2, 0, 0] == pytest.approx(20.0) and raw[7, 0, 0] == pytest.approx(-20.0)
+    assert np.count_nonzero(raw) == 2
+    u, v = metrics.track_commands(commands, v0, tau, u_max)
+    # 0.5 m/s per step at 10 m/s²: two steps up, two steps down
+    np.testing.assert_allclose(u[:, 0, 0], [0, 0, 10, 10, 0, 0, 0, -10, -10, 0])
+    np.testing.assert_allclose(v[-1], 0.0, atol=1e-12)
+    assert np.all(np.abs(u) <= u_max)
+    cs = metrics.command_smoothness(commands, v0, tau, u_max)
+    # raw: jumps 20, -20, -20, 20 m/s² between consecutive inputs, over 9 differences
+    assert cs["raw"]["mean_squared_jerk"] == pytest.approx(4 * (20 / tau) ** 2 / 9)
+    assert cs["tracked"]["mean_squared_jerk"] == pytest.approx(4 * (10 / tau) ** 2 / 9)
+    assert cs["raw"]["total_variation"] == pytest.approx(80.0)
+    assert cs["tracked"]["lag_rms"] == pytest.approx(np.sqrt((0.25 + 0.25) / 10))
+
+
+def test_summarize_reports_command_smoothness_only_with_commands():
+    run = swap_run(n=2, steps=6)
+    assert metrics.summarize(run)["command_smoothness"] is None
+    commands = run.states[1:, :, 2:4]
+    with_cmd = make_run(states=run.states, goals=run.goals, commands=commands)
+    m = metrics.summarize(with_cmd, u_max=5.0)
+    expected = metrics.command_smoothness(commands, run.states[0, :, 2:4], run.tau, 5.0)
+    assert m["command_smoothness"] == expected
+    assert "velocity commands" in metrics.format_summary(m)
+    json.dumps(m, allow_nan=False)

@@ -91,3 +91,21 @@ def test_save_figures_writes_pngs(run, tmp_path):
 def test_save_figures_without_obstacles_or_steps(tmp_path):
     still = make_run(np.zeros((1, 2, 2)) + np.array([[0.0, 0.0], [1.0, 0.0]]))
     assert len(plot.save_figures(still, tmp_path)) == 5
+
+
+def test_comparison_figures(tmp_path):
+    runs = {"a": swap_run(n=3, steps=8), "b": swap_run(n=3, steps=8, radius=1.5)}
+    axes = plot.compare_trajectories(runs)
+    assert [ax.get_title() for ax in axes] == ["a", "b"]
+    assert axes[0].get_xlim() == axes[1].get_xlim()
+    axes = plot.compare_profile(runs, agent=1, kind="input")
+    assert len(axes[0].get_lines()) == 2 and "input" in axes[0].get_title()
+    assert plot.compare_solve_times(runs).get_yscale() == "log"
+    with pytest.raises(JvoError, match="kind"):
+        plot.compare_profile(runs, kind="jerk")
+    plt.close("all")
+    paths = plot.save_comparison(runs, tmp_path)
+    assert [p.name for p in paths] == ["compare_trajectories.png", "compare_velocity.png",
+                                       "compare_input.png", "compare_solve_times.png"]
+    assert all(p.stat().st_size > 1000 for p in paths)
+    assert plt.get_fignums() == []

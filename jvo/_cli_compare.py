@@ -1,0 +1,87 @@
+"""``jvo compare``: several planners on the same scenario and seeds, one table and the figures."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .cli import _circle_defaults, _params, _setup_jax
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "compare", help="run several planners on one scenario and seed; table and figures",
+        description="Run planners on the same antipodal circle and seeds (same noise), write "
+        "OUT/table.md, OUT/table.json, every run under OUT/<planner>/seed<S>/, and the "
+        "comparison figures of the first seed (trajectories side by side, velocity and input "
+        "of one agent, computing time per agent-step).",
+    )
+    p.add_argument("scenario", help="'circle' (antipodal circle)")
+    p.add_argument("--agents", type=int, default=4)
+    p.add_argument("--radius", type=float, help="circle radius R [m]")
+    p.add_argument("--agent-radius", type=float, help="agent radius r_i [m]")
+    p.add_argument("--planners", default="ours,vo,pbmpc,orca",
+                   help="comma-separated planner specs NAME[:key=value;key=value], e.g. "
+                   "'ours,vo,pbmpc,pbmpc:d_safe=0.5,orca:perturb=0.01' (default: %(default)s)")
+    p.add_argument("--seeds", default="0", help="comma-separated run seeds (default 0)")
+    p.add_argument("--horizon", type=int, help="prediction steps N")
+    p.add_argument("--duration", type=float, help="simulated time [s]")
+    p.add_argument("--delta", type=float, help="VO risk bound δ_i (default 0.1)")
+    p.add_argument("--noise", type=float, default=1.0, help="scale of the process noise W")
+    p.add_argument("--agent", type=int, default=0, help="agent of the profile figures")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/compare_*)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=cmd_compare)
+
+
+def _spec_name(spec: str) -> str:
+    return spec.partition(":")[0].strip()
+
+
+def cmd_compare(args) -> int:
+    _setup_jax()
+    import jvo
+    from jvo import plot
+    from jvo.baselines import comparison
+
+    if args.scenario != "circle":
+        raise SystemExit(f"unknown scenario {args.scenario!r}: use 'circle'")
+    d = _circle_defaults(args.agents)
+    radius = args.radius if args.radius is not None else d["radius"]
+    agent_radius = args.agent_radius if args.agent_radius is not None else d["agent_radius"]
+    horizon = args.horizon if args.horizon is not None else d["horizon"]
+    duration = args.duration if args.duration is not None else d["duration"]
+    scen = jvo.scenarios.antipodal_circle(args.agents, radius, agent_radius, duration=duration)
+    specs = [s.strip() for s in args.planners.split(",") if s.strip()]
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    params = {}
+    for spec in specs:
+        name = _spec_name(spec)
+        ns = argparse.Namespace(planner=name, delta=args.delta, epsilon=None, neighbours=None,
+                                vo_horizon=None, vo_inflation=None, noise=args.noise)
+        params[name] = _params(ns, horizon)
+    out = args.out or Path("runs") / f"compare_{scen.name}_seed{seeds[0]}"
+    out.mkdir(parents=True, exist_ok=True)
+    result = comparison.compare(scen, specs, params, seeds, progress=True)
+    for label in result.labels:
+        folder = out / label.replace(":", "_").replace(";", "_").replace("=", "-")
+        for seed, run, metrics in zip(result.seeds, result.runs[label], result.metrics[label],
+                                      strict=True):
+            run_dir = folder / f"seed{seed}"
+            run_dir.mkdir(parents=True, exist_ok=True)
+            run.save(run_dir / "run.npz")
+            (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    table = comparison.table_markdown(result)
+    header = (f"{scen.name}: {args.agents} agents, R = {radius} m, r = {agent_radius} m, "
+              f"N = {horizon}, {duration} s, seeds {', '.join(map(str, seeds))}\n\n")
+    (out / "table.md").write_text(header + table)
+    (out / "table.json").write_text(json.dumps(
+        {"scenario": scen.name, "agents": args.agents, "radius": radius,
+         "agent_radius": agent_radius, "horizon": horizon, "duration": duration, "seeds": seeds,
+         "rows": comparison.table_rows(result)}, indent=2))
+    print(header + table)
+    if not args.no_figures:
+        plot.save_comparison(result.first_runs(), out, agent=args.agent)
+    print(f"outputs in {out}/")
+    return 0
