@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .scenarios import Scenario
 
-__all__ = ["Run", "simulate"]
+__all__ = ["Run", "noise_samples", "simulate", "simulate_batch"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -145,6 +147,62 @@ def noise_samples(seed: int, steps: int, n: int, W: np.ndarray, P: np.ndarray):
     return zw @ _sqrtm_psd(W).T, ze @ _sqrtm_psd(P).T
 
 
+class _Recorder:
+    """The arrays of one run being recorded, step by step (shared by `simulate` and `simulate_batch`)."""
+
+    def __init__(self, scenario: Scenario, steps: int, model):
+        n, nx = scenario.n_agents, model.nx
+        self.scenario = scenario
+        self.states = np.zeros((steps + 1, n, nx))
+        self.states[0, :, :4] = scenario.initial_states
+        self.observed = np.zeros((steps, n, nx))
+        self.inputs = np.zeros((steps, n, model.nu))
+        self.floats = {k: np.zeros((steps, n)) for k in ("solve_time", "max_slack", "objective")}
+        self.ints = {k: np.zeros((steps, n), dtype=np.int64) for k in ("nodes", "qp_solves", "overlaps")}
+        self.soft = np.zeros((steps, n), dtype=bool)
+        self.status = np.empty((steps, n), dtype=object)
+        self.commands = None
+
+    def record(self, t: int, plans) -> None:
+        """Store step ``t``'s plans: applied inputs ``u_0`` and the solver statistics."""
+        steps, n = self.soft.shape
+        for i, plan in enumerate(plans):
+            self.inputs[t, i] = plan.u[0]
+            s = plan.stats
+            self.floats["solve_time"][t, i] = s.time
+            self.floats["max_slack"][t, i] = s.max_slack
+            self.floats["objective"][t, i] = plan.objective
+            self.ints["nodes"][t, i], self.ints["qp_solves"][t, i] = s.nodes, s.qp_solves
+            self.ints["overlaps"][t, i] = s.overlaps
+            self.soft[t, i] = s.soft
+            self.status[t, i] = plan.status
+            command = getattr(plan, "command", None)
+            if command is not None:
+                if self.commands is None:
+                    self.commands = np.zeros((steps, n, 2))
+                self.commands[t, i] = command
+
+    def finish(self, planner, seed: int, wall_time: float, **extra_info) -> Run:
+        params, scenario = planner.params, self.scenario
+        info = {
+            "planner": getattr(planner, "name", type(planner).__name__),
+            "scenario": scenario.name,
+            "seed": int(seed),
+            "steps": int(self.soft.shape[0]),
+            "wall_time_s": wall_time,
+            "params": params.to_dict(),
+            **extra_info,
+        }
+        return Run(
+            tau=float(params.tau), states=self.states, observed=self.observed, inputs=self.inputs,
+            solve_time=self.floats["solve_time"], nodes=self.ints["nodes"],
+            qp_solves=self.ints["qp_solves"], soft=self.soft, max_slack=self.floats["max_slack"],
+            overlaps=self.ints["overlaps"], status=self.status.astype(str),
+            objective=self.floats["objective"], goals=scenario.goals, radii=scenario.radii,
+            obstacles=scenario.obstacles, commands=self.commands, info=info,
+        )
+
+
 def simulate(
     scenario: Scenario,
     planner,
@@ -169,26 +227,16 @@ def simulate(
     Returns:
         The `Run` record.
     """
-    import time
-
     params = planner.params
     model = params.model
     W = params.W if W is None else np.asarray(W, dtype=np.float64)
     P = params.P if P is None else np.asarray(P, dtype=np.float64)
-    n, nx = scenario.n_agents, model.nx
+    n = scenario.n_agents
     if int(steps) != steps or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}.")
     w, e = noise_samples(seed, steps, n, W, P)
     planner.reset()
-    states = np.zeros((steps + 1, n, nx))
-    states[0, :, :4] = scenario.initial_states
-    observed = np.zeros((steps, n, nx))
-    inputs = np.zeros((steps, n, model.nu))
-    per_step = {k: np.zeros((steps, n)) for k in ("solve_time", "max_slack", "objective")}
-    ints = {k: np.zeros((steps, n), dtype=np.int64) for k in ("nodes", "qp_solves", "overlaps")}
-    soft = np.zeros((steps, n), dtype=bool)
-    status = np.empty((steps, n), dtype=object)
-    commands = None
+    rec = _Recorder(scenario, steps, model)
     iterator = range(steps)
     if progress:
         from tqdm.auto import tqdm
@@ -197,36 +245,182 @@ def simulate(
                         unit="step")
     t_start = time.perf_counter()
     for t in iterator:
-        observed[t] = states[t] + e[t]
-        plans = planner.plan_all(observed[t])
-        for i, plan in enumerate(plans):
-            inputs[t, i] = plan.u[0]
-            s = plan.stats
-            per_step["solve_time"][t, i] = s.time
-            per_step["max_slack"][t, i] = s.max_slack
-            per_step["objective"][t, i] = plan.objective
-            ints["nodes"][t, i], ints["qp_solves"][t, i] = s.nodes, s.qp_solves
-            ints["overlaps"][t, i] = s.overlaps
-            soft[t, i] = s.soft
-            status[t, i] = plan.status
-            command = getattr(plan, "command", None)
-            if command is not None:
-                if commands is None:
-                    commands = np.zeros((steps, n, 2))
-                commands[t, i] = command
-        states[t + 1] = states[t] @ model.A.T + inputs[t] @ model.B.T + w[t]
-    info = {
-        "planner": getattr(planner, "name", type(planner).__name__),
-        "scenario": scenario.name,
-        "seed": int(seed),
-        "steps": int(steps),
-        "wall_time_s": time.perf_counter() - t_start,
-        "params": params.to_dict(),
-    }
-    return Run(
-        tau=float(params.tau), states=states, observed=observed, inputs=inputs,
-        solve_time=per_step["solve_time"], nodes=ints["nodes"], qp_solves=ints["qp_solves"],
-        soft=soft, max_slack=per_step["max_slack"], overlaps=ints["overlaps"],
-        status=status.astype(str), objective=per_step["objective"], goals=scenario.goals,
-        radii=scenario.radii, obstacles=scenario.obstacles, commands=commands, info=info,
+        rec.observed[t] = rec.states[t] + e[t]
+        rec.record(t, planner.plan_all(rec.observed[t]))
+        rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
+    return rec.finish(planner, seed, time.perf_counter() - t_start)
+
+
+# ------------------------------------------------------------------------------------- lockstep
+_MAPPED_TEAMS: dict = {}
+
+
+def _formulation_key(params) -> str:
+    """Everything of ``params`` that is static in the team step (all but the covariances)."""
+    d = {k: v for k, v in params.to_dict().items() if k not in ("W", "P")}
+    return json.dumps(d, sort_keys=True, default=str)
+
+
+def _mapped_team_fn(params, per_run_mats: bool):
+    """A jitted ``lax.map`` of `team_problems` over runs, one compilation per formulation.
+
+    ``lax.map`` (not ``vmap``) runs the unbatched kernel once per run inside one XLA call, so each
+    run's arrays are bitwise those of ``planner.team(states)``: a batch of B runs then gives
+    exactly the B separate runs (``vmap`` reorders reductions and differs in the last bits, which
+    B&B can amplify into different side choices).
+    """
+    import jax
+
+    from .problem import team_problems
+
+    key = (_formulation_key(params), per_run_mats)
+    fn = _MAPPED_TEAMS.get(key)
+    if fn is None:
+        def one(x, inputs, mats):
+            if isinstance(inputs, dict):  # keyword inputs (refs, radii, deltas, polygons, ...)
+                return team_problems(x, mats=mats, params=params, **inputs)
+            return team_problems(x, *inputs, mats, params)
+
+        if per_run_mats:
+            def mapped(states, inputs, mats):
+                return jax.lax.map(lambda a: one(*a), (states, inputs, mats))
+        else:
+            def mapped(states, inputs, mats):
+                return jax.lax.map(lambda a: one(a[0], a[1], mats), (states, inputs))
+
+        fn = _MAPPED_TEAMS[key] = jax.jit(mapped)
+    return fn
+
+
+def lockstep_teams(planners: Sequence, states) -> list:
+    """Team arrays of B independent runs at one control step, in ONE jitted call.
+
+    Args:
+        planners: B `jvo.Planner` objects with equal formulation and team size (the noise
+            covariances W, P may differ: they enter as arrays).
+        states: (B, n, nx) float64 observed states [m, m, m/s, m/s], one team per planner.
+
+    Returns:
+        B numpy `jvo.problem.TeamProblems`; ``out[b]`` is bitwise ``planners[b].team(states[b])``
+        (tested), unlike `jvo.planner.batched_teams` (``vmap``, equal to ~1e-12).
+    """
+    import jax
+
+    from .planner import _to_numpy
+    from .problem import TeamProblems
+
+    states = np.asarray(states, dtype=np.float64)
+    if states.shape[0] != len(planners) or not planners:
+        raise ValueError(f"states must have shape (B={len(planners)}, n, nx), got {states.shape}.")
+    if not _can_lockstep(planners):
+        raise ValueError("lockstep_teams needs jvo.Planner objects with one formulation and team size.")
+    for p, x in zip(planners, states, strict=True):
+        p._check(x)
+    p0 = planners[0]
+    per_run = [p._team_inputs() for p in planners]
+    inputs = jax.tree_util.tree_map(lambda *a: np.stack([np.asarray(x) for x in a]), *per_run)
+    shared = all(
+        p.params is p0.params
+        or (np.array_equal(p.params.W, p0.params.W) and np.array_equal(p.params.P, p0.params.P))
+        for p in planners
     )
+    if shared:
+        out = _mapped_team_fn(p0.params, False)(states, inputs, p0.mats)
+    else:
+        mats = jax.tree_util.tree_map(lambda *a: np.stack(a), *(p.mats for p in planners))
+        out = _mapped_team_fn(p0.params, True)(states, inputs, mats)
+    out = _to_numpy(out)
+    return [TeamProblems(*(a[b] for a in out)) for b in range(len(planners))]
+
+
+def _can_lockstep(planners: Sequence) -> bool:
+    """All planners expose the team step (`jvo.Planner`) with one formulation and team size."""
+    if not all(hasattr(p, "plan_team") and hasattr(p, "_team_inputs") and hasattr(p, "mats")
+               for p in planners):
+        return False
+    p0 = planners[0]
+    key = _formulation_key(p0.params)
+    return all(
+        p.scenario.n_agents == p0.scenario.n_agents
+        and (p.params is p0.params or _formulation_key(p.params) == key)
+        for p in planners
+    )
+
+
+def simulate_batch(
+    scenarios: Scenario | Sequence[Scenario],
+    planners: Sequence,
+    steps: int,
+    seeds: Sequence[int],
+    *,
+    W: np.ndarray | None = None,
+    P: np.ndarray | None = None,
+    progress: bool = False,
+) -> list[Run]:
+    """B closed-loop runs advanced in lockstep; exactly the Runs of B separate `simulate` calls.
+
+    Each control step computes every run's team arrays in one jitted call (`lockstep_teams`:
+    runs × agents), then each run's B&B solves (``planner.plan_team``), then the plant step of
+    every run. Planners without ``plan_team`` (the baselines) fall back to ``plan_all`` per run.
+    Every field of ``out[b]`` equals ``simulate(scenarios[b], planners[b], steps, seeds[b])``
+    bitwise, except the wall-clock measurements (``solve_time``, ``info["wall_time_s"]``), as long
+    as no B&B solve stops at its wall-clock ``time_limit`` (its status then says so).
+
+    Args:
+        scenarios: one `Scenario` for every run, or a sequence of B (same team size).
+        planners: B distinct planner objects (each holds its run's warm-start state).
+        steps: control steps T of every run.
+        seeds: B run seeds (noise from `noise_samples`).
+        W, P: plant noise covariances (default: each planner's).
+        progress: a progress bar over steps.
+
+    Returns:
+        B `Run` records; ``info["batch_size"]`` is B and ``info["wall_time_s"]`` the batch's wall
+        time divided by B.
+    """
+    planners = list(planners)
+    B = len(planners)
+    if isinstance(scenarios, Scenario):
+        scenarios = [scenarios] * B
+    scenarios, seeds = list(scenarios), [int(s) for s in seeds]
+    if len(scenarios) != B or len(seeds) != B or B == 0:
+        raise ValueError(
+            f"need one scenario and one seed per planner; got {len(planners)} planners, "
+            f"{len(scenarios)} scenarios and {len(seeds)} seeds."
+        )
+    if len({id(p) for p in planners}) != B:
+        raise ValueError("simulate_batch needs B distinct planner objects (each keeps its run's state).")
+    if int(steps) != steps or steps < 1:
+        raise ValueError(f"steps must be a positive integer, got {steps!r}.")
+    models = [p.params.model for p in planners]
+    recs, noise = [], []
+    for scen, planner, seed, model in zip(scenarios, planners, seeds, models, strict=True):
+        Wb = planner.params.W if W is None else np.asarray(W, dtype=np.float64)
+        Pb = planner.params.P if P is None else np.asarray(P, dtype=np.float64)
+        noise.append(noise_samples(seed, steps, scen.n_agents, Wb, Pb))
+        planner.reset()
+        recs.append(_Recorder(scen, steps, model))
+    lockstep = _can_lockstep(planners)
+    iterator = range(steps)
+    if progress:
+        from tqdm.auto import tqdm
+
+        iterator = tqdm(iterator, desc=f"batch of {B}", unit="step")
+    t_start = time.perf_counter()
+    for t in iterator:
+        for rec, (_, e) in zip(recs, noise, strict=True):
+            rec.observed[t] = rec.states[t] + e[t]
+        if lockstep:
+            t0 = time.perf_counter()
+            teams = lockstep_teams(planners, np.stack([rec.observed[t] for rec in recs]))
+            share = (time.perf_counter() - t0) / B
+            for planner, rec, team in zip(planners, recs, teams, strict=True):
+                rec.record(t, planner.plan_team(team, rec.observed[t], assembly_time=share))
+        else:
+            for planner, rec in zip(planners, recs, strict=True):
+                rec.record(t, planner.plan_all(rec.observed[t]))
+        for rec, (w, _), model in zip(recs, noise, models, strict=True):
+            rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
+    wall = (time.perf_counter() - t_start) / B
+    return [rec.finish(planner, seed, wall, batch_size=B, lockstep=lockstep)
+            for rec, planner, seed in zip(recs, planners, seeds, strict=True)]

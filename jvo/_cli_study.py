@@ -1,0 +1,137 @@
+"""``jvo study noise …`` (a Monte-Carlo closed-loop study) and ``jvo study summary DIR``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
+def _value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _assignment(text: str, many: bool):
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE{'S' if many else ''}, got {text!r}")
+    name, values = text.split("=", 1)
+    name = name.strip().replace("-", "_")
+    if many:
+        return name, tuple(_value(v) for v in values.split(","))
+    return name, _value(values)
+
+
+def register(subparsers) -> None:
+    study = subparsers.add_parser("study", help="Monte-Carlo closed-loop studies (resumable)")
+    sub = study.add_subparsers(dest="study_command", required=True)
+    noise = sub.add_parser(
+        "noise", help="a grid of noisy closed-loop runs: scenario x planner x noise x params x seeds",
+        description="Runs that finished already (rows under OUT/parts) are skipped: rerun the same "
+        "command to resume an interrupted study.")
+    noise.add_argument("--scenario", action="append", required=True,
+                       help="scenario file (.toml), a name under scenarios/, or circleN; repeatable")
+    noise.add_argument("--planners", type=_names, default=("ours",),
+                       help="comma-separated planner names (ours, paper, vo, pbmpc, orca)")
+    noise.add_argument("--noise", type=_floats, default=(0.25, 1.0, 4.0),
+                       help="comma-separated scales of W, plant and planner (default 0.25,1,4)")
+    noise.add_argument("--runs", type=int, default=100, help="runs per configuration")
+    noise.add_argument("--seed", type=int, default=0, help="study seed (every run's noise derives from it)")
+    noise.add_argument("--steps", type=int, help="control steps per run (default: the scenario's duration)")
+    noise.add_argument("--horizon", type=int, help="prediction steps N (default: the scenario's)")
+    noise.add_argument("--param", action="append", default=[], type=lambda t: _assignment(t, True),
+                       metavar="NAME=V1,V2", help="sweep a jvo.Params field over values; repeatable")
+    noise.add_argument("--set", action="append", default=[], type=lambda t: _assignment(t, False),
+                       metavar="NAME=VALUE", help="fix a jvo.Params field for every run; repeatable")
+    noise.add_argument("--out", type=Path, required=True, help="study directory")
+    where = noise.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="K worker processes (a Dask LocalCluster by default)")
+    where.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    noise.add_argument("--executor", choices=("inprocess", "processes", "dask"),
+                       help="default: dask with --workers/--scheduler, else inprocess")
+    noise.add_argument("--batch-size", type=int, default=4, help="runs per lockstep batch (task)")
+    noise.add_argument("--trajectories", action="store_true", help="keep every run under OUT/trajectories")
+    noise.add_argument("--retries", type=int, default=2, help="retries of a failed task")
+    noise.add_argument("--no-progress", action="store_true")
+    noise.set_defaults(func=cmd_noise)
+    summary = sub.add_parser("summary", help="print a study's table (markdown) and draw its figures")
+    summary.add_argument("out", type=Path, help="study directory")
+    summary.add_argument("--no-figures", action="store_true")
+    summary.set_defaults(func=cmd_summary)
+
+
+def cmd_noise(args) -> int:
+    from .cli import _setup_jax
+
+    _setup_jax()
+    from . import study
+
+    fixed = dict(args.set)
+    if args.horizon is not None:
+        fixed["horizon"] = args.horizon
+    spec = study.StudySpec(
+        scenarios=tuple(args.scenario), planners=args.planners, noise=args.noise,
+        grid=tuple(args.param), fixed=tuple(sorted(fixed.items())), runs=args.runs, seed=args.seed,
+        steps=args.steps, batch_size=args.batch_size,
+    )
+    executor = args.executor or ("dask" if (args.workers or args.scheduler) else "inprocess")
+    try:
+        result = study.run_study(
+            spec, args.out, executor=executor, workers=args.workers, scheduler=args.scheduler,
+            trajectories=args.trajectories, progress=not args.no_progress, retries=args.retries,
+        )
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; finished runs are saved in {args.out}/: rerun the same command to "
+              "resume", file=sys.stderr)
+        return 130
+    print(f"{result.n_new} runs done, {result.n_skipped} already finished, in {result.wall_s:.1f} s; "
+          f"results in {args.out}/runs.parquet")
+    _print_summary(args.out, figures=False)
+    return 0
+
+
+def _print_summary(out: Path, figures: bool) -> None:
+    from . import study
+
+    table = study.load_table(out)
+    summary = study.summarize_table(table)
+    text = study.format_markdown(summary)
+    print(text)
+    (out / "summary.md").write_text(text + "\n")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if figures and summary:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        for name, draw in (("success_rate", study.plot_success),
+                           ("min_distance", study.plot_min_distance)):
+            fig, ax = plt.subplots(figsize=(5, 3.5))
+            draw(summary, ax=ax)
+            fig.tight_layout()
+            fig.savefig(out / f"{name}.png", dpi=120)
+            plt.close(fig)
+            print(out / f"{name}.png")
+
+
+def cmd_summary(args) -> int:
+    if not (args.out / "study.json").exists() and not (args.out / "runs.parquet").exists():
+        print(f"jvo: error: {args.out} is not a study directory (no study.json)", file=sys.stderr)
+        return 2
+    _print_summary(args.out, figures=not args.no_figures)
+    return 0

@@ -1,0 +1,145 @@
+"""Summary of a study's result table per configuration, as Markdown, and its figures."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from ..rollouts import wilson_interval
+
+__all__ = ["format_markdown", "plot_min_distance", "plot_success", "summarize_table"]
+
+
+def _f(x):
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def summarize_table(table, confidence: float = 0.95) -> list[dict]:
+    """One dict per configuration of a study table (pyarrow Table or list of row dicts).
+
+    Keys: scenario, planner, noise, params, runs; success, safe, reached (rates) with Wilson
+    ``*_low``/``*_high`` intervals at ``confidence``; collision_rate (runs with a collision, the
+    empirical collision risk per run) with its interval; min_distance_mean and min_distance_min
+    over the successful runs (the paper's Table II convention) and min_distance_all (over all
+    runs) [m]; soft_steps_mean; solve_ms_median (median of the runs' medians), solve_ms_p90
+    (median of the runs' p90), solve_ms_max [ms]; time_limited_runs.
+    """
+    rows = table.to_pylist() if hasattr(table, "to_pylist") else list(table)
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault(r["config_id"], []).append(r)
+    out = []
+    for runs in groups.values():
+        r0 = runs[0]
+        n = len(runs)
+
+        def rate(key, runs=runs, n=n):
+            k = sum(bool(r[key]) for r in runs)
+            lo, hi = wilson_interval(k, n, confidence)
+            return k / n, float(lo), float(hi)
+
+        s = {"scenario": r0["scenario"], "planner": r0["planner"], "noise": r0["noise"],
+             "params": r0["params"], "runs": n}
+        for key in ("success", "safe", "reached"):
+            s[key], s[f"{key}_low"], s[f"{key}_high"] = rate(key)
+        k = sum(r["collisions"] > 0 for r in runs)
+        lo, hi = wilson_interval(k, n, confidence)
+        s["collision_rate"], s["collision_low"], s["collision_high"] = k / n, float(lo), float(hi)
+        good = [r["min_distance"] for r in runs if r["success"] and r["min_distance"] is not None]
+        every = [r["min_distance"] for r in runs if r["min_distance"] is not None]
+        s["min_distance_mean"] = _f(np.mean(good)) if good else None
+        s["min_distance_min"] = _f(np.min(good)) if good else None
+        s["min_distance_all"] = _f(np.min(every)) if every else None
+        s["soft_steps_mean"] = float(np.mean([r["soft_steps"] for r in runs]))
+        med = [r["solve_ms_median"] for r in runs if r["solve_ms_median"] is not None]
+        p90 = [r["solve_ms_p90"] for r in runs if r["solve_ms_p90"] is not None]
+        mx = [r["solve_ms_max"] for r in runs if r["solve_ms_max"] is not None]
+        s["solve_ms_median"] = _f(np.median(med)) if med else None
+        s["solve_ms_p90"] = _f(np.median(p90)) if p90 else None
+        s["solve_ms_max"] = _f(np.max(mx)) if mx else None
+        s["time_limited_runs"] = int(sum(r["time_limited_steps"] > 0 for r in runs))
+        out.append(s)
+    out.sort(key=lambda s: (s["scenario"], s["params"], s["noise"], s["planner"]))
+    return out
+
+
+def _fmt(x, spec=".3f"):
+    return "–" if x is None else f"{x:{spec}}"
+
+
+def format_markdown(summary: list[dict]) -> str:
+    """The summary as a Markdown table (rates in %, distances in m, times in ms)."""
+    lines = [
+        "| scenario | planner | noise | params | runs | success [%] (95% CI) | collision rate [%] (95% CI) "
+        "| min distance mean / min [m] (successful) | soft steps | solve ms median / p90 / max |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summary:
+        params = ", ".join(f"{k}={v}" for k, v in json.loads(s["params"]).items()) or "–"
+        lines.append(
+            f"| {s['scenario']} | {s['planner']} | {s['noise']:g}W | {params} | {s['runs']} | "
+            f"{100 * s['success']:.1f} ({100 * s['success_low']:.1f}–{100 * s['success_high']:.1f}) | "
+            f"{100 * s['collision_rate']:.1f} ({100 * s['collision_low']:.1f}–"
+            f"{100 * s['collision_high']:.1f}) | {_fmt(s['min_distance_mean'])} / "
+            f"{_fmt(s['min_distance_min'])} | {s['soft_steps_mean']:.1f} | "
+            f"{_fmt(s['solve_ms_median'], '.2f')} / {_fmt(s['solve_ms_p90'], '.2f')} / "
+            f"{_fmt(s['solve_ms_max'], '.0f')} |"
+        )
+    return "\n".join(lines)
+
+
+def _series(summary):
+    series: dict = {}
+    for s in summary:
+        series.setdefault((s["scenario"], s["planner"], s["params"]), []).append(s)
+    for key in series:
+        series[key].sort(key=lambda s: s["noise"])
+    return series
+
+
+def _label(key):
+    scenario, planner, params = key
+    extra = ", ".join(f"{k}={v}" for k, v in json.loads(params).items())
+    return f"{planner} ({scenario}{', ' + extra if extra else ''})"
+
+
+def plot_success(summary: list[dict], ax=None):
+    """Success rate [%] against the noise scale, one line per planner, Wilson error bars."""
+    import matplotlib.pyplot as plt
+
+    ax = ax or plt.gca()
+    for key, ss in _series(summary).items():
+        x = np.array([s["noise"] for s in ss])
+        y = np.array([100 * s["success"] for s in ss])
+        err = np.array([[100 * (s["success"] - s["success_low"]) for s in ss],
+                        [100 * (s["success_high"] - s["success"]) for s in ss]])
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=_label(key))
+    ax.set_xscale("log")
+    ax.set_xlabel("process noise [× W]")
+    ax.set_ylabel("success rate [%] (95% Wilson)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize="small")
+    return ax
+
+
+def plot_min_distance(summary: list[dict], ax=None, safety: float | None = None):
+    """Minimum distance (mean and min over successful runs) against the noise scale."""
+    import matplotlib.pyplot as plt
+
+    ax = ax or plt.gca()
+    for key, ss in _series(summary).items():
+        x = np.array([s["noise"] for s in ss])
+        mean = np.array([np.nan if s["min_distance_mean"] is None else s["min_distance_mean"]
+                         for s in ss])
+        low = np.array([np.nan if s["min_distance_min"] is None else s["min_distance_min"] for s in ss])
+        line, = ax.plot(x, mean, marker="o", label=f"{_label(key)} mean")
+        ax.plot(x, low, marker="v", ls="--", color=line.get_color(), label=f"{_label(key)} min")
+    if safety is not None:
+        ax.axhline(safety, color="k", lw=0.8, ls=":", label="collision distance")
+    ax.set_xscale("log")
+    ax.set_xlabel("process noise [× W]")
+    ax.set_ylabel("minimum distance [m] (successful runs)")
+    ax.legend(fontsize="small")
+    return ax

@@ -1,0 +1,111 @@
+"""One task of a study: a lockstep batch of runs of one configuration → one result row per run."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+
+__all__ = ["COLUMNS", "TIMING_COLUMNS", "run_task", "run_row"]
+
+TIMING_COLUMNS = ("solve_ms_median", "solve_ms_p90", "solve_ms_max", "solve_ms_mean", "wall_s")
+"""Wall-clock measurements: the only columns that differ between repeats of the same run."""
+
+COLUMNS = (
+    "run_id", "config_id", "scenario", "planner", "noise", "params", "steps", "run_index", "seed",
+    "study_seed", "n_agents", "success", "safe", "reached", "collisions", "min_distance",
+    "min_obstacle_clearance", "time_to_goal_max_s", "time_to_goal_mean_s", "settle_error_max_m",
+    "mean_squared_jerk", "total_variation", "path_length_ratio", "soft_steps", "soft_fraction",
+    "max_slack", "nodes_mean", "nodes_max", "qp_solves_mean", "time_limited_steps",
+    *TIMING_COLUMNS, "code_version",
+)
+"""The columns of a study's result table (one row per run)."""
+
+_WORKER_ENV = {
+    "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    "JAX_PLATFORMS": "cpu", "JAX_ENABLE_X64": "1",
+}
+"""Environment of worker processes: one BLAS/OpenMP/XLA thread each, float64 JAX on CPU."""
+
+
+def _num(x):
+    return None if x is None or not math.isfinite(float(x)) else float(x)
+
+
+def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
+    """The result row of run ``b`` of ``task`` (SPEC §9 metrics from `jvo.metrics.summarize`)."""
+    from .. import metrics
+
+    m = metrics.summarize(run, scenario)
+    ttg = [t for t in m["time_to_goal_s"] if t is not None]
+    settle = [e for e in m["settle_error_m"] if e is not None]
+    ms = 1e3 * np.asarray(run.solve_time, dtype=np.float64).ravel()
+    status = np.asarray(run.status).astype(str)
+    return {
+        "run_id": task.run_ids[b], "config_id": config.id, "scenario": config.scenario,
+        "planner": config.planner, "noise": float(config.noise),
+        "params": json.dumps(dict(config.params), sort_keys=True), "steps": int(run.n_steps),
+        "run_index": int(task.run_indices[b]), "seed": int(task.seeds[b]),
+        "study_seed": int(task.study_seed), "n_agents": int(m["n_agents"]),
+        "success": bool(m["success"]), "safe": bool(m["safe"]), "reached": bool(m["reached"]),
+        "collisions": int(m["collisions"]), "min_distance": _num(m["min_distance"]),
+        "min_obstacle_clearance": _num(m["min_obstacle_clearance"]),
+        "time_to_goal_max_s": max(ttg) if len(ttg) == m["n_agents"] else None,
+        "time_to_goal_mean_s": float(np.mean(ttg)) if ttg else None,
+        "settle_error_max_m": max(settle) if settle else None,
+        "mean_squared_jerk": _num(m["mean_squared_jerk"]),
+        "total_variation": _num(m["total_variation"]),
+        "path_length_ratio": _num(m["path_length_ratio"]),
+        "soft_steps": int(m["soft_steps"]), "soft_fraction": _num(m["soft_fraction"]),
+        "max_slack": _num(m["max_slack"]), "nodes_mean": _num(m["nodes"]["mean"]),
+        "nodes_max": int(m["nodes"]["max"] or 0), "qp_solves_mean": _num(m["qp_solves"]["mean"]),
+        "time_limited_steps": int(np.sum(np.char.find(status, "time_limit") >= 0)),
+        "solve_ms_median": _num(np.median(ms)), "solve_ms_p90": _num(np.percentile(ms, 90)),
+        "solve_ms_max": _num(ms.max()), "solve_ms_mean": _num(ms.mean()),
+        "wall_s": float(run.info.get("wall_time_s", math.nan)),
+        "code_version": code_version,
+    }
+
+
+def _ensure_x64(configure: bool) -> None:
+    import jax
+
+    if configure:
+        jax.config.update("jax_enable_x64", True)
+    elif not jax.config.jax_enable_x64:
+        raise TypeError("studies need float64: call jax.config.update('jax_enable_x64', True) first.")
+
+
+def run_task(payload: dict) -> dict:
+    """Run one task (a lockstep batch) and return its rows (and runs when trajectories are kept).
+
+    Args:
+        payload: ``task`` (a `Task`), ``scenario``, ``params``, ``steps`` (built by the client),
+            ``code_version``, ``keep_runs`` (bool), ``configure_jax`` (True in worker processes:
+            they are entry points and enable float64 themselves).
+
+    Returns:
+        dict with ``name`` (the task name), ``rows`` (list of dicts, `COLUMNS`), ``runs`` (the
+        `jvo.Run` records, or None) and ``pid`` (the worker's process id).
+    """
+    _ensure_x64(payload.get("configure_jax", False))
+    from ..registry import make_planner
+    from ..simulate import _can_lockstep, lockstep_teams, simulate_batch
+
+    task, scen, params, steps = payload["task"], payload["scenario"], payload["params"], payload["steps"]
+    config = task.config
+    planners = [make_planner(config.planner, params, scen) for _ in task.run_indices]
+    if _can_lockstep(planners):  # compile the batched step outside the timed runs
+        lockstep_teams(planners, np.stack([scen.initial_states] * len(planners)))
+    runs = simulate_batch(scen, planners, steps, task.seeds)
+    rows = [run_row(run, scen, task, config, b, payload["code_version"]) for b, run in enumerate(runs)]
+    return {"name": task.name, "rows": rows, "runs": runs if payload.get("keep_runs") else None,
+            "pid": os.getpid()}
+
+
+def init_worker() -> None:
+    """Process-pool initializer: float64 JAX (the environment already pins the threads)."""
+    _ensure_x64(True)
