@@ -22,7 +22,9 @@ by default, as in the paper's comparison.
 
 The QP goes to ProxQP through `qpsolvers`, warm-started with the previous plan shifted by one.
 When it is infeasible (the agents are already closer than the linearised rows allow in one step)
-the soft QP adds one slack [m] per row with an L1 weight, and the step is marked soft.
+the soft QP adds one slack [m] per row with an L1 weight, and the step is marked soft (status
+``soft:optimal``, largest slack in ``max_slack``); should that fail too, the agent brakes
+(``soft:brake``).
 """
 
 from __future__ import annotations
@@ -141,6 +143,7 @@ class PBMPCPlanner:
         n, N = self.scenario.n_agents, p.horizon
         t0 = time.perf_counter()
         states = check_states(states, n)
+        self._x0 = states
         free = np.einsum("kxy,iy->ikx", self._Sx, states)  # shape: (n, N, nx)
         err = free - self.scenario.references[:, None, :]
         q = 2.0 * np.einsum("kxu,kxy,iky->iu", self._Su, self._Qbar, err)
@@ -206,12 +209,25 @@ class PBMPCPlanner:
         Gs[G.shape[0] - m:, nU:] = -np.eye(m)
         lbs = np.concatenate([lb, np.zeros(m)])
         ubs = np.concatenate([ub, np.full(m, np.inf)])
+        # ProxQP's Ruiz preconditioner mis-scales this problem (the L1 weight is large) and then
+        # reports it primal infeasible although s = large is always feasible; unpreconditioned it
+        # solves (checked against DAQP on the recorded failures).
         ssol = qpsolvers.solve_problem(qpsolvers.Problem(Ps, qs, Gs, h, lb=lbs, ub=ubs),
                                        solver="proxqp", backend="dense", eps_abs=1e-7,
-                                       max_iter=4000)
-        if ssol.found and ssol.x is not None:
+                                       max_iter=4000, compute_preconditioner=False)
+        if ssol.found and ssol.x is not None and np.all(np.isfinite(ssol.x)):
             x = ssol.x
             return np.clip(x[:nU], lb, ub), "soft:optimal", True, float(np.max(x[nU:], initial=0.0))
-        # last resort: brake (no slack bound)
-        U = np.zeros(nU)
-        return U, "soft:failed", True, float("inf")
+        return self._brake(i), "soft:brake", True, float("inf")
+
+    def _brake(self, i) -> np.ndarray:
+        """Last resort: cancel the velocity as fast as ``|u| ≤ u_max`` allows (as `jvo.Planner`)."""
+        p = self.params
+        x = self._x0[i].copy()
+        U = np.zeros((p.horizon, 2))
+        m = p.model
+        B_v = m.Lv @ m.B
+        for k in range(p.horizon):
+            U[k] = np.clip(np.linalg.lstsq(B_v, -(m.Lv @ x), rcond=None)[0], -p.u_max, p.u_max)
+            x = m.A @ x + m.B @ U[k]
+        return U.ravel()

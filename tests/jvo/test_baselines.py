@@ -219,3 +219,16 @@ def test_orca_slides_along_an_obstacle():
     assert m["obstacle_collisions"] == 0 and m["min_obstacle_clearance"] > 0.0
     assert m["reached"]
     assert run.states[:, 0, 1].max() > 0.7 - 1e-3  # it went round, not through
+
+
+def test_pbmpc_soft_fallback_when_the_rows_cannot_hold():
+    # 0.3 m apart at rest: reaching d_safe = 0.4 m within one step needs far more than u_max
+    states = np.array([[0.0, 0, 0, 0], [0.3, 0, 0, 0]])
+    scen = jvo.Scenario(starts=[[0.0, 0], [0.45, 0]], goals=[[2.0, 0], [-2.0, 0]], radii=0.1)
+    params = jvo.Params(horizon=6)
+    plans = PBMPCPlanner(params, scen).plan_all(states)
+    for plan in plans:
+        assert plan.status == "soft:optimal" and plan.stats.soft
+        assert 0.05 < plan.stats.max_slack < 0.2
+        assert np.all(np.abs(plan.u) <= params.u_max + 1e-9)
+    assert plans[0].u[0, 0] < 0 < plans[1].u[0, 0]  # both push apart
