@@ -179,15 +179,21 @@ class StudySpec:
         return out
 
     def tasks(self, done: set[str] = frozenset()) -> list[Task]:
-        """Batches of the runs not in ``done`` (run ids), ``batch_size`` runs each."""
-        out = []
+        """Batches of the runs not in ``done`` (run ids), ``batch_size`` runs each.
+
+        Ordered round-robin over configurations (every configuration's first batch, then every
+        second batch, ...), so a study stopped early has comparable counts in every cell.
+        """
+        per_config = []
         for config in self.configs():
             todo = [r for r in range(self.runs) if f"{config.id}-{r:05d}" not in done]
-            for a in range(0, len(todo), self.batch_size):
-                idx = tuple(todo[a:a + self.batch_size])
-                out.append(Task(config, idx, tuple(run_seed(self.seed, config, r) for r in idx),
-                                int(self.seed)))
-        return out
+            per_config.append([
+                Task(config, idx, tuple(run_seed(self.seed, config, r) for r in idx), int(self.seed))
+                for idx in (tuple(todo[a:a + self.batch_size])
+                            for a in range(0, len(todo), self.batch_size))
+            ])
+        depth = max((len(t) for t in per_config), default=0)
+        return [tasks[b] for b in range(depth) for tasks in per_config if b < len(tasks)]
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
