@@ -41,7 +41,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, help="simulated time [s]")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--delta", type=float, help="VO risk bound δ_i (default 0.1)")
-    p.add_argument("--epsilon", type=float, help="obstacle risk bound ε_i (default 0.01)")
+    p.add_argument("--epsilon", help="obstacle risk bound ε_i (default 0.01); a comma-separated list "
+                   "runs one closed loop per value and draws their paths on one map")
     p.add_argument("--noise", type=float, default=1.0,
                    help="scale of the process noise W (plant and planner), default 1")
     p.add_argument("--neighbours", choices=("all", "radius", "knn", "ttc"),
@@ -54,18 +55,22 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
-def _params(args, horizon):
+def _params(args, horizon, scenario=None):
+    """`jvo.Params` of a run: ``ours`` or ``paper`` defaults, then the scenario's own planner
+    settings and noise, then the command-line overrides (``--horizon`` wins over the file)."""
     import numpy as np
 
     import jvo
 
-    base = jvo.Params.paper if args.planner == "paper" else jvo.Params
-    changes = {"horizon": horizon}
+    base = jvo.Params.paper() if args.planner == "paper" else jvo.Params()
+    if scenario is not None:
+        base = scenario.params(base)
+    changes = {"horizon": horizon} if horizon is not None else {}
     for name in ("delta", "epsilon", "neighbours", "vo_horizon", "vo_inflation"):
-        value = getattr(args, name)
+        value = getattr(args, name, None)
         if value is not None:
             changes[name] = value
-    params = base(**changes)
+    params = base.replace(**changes)
     if args.noise != 1.0:
         if not args.noise > 0:
             raise SystemExit(f"--noise must be > 0, got {args.noise}")
@@ -73,36 +78,121 @@ def _params(args, horizon):
     return params
 
 
-def cmd_run(args) -> int:
-    _setup_jax()
+def _float_list(text: str | None, option: str) -> list[float] | None:
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in str(text).split(",") if v.strip()]
+    except ValueError:
+        raise SystemExit(f"{option} expects a number or a comma-separated list, got {text!r}") from None
+    if not values:
+        raise SystemExit(f"{option} expects at least one number, got {text!r}")
+    return values
+
+
+def _scenario(args):
+    """The scenario of ``jvo run``: the antipodal circle, or a scenario file (TOML)."""
+    import jvo
+
+    if args.scenario == "circle":
+        n = args.agents if args.agents is not None else 4
+        d = _circle_defaults(n)
+        radius = args.radius if args.radius is not None else d["radius"]
+        agent_radius = args.agent_radius if args.agent_radius is not None else d["agent_radius"]
+        duration = args.duration if args.duration is not None else d["duration"]
+        scen = jvo.scenarios.antipodal_circle(n, radius, agent_radius, duration=duration)
+        return scen.replace(planner={"horizon": d["horizon"]})
+    path = Path(args.scenario)
+    if path.suffix != ".toml":
+        raise SystemExit(f"unknown scenario {args.scenario!r}: use 'circle' or a scenario file (.toml)")
+    for flag in ("agents", "radius", "agent_radius"):
+        if getattr(args, flag) is not None:
+            raise SystemExit(f"--{flag.replace('_', '-')} applies to 'circle' only; edit {path} instead")
+    scen = jvo.scenarios.load(path)
+    return scen.replace(duration=args.duration) if args.duration is not None else scen
+
+
+def _run_one(args, scen, params, out: Path, figures: bool = True):
+    import numpy as np
+
     import jvo
     from jvo import metrics, plot
 
-    if args.scenario != "circle":
-        raise SystemExit(f"unknown scenario {args.scenario!r}: use 'circle'")
-    d = _circle_defaults(args.agents)
-    radius = args.radius if args.radius is not None else d["radius"]
-    agent_radius = args.agent_radius if args.agent_radius is not None else d["agent_radius"]
-    horizon = args.horizon if args.horizon is not None else d["horizon"]
-    duration = args.duration if args.duration is not None else d["duration"]
-    scen = jvo.scenarios.antipodal_circle(args.agents, radius, agent_radius, duration=duration)
-    params = _params(args, horizon)
-    out = args.out or Path("runs") / f"{scen.name}_{args.planner}_seed{args.seed}"
     out.mkdir(parents=True, exist_ok=True)
     planner = jvo.registry.make_planner(args.planner, params, scen)
     if args.dump_problems:
         planner.dump_dir = out / "problems"
-    steps = max(1, round(duration / params.tau))
+    steps = max(1, round(scen.duration / params.tau))
     run = jvo.simulate(scen, planner, steps=steps, seed=args.seed, progress=True)
     run.save(out / "run.npz")
     summary = metrics.summarize(run, scen)
+    steps_len = np.linalg.norm(np.diff(run.states[:, :, :2], axis=0), axis=-1)
+    summary.setdefault("path_length", steps_len.sum(axis=0).tolist())
+    if scen.obstacles:
+        clear = metrics.obstacle_clearance(run.states, scen.radii, scen.obstacles)
+        summary.setdefault("obstacle_clearances", clear.min(axis=0).tolist())
     (out / "metrics.json").write_text(json.dumps(summary, indent=2))
-    print(metrics.format_summary(summary))
-    if not args.no_figures:
+    if figures:
         for path in plot.save_figures(run, out):
             log.info("wrote %s", path)
+    return run, summary
+
+
+def cmd_run(args) -> int:
+    _setup_jax()
+    from jvo import metrics
+
+    scen = _scenario(args)
+    epsilons = _float_list(args.epsilon, "--epsilon")
+    out = args.out or Path("runs") / f"{scen.name}_{args.planner}_seed{args.seed}"
+    if epsilons is None or len(epsilons) == 1:
+        args.epsilon = epsilons[0] if epsilons else None
+        params = _params(args, args.horizon, scen)
+        _, summary = _run_one(args, scen, params, out, figures=not args.no_figures)
+        print(metrics.format_summary(summary))
+        print(f"outputs in {out}/")
+        return 0
+    return _epsilon_sweep(args, scen, epsilons, out)
+
+
+def _epsilon_sweep(args, scen, epsilons, out: Path) -> int:
+    """``--epsilon a,b,c``: one run per obstacle risk bound (same seed), a table and the paper's
+    corridor figure (every run's path on the map)."""
+    from jvo import plot
+
+    runs, rows = [], []
+    for eps in epsilons:
+        args.epsilon = eps
+        params = _params(args, args.horizon, scen)
+        run, summary = _run_one(args, scen, params, out / f"epsilon_{eps:g}", figures=False)
+        runs.append(run)
+        rows.append((eps, summary))
+    table = _sweep_table(rows)
+    (out / "epsilon_sweep.md").write_text(table + "\n")
+    print(table)
+    if not args.no_figures:
+        path = plot.save_paths_by_parameter(runs, [f"ε = {e:g}" for e in epsilons], out / "paths.png",
+                                            title=f"{scen.name}: paths by obstacle risk bound ε")
+        log.info("wrote %s", path)
     print(f"outputs in {out}/")
     return 0
+
+
+def _sweep_table(rows) -> str:
+    def fmt(value, spec=".3f"):
+        return "–" if value is None else format(value, spec)
+
+    lines = ["| ε | safe | reached | min obstacle clearance [m] | per obstacle [m] | path length [m] "
+             "| soft steps | median solve [ms] |", "|---|---|---|---|---|---|---|---|"]
+    for eps, m in rows:
+        per = ", ".join(fmt(c) for c in m.get("obstacle_clearances") or [])
+        length = m.get("path_length")
+        lines.append(
+            f"| {eps:g} | {m['safe']} | {m['reached']} | {fmt(m['min_obstacle_clearance'])} | {per or '–'} "
+            f"| {fmt(None if length is None else max(length), '.2f')} | {m['soft_steps']} "
+            f"| {fmt(m['solve_time_ms']['median'], '.2f')} |"
+        )
+    return "\n".join(lines)
 
 
 def cmd_plot(args) -> int:
@@ -129,8 +219,9 @@ def main(argv=None) -> int:
     parser.add_argument("-v", "--verbose", action="store_true")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="closed-loop run of a scenario")
-    run.add_argument("scenario", help="'circle' (antipodal circle)")
-    run.add_argument("--agents", type=int, default=4)
+    run.add_argument("scenario", help="'circle' (antipodal circle) or a scenario file, e.g. "
+                     "scenarios/corridor.toml")
+    run.add_argument("--agents", type=int, help="circle: number of agents (default 4)")
     run.add_argument("--radius", type=float, help="circle radius R [m]")
     run.add_argument("--agent-radius", type=float, help="agent radius r_i [m]")
     _add_run_options(run)

@@ -14,6 +14,12 @@ pair of slacks per group suffices. Units: the rows have unit normals, so slacks 
 so the weights need not be exact-penalty large; they are kept moderate (and the small quadratic
 term ρ present) because ProxQP, an augmented-Lagrangian method, converges poorly on
 nearly-linear objectives with 1e6-sized gradients.
+
+Polygon groups get the risk slack only (``s_geom = 0``): a static obstacle does not move out of
+the way, and with moderate weights a soft plan would rather cut a corner than brake (measured on
+the corridor: 0.16 m into the wall at 5 m/s). Their rows may lose the chance tightening, never the
+inflated geometry; when even that is impossible the soft problem is infeasible and the planner
+brakes (`jvo.planner`).
 """
 
 from __future__ import annotations
@@ -67,7 +73,8 @@ def soften(prob, params: Params) -> SoftProblem:
     A[grouped, n_u + owner] = 1.0
     A[grouped, n_u + G + owner] = 1.0
     lb = np.concatenate([qp.lb, np.zeros(2 * G)])
-    ub = np.concatenate([qp.ub, prob.group_max(prob.backoff), np.full(G, _MAX_SLACK)])
+    geom_max = np.where(prob.group_obstacle >= 0, 0.0, _MAX_SLACK)  # shape: (G,)
+    ub = np.concatenate([qp.ub, prob.group_max(prob.backoff), geom_max])
     groups = bnb.Groups(grouped, prob.group_ptr)
     soft = bnb.DisjunctiveQP(P, q, A, qp.l, qp.u, groups, lb=lb, ub=ub, const=qp.const)
     return SoftProblem(qp=soft, n_u=n_u, n_groups=G)
