@@ -9,8 +9,9 @@ Every point runs ``--trials`` closed loops of the antipodal circle of the paper'
 (R = 10 m, r = 0.1 m), trial t with noise seed t and a random phase of the circle (from seed t), for
 every planner, and records each agent-step's solve time (`jvo.Run.solve_time`: the agent's solve
 plus its share of the per-step assembly; ORCA's one RVO2 call over n). Per point the table gives
-the median over trials of the per-trial mean time per agent-step and the range (min–max) of those
-means, plus the p90 over all agent-steps. JIT compilation is warmed up before the trials.
+the median over trials of the per-trial mean time per agent-step (the paper's "average computing
+time") and the range (min–max) of those means, then the median and p90 over all agent-steps (the
+mean is set by the tail of soft steps). JIT compilation is warmed up before the trials.
 Writes ``OUT/timing.json``, ``OUT/timing.md`` and the figures ``OUT/timing_horizon.png`` and
 ``OUT/timing_agents.png`` (median line, range shaded) under ``--out`` (default
 bench/results/timing).
@@ -65,6 +66,7 @@ def point(planner_name, n, horizon, trials, steps) -> dict:
     return {"planner": planner_name, "agents": n, "horizon": horizon, "trials": trials,
             "steps": steps, "trial_means_ms": ms.tolist(), "median_ms": float(np.median(ms)),
             "min_ms": float(ms.min()), "max_ms": float(ms.max()),
+            "median_agent_step_ms": float(np.median(allms)),
             "p90_agent_step_ms": float(np.percentile(allms, 90))}
 
 
@@ -79,7 +81,7 @@ def _meta() -> dict:
             "commit": commit or "unknown"}
 
 
-def table(rows, sweep: str) -> str:
+def table(rows, sweep: str, field: str = "trial") -> str:
     key = "horizon" if sweep == "horizon" else "agents"
     xs = sorted({r[key] for r in rows})
     planners = list(dict.fromkeys(r["planner"] for r in rows))
@@ -91,8 +93,12 @@ def table(rows, sweep: str) -> str:
         cells = []
         for x in xs:
             r = next((r for r in rows if r["planner"] == p and r[key] == x), None)
-            cells.append("" if r is None else
-                         f"{r['median_ms']:.3g} ({r['min_ms']:.3g}–{r['max_ms']:.3g})")
+            if r is None:
+                cells.append("")
+            elif field == "trial":
+                cells.append(f"{r['median_ms']:.3g} ({r['min_ms']:.3g}–{r['max_ms']:.3g})")
+            else:
+                cells.append(f"{r['median_agent_step_ms']:.3g} / {r['p90_agent_step_ms']:.3g}")
         lines.append(f"| {p} | " + " | ".join(cells) + " |")
     return head + "\n".join(lines) + "\n"
 
@@ -148,8 +154,9 @@ def main(argv=None) -> int:
             for p in planners:
                 r = point(p, n, N, args.trials, steps)
                 rows[sweep].append(r)
-                print(f"{sweep}: {p:6s} n = {n:2d} N = {N:2d}: median {r['median_ms']:.3f} ms "
-                      f"({r['min_ms']:.3f}–{r['max_ms']:.3f}), p90 {r['p90_agent_step_ms']:.3f} ms",
+                print(f"{sweep}: {p:6s} n = {n:2d} N = {N:2d}: mean per trial, median "
+                      f"{r['median_ms']:.3f} ms ({r['min_ms']:.3f}–{r['max_ms']:.3f}); agent-steps "
+                      f"median {r['median_agent_step_ms']:.3f}, p90 {r['p90_agent_step_ms']:.3f} ms",
                       flush=True)
     meta = _meta()
     meta.update(trials=args.trials, duration_s=args.duration, steps=steps,
@@ -157,17 +164,18 @@ def main(argv=None) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "timing.json").write_text(json.dumps({"meta": meta, **rows}, indent=2))
-    text = [f"Computing time per agent per step [ms], median over {args.trials} trials (range); "
-            f"{steps} steps per trial; jvo {meta['jvo']}, {meta['date']}, {meta['cpu']}, "
-            f"commit {meta['commit']}\n"]
-    if rows["horizon"]:
-        text.append(f"\n### Against the horizon ({args.horizon_agents}-agent circle)\n\n"
-                    + table(rows["horizon"], "horizon"))
-        figure(rows["horizon"], "horizon", out / "timing_horizon.png")
-    if rows["agents"]:
-        text.append(f"\n### Against the number of agents (N = {args.agents_horizon})\n\n"
-                    + table(rows["agents"], "agents"))
-        figure(rows["agents"], "agents", out / "timing_agents.png")
+    text = [f"Computing time per agent per step [ms]: the mean over each trial's agent-steps, median "
+            f"over {args.trials} trials (min–max over trials); then the median / p90 over all "
+            f"agent-steps. {steps} steps per trial; jvo {meta['jvo']}, {meta['date']}, "
+            f"{meta['cpu']}, commit {meta['commit']}\n"]
+    titles = {"horizon": f"Against the horizon ({args.horizon_agents}-agent circle)",
+              "agents": f"Against the number of agents (N = {args.agents_horizon})"}
+    for sweep in ("horizon", "agents"):
+        if rows[sweep]:
+            text.append(f"\n### {titles[sweep]}: mean per trial\n\n" + table(rows[sweep], sweep)
+                        + f"\n### {titles[sweep]}: agent-step median / p90\n\n"
+                        + table(rows[sweep], sweep, "agent_step"))
+            figure(rows[sweep], sweep, out / f"timing_{sweep}.png")
     (out / "timing.md").write_text("".join(text))
     print("".join(text))
     return 0

@@ -156,12 +156,29 @@ def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title:
 
 
 def save_paths_by_parameter(runs: Sequence, labels: Sequence[str], path: str | Path, *,
-                            title: str | None = None, dpi: int = 120) -> Path:
-    """Write `paths_by_parameter` as a PNG at ``path`` (parent folders created). Returns the path."""
+                            title: str | None = None, dpi: int = 120, zoom: float = 0.6) -> Path:
+    """Write `paths_by_parameter` as a PNG at ``path``: the whole map, and beside it a close-up
+    (half-width ``zoom`` [m]) around the first run's closest approach to an obstacle, where the
+    paths of different risk bounds part. Returns the path (parent folders are created)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig = Figure(figsize=(8, 5), layout="constrained")
-    paths_by_parameter(runs, labels, fig.add_subplot(), title=title)
+    first = runs[0]
+    fig = Figure(figsize=(11, 6), layout="constrained")
+    ax_map, ax_zoom = fig.subplots(1, 2, width_ratios=(1, 1))
+    paths_by_parameter(runs, labels, ax_map, title=title)
+    if len(first.obstacles):
+        from ._continuous import obstacle_clearance
+
+        pos = np.asarray(first.states)[:, 0, :2]
+        clear = [obstacle_clearance(first.states[t:t + 2], first.radii[:1], first.obstacles).min()
+                 for t in range(len(pos) - 1)]
+        centre = pos[int(np.argmin(clear))]
+        paths_by_parameter(runs, labels, ax_zoom, title="close-up of the closest approach")
+        ax_zoom.set_aspect("equal", adjustable="box")
+        ax_zoom.set_xlim(centre[0] - zoom, centre[0] + zoom)
+        ax_zoom.set_ylim(centre[1] - zoom, centre[1] + zoom)
+    else:
+        ax_zoom.set_visible(False)
     fig.savefig(path, dpi=dpi)
     return path
 
@@ -386,7 +403,7 @@ def compare_profile(runs, agent: int = 0, kind: str = "velocity", axes=None):
                 axes[c].step(t, y[:, c], where="post", label=label)
     for c, name in enumerate("xy"):
         axes[c].set_ylabel(f"{kind} {name} [{unit}]")
-        axes[c].legend(loc="best", fontsize="small")
+    axes[0].legend(loc="best", fontsize="small")
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(f"agent {agent}: {kind}")
     return axes
