@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SQUARE = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]
 
 
-@pytest.mark.parametrize("name", ["circle4", "circle6", "circle20"])
+@pytest.mark.parametrize("name", ["circle4", "circle6", "circle20", "corridor"])
 def test_shipped_scenario_files_load_and_round_trip(name, tmp_path):
     scen = jvo.scenarios.load(ROOT / "scenarios" / f"{name}.toml")
     assert scen.name == name and scen.description
