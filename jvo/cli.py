@@ -113,8 +113,6 @@ def _scenario(args):
 
 
 def _run_one(args, scen, params, out: Path, figures: bool = True):
-    import numpy as np
-
     import jvo
     from jvo import metrics, plot
 
@@ -126,11 +124,6 @@ def _run_one(args, scen, params, out: Path, figures: bool = True):
     run = jvo.simulate(scen, planner, steps=steps, seed=args.seed, progress=True)
     run.save(out / "run.npz")
     summary = metrics.summarize(run, scen)
-    steps_len = np.linalg.norm(np.diff(run.states[:, :, :2], axis=0), axis=-1)
-    summary.setdefault("path_length", steps_len.sum(axis=0).tolist())
-    if scen.obstacles:
-        clear = metrics.obstacle_clearance(run.states, scen.radii, scen.obstacles)
-        summary.setdefault("obstacle_clearances", clear.min(axis=0).tolist())
     (out / "metrics.json").write_text(json.dumps(summary, indent=2))
     if figures:
         for path in plot.save_figures(run, out):
@@ -186,7 +179,7 @@ def _sweep_table(rows) -> str:
              "| soft steps | median solve [ms] |", "|---|---|---|---|---|---|---|---|"]
     for eps, m in rows:
         per = ", ".join(fmt(c) for c in m.get("obstacle_clearances") or [])
-        length = m.get("path_length")
+        length = m.get("path_length_m")
         lines.append(
             f"| {eps:g} | {m['safe']} | {m['reached']} | {fmt(m['min_obstacle_clearance'])} | {per or '–'} "
             f"| {fmt(None if length is None else max(length), '.2f')} | {m['soft_steps']} "

@@ -7,6 +7,10 @@ Continuous check: between two samples every agent's centre moves on the straight
 them, all agents over the same interval. Two agents collide when their centres come closer than
 ``r_i + r_j`` at any instant; an agent hits a convex polygon when the signed distance from its
 centre's segment to the polygon (negative inside) falls below ``r_i``.
+
+Besides the DESIGN.md keys, `summarize` reports ``obstacle_clearances`` (per obstacle, the
+minimum over agents and continuous time of signed distance − r_i [m]) and ``path_length_m``
+(per agent, the length of the sampled path [m]).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ __all__ = [
     "format_summary",
     "mean_squared_jerk",
     "obstacle_clearance",
+    "path_lengths",
     "pairwise_min_distance",
     "path_length_ratio",
     "segment_polygon_clearance",
@@ -112,6 +117,12 @@ def total_variation(inputs) -> np.ndarray:
     """Per agent ``sum_t ||u_{t+1} - u_t||`` [m/s²]: (T, n, 2) -> (n,)."""
     du = np.diff(np.asarray(inputs, dtype=np.float64), axis=0)
     return np.linalg.norm(du, axis=-1).sum(axis=0)
+
+
+def path_lengths(states) -> np.ndarray:
+    """Per agent: travelled path length [m] of the sampled positions; states (T+1, n, >=2) -> (n,)."""
+    pos = np.asarray(states, dtype=np.float64)[..., :2]
+    return np.linalg.norm(np.diff(pos, axis=0), axis=-1).sum(axis=0)
 
 
 def path_length_ratio(states, goals) -> np.ndarray:
@@ -282,6 +293,7 @@ def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
         "min_distance_time_s": _num(pairs.time),
         "min_gap": _num(pairs.gap),
         "min_obstacle_clearance": _num(clear.min()) if clear is not None else None,
+        "obstacle_clearances": [_num(c) for c in clear.min(axis=0)] if clear is not None else None,
         "collisions": int(collisions),
         "agent_collisions": int(pairs.collisions),
         "obstacle_collisions": obstacle_hits,
@@ -293,6 +305,7 @@ def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
         "mean_squared_jerk": _num(mean_squared_jerk(inputs, tau)),
         "total_variation": _num(total_variation(inputs).mean()) if n_steps else None,
         "path_length_ratio": _num(np.nanmean(ratio)) if np.isfinite(ratio).any() else None,
+        "path_length_m": [_num(x) for x in path_lengths(states)],
         "solve_time_ms": _stats_ms(run.solve_time),
         "nodes": _count_stats(run.nodes),
         "qp_solves": _count_stats(run.qp_solves),

@@ -37,3 +37,29 @@ def test_run_reports_library_errors_in_one_line(tmp_path, capsys):
                "--out", str(tmp_path / "x"), "--no-figures"])
     assert rc == 2
     assert "delta must lie in (0, 0.5)" in capsys.readouterr().err
+
+
+def test_run_scenario_file_and_epsilon_sweep(tmp_path, capsys):
+    from pathlib import Path
+
+    import pytest
+
+    corridor = Path(__file__).resolve().parents[2] / "scenarios" / "corridor.toml"
+    out = tmp_path / "sweep"
+    rc = main(["run", str(corridor), "--epsilon", "0.1,0.001", "--duration", "0.3", "--horizon", "8",
+               "--out", str(out)])
+    assert rc == 0
+    table = (out / "epsilon_sweep.md").read_text()
+    assert "| 0.1 |" in table and "| 0.001 |" in table
+    assert (out / "paths.png").stat().st_size > 1000
+    for eps in ("0.1", "0.001"):
+        m = json.loads((out / f"epsilon_{eps}" / "metrics.json").read_text())
+        assert len(m["obstacle_clearances"]) == 2 and len(m["path_length_m"]) == 1
+        run = jvo.Run.load(out / f"epsilon_{eps}" / "run.npz")
+        assert run.info["params"]["epsilon"] == float(eps) and run.info["params"]["horizon"] == 8
+    with pytest.raises(SystemExit, match="--agents applies to 'circle' only"):
+        main(["run", str(corridor), "--agents", "3"])
+    with pytest.raises(SystemExit, match="comma-separated"):
+        main(["run", str(corridor), "--epsilon", "0.1,x"])
+    assert main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert "no such scenario file" in capsys.readouterr().err

@@ -287,3 +287,19 @@ def test_summarize_reports_command_smoothness_only_with_commands():
     assert m["command_smoothness"] == expected
     assert "velocity commands" in metrics.format_summary(m)
     json.dumps(m, allow_nan=False)
+
+
+def test_summarize_reports_per_obstacle_clearance_and_path_length():
+    # One agent (r = 0.1) slides along y = 0.5 from x = -2 to 2 above a unit square, far from a
+    # second square: clearances 0.5 - 0.1 = 0.4 m and 3 - 0.1 = 2.9 m; path length 4 m.
+    xs = np.linspace(-2.0, 2.0, 21)
+    pos = np.stack([xs, np.full_like(xs, 0.5)], axis=1)[:, None, :]
+    low = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 0.0], [-1.0, 0.0]])
+    far = low + [0.0, -3.0] + [0.0, 0.5]
+    run = make_run(pos, radii=0.1)
+    scen = Scenario(starts=pos[0], goals=pos[-1], radii=[0.1], obstacles=(low, far))
+    m = metrics.summarize(run, scen)
+    assert m["obstacle_clearances"] == pytest.approx([0.4, 2.9])
+    assert m["min_obstacle_clearance"] == pytest.approx(0.4)
+    assert m["path_length_m"] == pytest.approx([4.0])
+    assert metrics.summarize(make_run(pos, radii=0.1))["obstacle_clearances"] is None
