@@ -161,6 +161,9 @@ class Planner:
             if arr.shape != (n,) or np.any((arr <= 0) | (arr >= 0.5)):
                 raise StateError(f"{name} must be (n,) = ({n},) values in (0, 0.5), got {arr}.")
             setattr(self, name, arr)
+        for name in ("v_max", "u_max"):
+            own = getattr(scenario, name)
+            setattr(self, name, np.full(n, getattr(params, name)) if own is None else np.asarray(own))
         self._obstacles = pack(scenario.obstacles)
         self.mats = qp_matrices(params)
         self._H = np.asarray(self.mats.H)
@@ -170,8 +173,8 @@ class Planner:
         self._Sx = np.asarray(self.mats.Sx)
         self._LpSu = np.asarray(self.mats.LpSu)  # shape: (N, 2, nU)
         nu = params.model.nu
-        self._lb = np.full(params.horizon * nu, -params.u_max)
-        self._ub = np.full(params.horizon * nu, params.u_max)
+        self._ub = np.repeat(self.u_max, params.horizon * nu).reshape(n, -1)  # shape: (n, nU)
+        self._lb = -self._ub
         self.dump_dir: Path | None = None  # when set, plan_all saves every problem (bnb npz)
         self.reset()
 
@@ -200,8 +203,8 @@ class Planner:
         """The per-run keyword arguments of `team_problems` besides ``states``."""
         normals, offsets, valid = self._obstacles
         return dict(refs=self.scenario.references, radii=self.scenario.radii, deltas=self.deltas,
-                    epsilons=self.epsilons, obs_normals=normals, obs_offsets=offsets,
-                    obs_valid=valid)
+                    epsilons=self.epsilons, v_max=self.v_max, u_max=self.u_max,
+                    obs_normals=normals, obs_offsets=offsets, obs_valid=valid)
 
     def team(self, states) -> TeamProblems:
         """Every agent's QP data for team ``states`` (n, 4), as numpy arrays (one JAX call)."""
@@ -234,7 +237,7 @@ class Planner:
         u = np.concatenate([team.vel_upper[i], np.full(A.shape[0] - n_always, np.inf)])
         groups = bnb.Groups(n_always + np.arange(group_ptr[-1]), group_ptr)
         qp = bnb.DisjunctiveQP(
-            self._H, team.q[i], A, l, u, groups, lb=self._lb, ub=self._ub,
+            self._H, team.q[i], A, l, u, groups, lb=self._lb[i], ub=self._ub[i],
             const=float(team.const[i]),
         )
         G_o = ks.size
@@ -332,7 +335,8 @@ class Planner:
         B_v = p.model.Lv @ p.model.B  # shape: (2, nu)
         for k in range(p.horizon):
             v = p.model.Lv @ x
-            U[k] = np.clip(np.linalg.lstsq(B_v, -v, rcond=None)[0], -p.u_max, p.u_max)
+            U[k] = np.clip(np.linalg.lstsq(B_v, -v, rcond=None)[0], -self.u_max[agent],
+                           self.u_max[agent])
             x = p.model.A @ x + p.model.B @ U[k]
         return U.ravel()
 

@@ -4,7 +4,7 @@ Per agent ``i`` (decision ``U = [u_0; …; u_{N-1}]``, ``2N`` entries):
 
 - cost ``J = ½ Uᵀ H U + qᵀ U + const`` with ``H = 2(Suᵀ Q̄ Su + R̄)``, ``q = 2 Suᵀ Q̄ e``,
   ``const = eᵀ Q̄ e``, ``e = Sx x̂_0 − X_ref`` (SPEC §2, constant included);
-- always-on rows: ``-v_max ≤ Lv x̂_k ≤ v_max`` (loosened to the reachable set when the observed
+- always-on rows: ``-v_max,i ≤ Lv x̂_k ≤ v_max,i`` (loosened to the reachable set when the observed
   speed is already beyond the bound, so the rows are never infeasible on their own);
 - one group per (neighbour j, step k) of ``M`` rows ``n_m · Lv Su_k U ≥ c_m + g_m − n_m · Lv Sx_k x̂_0``
   (SPEC §3–4), of which at least one must hold;
@@ -150,7 +150,8 @@ class _Static(NamedTuple):
         )
 
 
-def _obstacle_rows(states, radii, epsilons, normals, offsets, valid, mats: QPMatrices, s: _Static):
+def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats: QPMatrices,
+                   s: _Static):
     """Tightened polygon-edge rows of every agent, step and polygon (see the module docstring)."""
     O = offsets.shape[0]
     p_free = jnp.einsum("kax,ix->ika", mats.LpSx, states)  # shape: (n, N, 2)
@@ -163,18 +164,19 @@ def _obstacle_rows(states, radii, epsilons, normals, offsets, valid, mats: QPMat
         offsets[None, None] + radii[:, None, None, None] + backoff
         - jnp.einsum("oed,ikd->ikoe", normals, p_free)
     )
-    # Smallest value of the row over the input box: -u_max Σ_u |(a_n · LpSu_k)_u|.
-    row_min = -s.u_max * jnp.sum(jnp.abs(jnp.einsum("oed,kdu->koeu", normals, mats.LpSu)), axis=-1)
-    always = jnp.any(valid[None, None] & (row_min[None] >= lower), axis=-1)  # shape: (n, N, O)
+    # Smallest value of the row over the input box: -u_max,i Σ_u |(a_n · LpSu_k)_u|.
+    spread = jnp.sum(jnp.abs(jnp.einsum("oed,kdu->koeu", normals, mats.LpSu)), axis=-1)  # (N, O, E)
+    row_min = -u_max[:, None, None, None] * spread[None]
+    always = jnp.any(valid[None, None] & (row_min >= lower), axis=-1)  # shape: (n, N, O)
     lower = jnp.where(valid[None, None], lower, 0.0)
     backoff = jnp.where(valid[None, None], backoff, 0.0)
     return lower, backoff, ~always, obs_risk
 
 
-def _team(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_valid,
+def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid,
           mats: QPMatrices, s: _Static) -> TeamProblems:
     """One run: states (n, nx) observed, refs (n, nx), radii (n,), deltas (n,), epsilons (n,),
-    polygons (O, E, 2) normals, (O, E) offsets and valid flags."""
+    per-agent bounds v_max, u_max (n,), polygons (O, E, 2) normals, (O, E) offsets, valid flags."""
     n = states.shape[0]
     N = s.horizon
     with jax.named_scope("cost"):
@@ -184,8 +186,10 @@ def _team(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_v
         const = jnp.einsum("ikx,kxy,iky->i", err, mats.Qbar, err)
     with jax.named_scope("velocity_bounds"):
         v_free = jnp.einsum("kax,ix->ika", mats.LvSx, states)  # shape: (n, N, 2)
-        upper = jnp.maximum(s.v_max, v_free - mats.reach + 1e-9)
-        lower = jnp.minimum(-s.v_max, v_free + mats.reach - 1e-9)
+        reach = mats.reach[None] * (u_max / s.u_max)[:, None, None]  # shape: (n, N, 2)
+        vm = v_max[:, None, None]
+        upper = jnp.maximum(vm, v_free - reach + 1e-9)
+        lower = jnp.minimum(-vm, v_free + reach - 1e-9)
         vel_lower = (lower - v_free).reshape(n, 2 * N)
         vel_upper = (upper - v_free).reshape(n, 2 * N)
     with jax.named_scope("neighbours"):
@@ -218,7 +222,7 @@ def _team(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_v
         vo_lower = offsets + backoff - jnp.einsum("ijkmd,ikd->ijkm", normals, v_free)
     with jax.named_scope("obstacles"):
         obs_lower, obs_backoff, obs_active, obs_risk = _obstacle_rows(
-            states, radii, epsilons, obs_normals, obs_offsets, obs_valid, mats, s
+            states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s
         )
     return TeamProblems(
         q=q, const=const, vel_lower=vel_lower, vel_upper=vel_upper, vo_normals=normals,
@@ -229,17 +233,18 @@ def _team(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_v
 
 
 @functools.partial(jax.jit, static_argnames="static")
-def _team_batched(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_valid,
-                  mats, static):
+def _team_batched(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets,
+                  obs_valid, mats, static):
     fn = functools.partial(_team, mats=mats, s=static)
     for _ in range(states.ndim - 2):
         fn = jax.vmap(fn)
-    return fn(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_valid)
+    return fn(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets,
+              obs_valid)
 
 
 def team_problems(
     states, refs, radii, deltas, mats: QPMatrices, params: Params, *,
-    epsilons=None, obs_normals=None, obs_offsets=None, obs_valid=None,
+    epsilons=None, v_max=None, u_max=None, obs_normals=None, obs_offsets=None, obs_valid=None,
 ) -> TeamProblems:
     """Every agent's QP data for one control step, for all agents (and runs) in one jitted call.
 
@@ -249,6 +254,8 @@ def team_problems(
         radii: (..., n) [m]; deltas: (..., n) per-agent VO risk bounds δ_i.
         mats: `qp_matrices(params)`; params: the formulation (its options are static).
         epsilons: (..., n) per-agent obstacle risk bounds ε_i (default ``params.epsilon``).
+        v_max, u_max: (..., n) per-agent velocity [m/s] and input [m/s²] bounds per axis
+            (default ``params.v_max``, ``params.u_max``).
         obs_normals, obs_offsets, obs_valid: (..., O, E, 2), (..., O, E), (..., O, E) polygons
             from `jvo.obstacles.pack` (default: no obstacles).
 
@@ -258,9 +265,13 @@ def team_problems(
     batch = jnp.shape(radii)[:-1]
     if epsilons is None:
         epsilons = jnp.full(jnp.shape(radii), params.epsilon)
+    if v_max is None:
+        v_max = jnp.full(jnp.shape(radii), params.v_max)
+    if u_max is None:
+        u_max = jnp.full(jnp.shape(radii), params.u_max)
     if obs_normals is None:
         obs_normals = jnp.zeros((*batch, 0, 3, 2))
         obs_offsets = jnp.zeros((*batch, 0, 3))
         obs_valid = jnp.zeros((*batch, 0, 3), dtype=bool)
-    return _team_batched(states, refs, radii, deltas, epsilons, obs_normals, obs_offsets, obs_valid,
-                         mats, _Static.of(params))
+    return _team_batched(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals,
+                         obs_offsets, obs_valid, mats, _Static.of(params))

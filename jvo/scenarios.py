@@ -41,6 +41,9 @@ class Scenario:
         duration: default simulated time [s] (used by the CLI when ``--duration`` is not given).
         deltas, epsilons: optional (n,) per-agent VO / obstacle risk bounds δ_i, ε_i in (0, 0.5)
             (default: ``Params.delta`` / ``Params.epsilon`` for every agent).
+        v_max, u_max: optional (n,) per-agent velocity [m/s] and input [m/s²] bounds per axis
+            (default: ``Params.v_max`` / ``Params.u_max``; `jvo.Planner` honours them, the
+            baselines use the team-wide values).
         planner: `jvo.Params` field overrides stored with the scenario (e.g. ``{"horizon": 20}``);
             see `params`.
         noise: scale of the process noise covariance W (plant and planner), 1 = the paper's.
@@ -59,6 +62,8 @@ class Scenario:
     duration: float = 5.0
     deltas: np.ndarray | None = None
     epsilons: np.ndarray | None = None
+    v_max: np.ndarray | None = None
+    u_max: np.ndarray | None = None
     planner: dict = dataclasses.field(default_factory=dict)
     noise: float = 1.0
     description: str = ""
@@ -86,6 +91,13 @@ class Scenario:
                 arr = _as_array(name, np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)), (n,))
                 if np.any((arr <= 0.0) | (arr >= 0.5)):
                     raise ScenarioError(f"{name} must be risk bounds in (0, 0.5), got {arr.tolist()}.")
+                object.__setattr__(self, name, arr)
+        for name in ("v_max", "u_max"):
+            value = getattr(self, name)
+            if value is not None:
+                arr = _as_array(name, np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)), (n,))
+                if np.any(arr <= 0.0):
+                    raise ScenarioError(f"{name} must be > 0 for every agent, got {arr.tolist()}.")
                 object.__setattr__(self, name, arr)
         object.__setattr__(self, "planner", dict(self.planner))
         if not (np.isfinite(self.noise) and self.noise > 0):
@@ -186,11 +198,11 @@ def antipodal_circle(
 
 # ------------------------------------------------------------------------------------- files
 _TOP_KEYS = {"name", "description", "duration", "planner", "noise", "agents", "circle", "obstacles"}
-_AGENT_KEYS = {"start", "goal", "radius", "delta", "epsilon"}
+_AGENT_KEYS = {"start", "goal", "radius", "delta", "epsilon", "v_max", "u_max"}
 _CIRCLE_KEYS = {"agents", "radius", "agent_radius", "phase"}
 _OBSTACLE_KEYS = {"vertices", "parts", "name"}
 _NOISE_KEYS = {"scale"}
-_TEAM_WIDE = {"v_max", "u_max", "tau", "horizon", "model", "Q", "QN", "R", "W", "P"}
+_TEAM_WIDE = {"tau", "horizon", "model", "Q", "QN", "R", "W", "P"}
 
 
 class _Reader:
@@ -259,6 +271,8 @@ def load(path) -> Scenario:
         radius = 0.2                       # [m] (default 0.2)
         delta = 0.1                        # optional per-agent VO risk δ_i
         epsilon = 0.01                     # optional per-agent obstacle risk ε_i
+        v_max = 3.0                        # optional per-agent bounds [m/s], [m/s²] per axis
+        u_max = 5.0
 
         [circle]                           # ... or the antipodal circle instead of [[agents]]
         agents = 6
@@ -270,8 +284,8 @@ def load(path) -> Scenario:
         [[obstacles]]                      # ... or a non-convex one as a list of convex parts
         parts = [[[0, 0], [2, 0], [2, 1], [0, 1]], [[0, 1], [1, 1], [1, 3], [0, 3]]]
 
-    Planner parameters are team-wide (one `jvo.Params`); per agent, only start, goal, radius,
-    δ_i and ε_i can differ.
+    Planner parameters are team-wide (one `jvo.Params`); per agent, start, goal, radius, δ_i, ε_i
+    and the bounds v_max, u_max can differ (a per-agent key is given for every agent or none).
 
     Raises:
         ScenarioError: a message naming the file, the key and the problem.
@@ -312,19 +326,20 @@ def load(path) -> Scenario:
             phase=rd.number(c, "phase", "circle.", 0.0),
         )
         starts, goals, radii = base.starts, base.goals, base.radii
-        deltas = epsilons = None
+        deltas = epsilons = v_max = u_max = None
     else:
         agents = data["agents"]
         if not isinstance(agents, list) or not agents:
             rd.fail("agents", "expected a non-empty array of [[agents]] tables")
         starts, goals, radii, d_list, e_list = [], [], [], [], []
+        vm_list, um_list = [], []
         for i, a in enumerate(agents):
             where = f"agents[{i}]"
             rd.keys(a, _AGENT_KEYS | _TEAM_WIDE, where)
             team_wide = sorted(set(a) & _TEAM_WIDE)
             if team_wide:
                 rd.fail(f"{where}.{team_wide[0]}", "planner parameters are team-wide: set them in "
-                        "[planner] (per agent: start, goal, radius, delta, epsilon)")
+                        "[planner] (per agent: start, goal, radius, delta, epsilon, v_max, u_max)")
             for key in ("start", "goal"):
                 if key not in a:
                     rd.fail(f"{where}.{key}", "missing")
@@ -333,13 +348,18 @@ def load(path) -> Scenario:
             radii.append(rd.number(a, "radius", f"{where}.", 0.2, positive=True))
             d_list.append(rd.number(a, "delta", f"{where}.", np.nan))
             e_list.append(rd.number(a, "epsilon", f"{where}.", np.nan))
+            vm_list.append(rd.number(a, "v_max", f"{where}.", np.nan, positive=True))
+            um_list.append(rd.number(a, "u_max", f"{where}.", np.nan, positive=True))
         deltas, epsilons = np.array(d_list), np.array(e_list)
-        for label, arr in (("delta", deltas), ("epsilon", epsilons)):
+        v_max, u_max = np.array(vm_list), np.array(um_list)
+        for label, arr in (("delta", deltas), ("epsilon", epsilons), ("v_max", v_max),
+                           ("u_max", u_max)):
             if np.isnan(arr).any() and not np.isnan(arr).all():
                 rd.fail(f"agents[{int(np.flatnonzero(np.isnan(arr))[0])}].{label}",
                         "give it for every agent or for none")
-        deltas = None if np.isnan(deltas).all() else deltas
-        epsilons = None if np.isnan(epsilons).all() else epsilons
+        deltas, epsilons, v_max, u_max = (
+            None if np.isnan(arr).all() else arr for arr in (deltas, epsilons, v_max, u_max)
+        )
     obstacles = []
     raw_obstacles = data.get("obstacles", [])
     if not isinstance(raw_obstacles, list):
@@ -368,7 +388,7 @@ def load(path) -> Scenario:
             starts=np.array(starts), goals=np.array(goals), radii=np.array(radii),
             obstacles=tuple(obstacles), name=name,
             duration=rd.number(data, "duration", "", 5.0, positive=True),
-            deltas=deltas, epsilons=epsilons, planner=planner,
+            deltas=deltas, epsilons=epsilons, v_max=v_max, u_max=u_max, planner=planner,
             noise=rd.number(noise, "scale", "noise.", 1.0, positive=True), description=description,
         )
         scen.params()  # validates the [planner] table
@@ -407,6 +427,9 @@ def save(scenario: Scenario, path) -> Path:
             a["delta"] = float(scenario.deltas[i])
         if scenario.epsilons is not None:
             a["epsilon"] = float(scenario.epsilons[i])
+        for key in ("v_max", "u_max"):
+            if getattr(scenario, key) is not None:
+                a[key] = float(getattr(scenario, key)[i])
         agents.append(a)
     data["agents"] = agents
     if scenario.obstacles:

@@ -53,7 +53,8 @@ AGENT = '[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\n'
         ('[[agents]]\nstart = [0, 0]\n', r"agents\[0\].goal: missing"),
         ('[[agents]]\nstart = [0]\ngoal = [1, 1]\n', r"agents\[0\].start: expected a list"),
         (AGENT + "radius = -1\n", r"agents\[0\].radius: must be > 0"),
-        (AGENT + "u_max = 3\n", r"agents\[0\].u_max: planner parameters are team-wide"),
+        (AGENT + "tau = 3\n", r"agents\[0\].tau: planner parameters are team-wide"),
+        (AGENT + "u_max = -3\n", r"agents\[0\].u_max: must be > 0"),
         (AGENT + "[planner]\nhorizn = 3\n", r"planner.horizn: unknown key"),
         (AGENT + "[planner]\nhorizon = -3\n", r"invalid planner parameters: horizon"),
         (AGENT + "[noise]\nscale = 0\n", r"noise.scale: must be > 0"),
@@ -117,3 +118,27 @@ def test_per_agent_risk_and_noise_reach_the_params(tmp_path):
     params = scen.params()
     assert params.horizon == 12
     np.testing.assert_allclose(np.diag(params.W), 4 * np.diag(jvo.Params().W))
+
+
+def test_per_agent_bounds_reach_the_planner_rows(tmp_path):
+    text = (
+        "[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\nv_max = 2.0\nu_max = 4.0\n"
+        "[[agents]]\nstart = [0, 2]\ngoal = [5, 2]\nv_max = 6.0\nu_max = 10.0\n"
+        "[planner]\nhorizon = 10\n"
+    )
+    scen = jvo.scenarios.load(_write(tmp_path, text))
+    np.testing.assert_array_equal(scen.u_max, [4.0, 10.0])
+    again = jvo.scenarios.load(jvo.scenarios.save(scen, tmp_path / "again.toml"))
+    np.testing.assert_array_equal(again.v_max, [2.0, 6.0])
+    planner = jvo.Planner(scen.params(), scen)
+    states = np.concatenate([scen.starts, np.zeros((2, 2))], axis=1)
+    team = planner.team(states)
+    for i, (vm, um) in enumerate(zip(scen.v_max, scen.u_max, strict=True)):
+        prob = planner.agent_problem(team, i)
+        np.testing.assert_array_equal(prob.qp.ub, um)
+        np.testing.assert_allclose(team.vel_upper[i], vm)  # at rest: the bound itself
+        plan = planner.plan(states, i)
+        assert np.abs(plan.u).max() <= um + 1e-6
+        assert np.abs(plan.x[:, 2:]).max() <= vm + 1e-6
+    fast = planner.plan(states, 1)
+    assert np.abs(fast.x[:, 2:]).max() > 2.0 + 1e-3  # the other agent's bound is not applied
