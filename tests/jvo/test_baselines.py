@@ -232,3 +232,20 @@ def test_pbmpc_soft_fallback_when_the_rows_cannot_hold():
         assert 0.05 < plan.stats.max_slack < 0.2
         assert np.all(np.abs(plan.u) <= params.u_max + 1e-9)
     assert plans[0].u[0, 0] < 0 < plans[1].u[0, 0]  # both push apart
+
+
+@pytest.mark.slow
+def test_paper_claims_on_the_4_and_6_agent_tasks():
+    """README "Baselines": ours is smoother than pure VO (even after VO's commands go through the
+    acceleration-limited double integrator) and keeps a larger minimum distance than PB-MPC."""
+    params = jvo.Params(horizon=20)
+    scen4 = jvo.scenarios.antipodal_circle(4, 4.0, 0.2)
+    c4 = baselines.compare(scen4, ["ours", "vo"], params, seeds=(0, 1))
+    for m_ours, m_vo in zip(c4.metrics["ours"], c4.metrics["vo"], strict=True):
+        assert m_ours["safe"] and m_ours["reached"] and m_vo["reached"]
+        tracked = m_vo["command_smoothness"]["tracked"]["mean_squared_jerk"]
+        assert m_ours["mean_squared_jerk"] < tracked < m_vo["mean_squared_jerk"]
+    scen6 = jvo.scenarios.antipodal_circle(6, 4.0, 0.2)
+    c6 = baselines.compare(scen6, ["ours", "pbmpc"], params, seeds=(0, 1))
+    for m_ours, m_pb in zip(c6.metrics["ours"], c6.metrics["pbmpc"], strict=True):
+        assert m_ours["safe"] and m_ours["min_distance"] > m_pb["min_distance"]
