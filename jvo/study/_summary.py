@@ -72,15 +72,17 @@ def _fmt(x, spec=".3f"):
 def format_markdown(summary: list[dict]) -> str:
     """The summary as a Markdown table (rates in %, distances in m, times in ms)."""
     lines = [
-        "| scenario | planner | noise | params | runs | success [%] (95% CI) | collision rate [%] (95% CI) "
+        "| scenario | planner | noise | params | runs | success [%] (95% CI) | safe [%] "
+        "| collision rate [%] (95% CI) "
         "| min distance mean / min [m] (successful) | soft steps | solve ms median / p90 / max |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         params = ", ".join(f"{k}={v}" for k, v in json.loads(s["params"]).items()) or "–"
         lines.append(
             f"| {s['scenario']} | {s['planner']} | {s['noise']:g}W | {params} | {s['runs']} | "
             f"{100 * s['success']:.1f} ({100 * s['success_low']:.1f}–{100 * s['success_high']:.1f}) | "
+            f"{100 * s['safe']:.1f} | "
             f"{100 * s['collision_rate']:.1f} ({100 * s['collision_low']:.1f}–"
             f"{100 * s['collision_high']:.1f}) | {_fmt(s['min_distance_mean'])} / "
             f"{_fmt(s['min_distance_min'])} | {s['soft_steps_mean']:.1f} | "
@@ -113,8 +115,8 @@ def plot_success(summary: list[dict], ax=None):
     for key, ss in _series(summary).items():
         x = np.array([s["noise"] for s in ss])
         y = np.array([100 * s["success"] for s in ss])
-        err = np.array([[100 * (s["success"] - s["success_low"]) for s in ss],
-                        [100 * (s["success_high"] - s["success"]) for s in ss]])
+        err = np.maximum(0.0, np.array([[100 * (s["success"] - s["success_low"]) for s in ss],
+                                        [100 * (s["success_high"] - s["success"]) for s in ss]]))
         ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=_label(key))
     ax.set_xscale("log")
     ax.set_xlabel("process noise [× W]")
@@ -129,13 +131,20 @@ def plot_min_distance(summary: list[dict], ax=None, safety: float | None = None)
     import matplotlib.pyplot as plt
 
     ax = ax or plt.gca()
+    plotted = False
     for key, ss in _series(summary).items():
         x = np.array([s["noise"] for s in ss])
+        if all(s["min_distance_mean"] is None for s in ss):
+            continue
+        plotted = True
         mean = np.array([np.nan if s["min_distance_mean"] is None else s["min_distance_mean"]
                          for s in ss])
         low = np.array([np.nan if s["min_distance_min"] is None else s["min_distance_min"] for s in ss])
         line, = ax.plot(x, mean, marker="o", label=f"{_label(key)} mean")
         ax.plot(x, low, marker="v", ls="--", color=line.get_color(), label=f"{_label(key)} min")
+    if not plotted:
+        ax.text(0.5, 0.5, "no successful runs", transform=ax.transAxes, ha="center")
+        return ax
     if safety is not None:
         ax.axhline(safety, color="k", lw=0.8, ls=":", label="collision distance")
     ax.set_xscale("log")
