@@ -102,9 +102,20 @@ def _scenario(args):
         duration = args.duration if args.duration is not None else d["duration"]
         scen = jvo.scenarios.antipodal_circle(n, radius, agent_radius, duration=duration)
         return scen.replace(planner={"horizon": d["horizon"]})
+    if args.scenario == "random":
+        n = args.agents if args.agents is not None else 6
+        scen = jvo.scenarios.random_team(
+            n, seed=args.seed, extent=args.radius if args.radius is not None else 5.0,
+            agent_radius=args.agent_radius if args.agent_radius is not None else 0.2,
+        )
+        return scen.replace(duration=args.duration) if args.duration is not None else scen
+    if args.scenario == "corridor":
+        scen = jvo.scenarios.corridor()
+        return scen.replace(duration=args.duration) if args.duration is not None else scen
     path = Path(args.scenario)
     if path.suffix != ".toml":
-        raise SystemExit(f"unknown scenario {args.scenario!r}: use 'circle' or a scenario file (.toml)")
+        raise SystemExit(f"unknown scenario {args.scenario!r}: use 'circle', 'corridor', 'random' or "
+                         "a scenario file (.toml)")
     for flag in ("agents", "radius", "agent_radius"):
         if getattr(args, flag) is not None:
             raise SystemExit(f"--{flag.replace('_', '-')} applies to 'circle' only; edit {path} instead")
@@ -212,8 +223,9 @@ def main(argv=None) -> int:
     parser.add_argument("-v", "--verbose", action="store_true")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="closed-loop run of a scenario")
-    run.add_argument("scenario", help="'circle' (antipodal circle) or a scenario file, e.g. "
-                     "scenarios/corridor.toml")
+    run.add_argument("scenario", help="'circle' (antipodal circle), 'corridor' (the narrow corridor), "
+                     "'random' (random starts and goals; --radius is the half-width of the square) or "
+                     "a scenario file, e.g. scenarios/corridor.toml")
     run.add_argument("--agents", type=int, help="circle: number of agents (default 4)")
     run.add_argument("--radius", type=float, help="circle radius R [m]")
     run.add_argument("--agent-radius", type=float, help="agent radius r_i [m]")

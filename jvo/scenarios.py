@@ -14,7 +14,7 @@ import numpy as np
 from ._errors import ParamsError, ScenarioError
 from .obstacles import check_polygon, signed_distance
 
-__all__ = ["Scenario", "antipodal_circle", "load", "save"]
+__all__ = ["Scenario", "antipodal_circle", "corridor", "load", "random_team", "save"]
 
 
 def _as_array(name: str, value, shape: tuple) -> np.ndarray:
@@ -194,6 +194,75 @@ def antipodal_circle(
         name=f"circle{n}",
         duration=float(duration),
     )
+
+
+CORRIDOR_DESCRIPTION = """The paper's narrow-corridor task (the paper gives no map; this one is ours).
+One agent flies from (0, 0) to (0, 10) m. Between y = 4.5 and 6.5 m the way is a 1.3 m wide corridor
+(x from -1.55 to -0.25 m, 6.5 agent radii) between two convex blocks. The right block covers the
+straight line x = 0, and its slanted faces (a funnel, 1.5 m rise over 1.75 m) lead the agent in
+and out. The goal pulls the agent against the right wall all the way through, so the clearance it
+keeps there is the chance tightening of that edge: it grows as the risk bound ε falls.
+Run: jvo run scenarios/corridor.toml --epsilon 0.1,0.01,0.001"""
+
+
+def corridor(width: float = 1.3, wall: float = -0.25, agent_radius: float = 0.2) -> Scenario:
+    """The narrow-corridor map of ``scenarios/corridor.toml`` (see its description).
+
+    Args:
+        width: corridor width [m] between the blocks (1.3 m).
+        wall: x [m] of the right block's corridor face; the straight path x = 0 is blocked
+            when ``wall < agent_radius`` (−0.25 m).
+        agent_radius: r [m] (0.2 m).
+
+    Returns:
+        A one-agent `Scenario` named ``corridor``, N = 20, 8 s.
+    """
+    if not width > 2 * agent_radius:
+        raise ScenarioError(f"width must exceed the agent's diameter {2 * agent_radius} m, got {width}.")
+    left = [[-4.0, 3.5], [wall - width, 4.5], [wall - width, 6.5], [-4.0, 7.5]]
+    right = [[1.5, 3.0], [3.0, 3.0], [3.0, 8.0], [1.5, 8.0], [wall, 6.5], [wall, 4.5]]
+    return Scenario(
+        starts=[[0.0, 0.0]], goals=[[0.0, 10.0]], radii=[agent_radius],
+        obstacles=(np.array(left), np.array(right)), name="corridor", duration=8.0,
+        planner={"horizon": 20}, description=CORRIDOR_DESCRIPTION,
+    )
+
+
+def random_team(n: int, seed: int = 0, extent: float = 5.0, agent_radius: float = 0.2, *,
+                separation: float = 1.0, obstacles=(), duration: float = 8.0) -> Scenario:
+    """``n`` agents with random starts and goals in the square ``[-extent, extent]²``.
+
+    Starts are pairwise at least ``separation`` [m] apart, and so are goals. Points whose disc
+    meets an obstacle are redrawn. Draws are deterministic from ``seed`` (numpy's PCG64).
+
+    Raises:
+        ScenarioError: no placement was found in 10,000 draws per point (the square is too
+            crowded for ``n`` and ``separation``).
+    """
+    if int(n) != n or n < 1:
+        raise ScenarioError(f"n must be a positive integer, got {n}.")
+    if separation < 2 * agent_radius:
+        raise ScenarioError(f"separation must be >= 2 r = {2 * agent_radius} m, got {separation}.")
+    rng = np.random.default_rng(seed)
+    polys = [check_polygon(p, f"obstacles[{o}]") for o, p in enumerate(obstacles)]
+
+    def draw() -> np.ndarray:
+        pts: list[np.ndarray] = []
+        for _ in range(n):
+            for _ in range(10_000):
+                p = rng.uniform(-extent, extent, 2)
+                if all(np.linalg.norm(p - q) >= separation for q in pts) and all(
+                    signed_distance(p, poly) >= agent_radius for poly in polys
+                ):
+                    pts.append(p)
+                    break
+            else:
+                raise ScenarioError(f"could not place {n} points {separation} m apart in the "
+                                    f"{2 * extent} m square; enlarge extent or lower separation.")
+        return np.array(pts)
+
+    return Scenario(starts=draw(), goals=draw(), radii=np.full(n, float(agent_radius)),
+                    obstacles=tuple(polys), name=f"random{n}_seed{seed}", duration=duration)
 
 
 # ------------------------------------------------------------------------------------- files

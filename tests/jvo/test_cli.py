@@ -63,3 +63,12 @@ def test_run_scenario_file_and_epsilon_sweep(tmp_path, capsys):
         main(["run", str(corridor), "--epsilon", "0.1,x"])
     assert main(["run", str(tmp_path / "missing.toml")]) == 2
     assert "no such scenario file" in capsys.readouterr().err
+
+
+def test_run_named_scenarios(tmp_path):
+    for name, extra in (("corridor", []), ("random", ["--agents", "3"])):
+        out = tmp_path / name
+        assert main(["run", name, *extra, "--duration", "0.2", "--horizon", "5", "--out", str(out),
+                     "--no-figures"]) == 0
+        run = jvo.Run.load(out / "run.npz")
+        assert run.n_steps == 4 and run.info["scenario"].startswith(name)

@@ -142,3 +142,32 @@ def test_per_agent_bounds_reach_the_planner_rows(tmp_path):
         assert np.abs(plan.x[:, 2:]).max() <= vm + 1e-6
     fast = planner.plan(states, 1)
     assert np.abs(fast.x[:, 2:]).max() > 2.0 + 1e-3  # the other agent's bound is not applied
+
+
+def test_corridor_file_is_the_corridor_function():
+    file = jvo.scenarios.load(ROOT / "scenarios" / "corridor.toml")
+    func = jvo.scenarios.corridor()
+    for a, b in zip(file.obstacles, func.obstacles, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(file.starts, func.starts)
+    np.testing.assert_array_equal(file.goals, func.goals)
+    assert file.planner == func.planner and file.duration == func.duration
+    assert file.description == func.description
+    # The straight path is blocked: x = 0 at the corridor's height lies inside the right block.
+    assert obs.signed_distance([0.0, 5.5], func.obstacles[1]) < 0
+    with pytest.raises(jvo.ScenarioError, match="diameter"):
+        jvo.scenarios.corridor(width=0.3)
+
+
+def test_random_team_is_deterministic_separated_and_clear_of_obstacles():
+    block = np.array(SQUARE)
+    a = jvo.scenarios.random_team(8, seed=3, obstacles=(block,))
+    b = jvo.scenarios.random_team(8, seed=3, obstacles=(block,))
+    np.testing.assert_array_equal(a.starts, b.starts)
+    assert not np.array_equal(a.starts, jvo.scenarios.random_team(8, seed=4).starts)
+    for pts in (a.starts, a.goals):
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(8) * 99
+        assert d.min() >= 1.0
+        assert np.all(obs.signed_distance(pts, block) >= 0.2)
+    with pytest.raises(jvo.ScenarioError, match="could not place"):
+        jvo.scenarios.random_team(50, extent=1.0)
