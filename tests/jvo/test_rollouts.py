@@ -125,14 +125,9 @@ def test_circle_plans_keep_every_row_within_its_allocated_risk(n, t):
 
 
 def test_rows_of_an_obstacle_map_are_within_their_bounds():
-    if not hasattr(jvo.scenarios, "load"):
-        pytest.skip("scenario files have not landed")
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[2] / "scenarios" / "corridor.toml"
-    if not path.exists():
-        pytest.skip("no corridor scenario")
-    scen = jvo.scenarios.load(path)
+    scen = jvo.scenarios.load(Path(__file__).resolve().parents[2] / "scenarios" / "corridor.toml")
     params = scen.params()
     planner = jvo.Planner(params, scen)
     states = scen.initial_states.copy()
@@ -140,7 +135,6 @@ def test_rows_of_an_obstacle_map_are_within_their_bounds():
     report = rollouts.empirical_risk(planner, states, n_samples=20_000, seed=3)
     r = report.rows
     obs = (r["kind"] == "obstacle") & r["active"] & ~r["soft"]
-    if not obs.any():
-        pytest.skip("no active polygon rows at this state")
+    assert obs.sum() >= 10, "the corridor plan should have active polygon rows"
     lo, _ = rollouts.wilson_interval(r["violations"][obs], report.n_samples, 1 - 0.01 / obs.sum())
     assert np.all(lo <= r["allocated"][obs])
