@@ -20,6 +20,7 @@ import numpy as np
 import bnb
 
 from ._errors import StateError
+from ._threads import single_threaded_blas
 from .obstacles import pack
 from .params import Params
 from .problem import TeamProblems, qp_matrices, team_problems
@@ -348,8 +349,9 @@ class Planner:
         t0 = time.perf_counter()
         team = self.team(states)
         self._x0 = np.asarray(states, dtype=np.float64)
-        prob = self.agent_problem(team, int(agent))
-        return self._solve(prob, int(agent), time.perf_counter() - t0)
+        with single_threaded_blas():
+            prob = self.agent_problem(team, int(agent))
+            return self._solve(prob, int(agent), time.perf_counter() - t0)
 
     def plan_all(self, states) -> list[Plan]:
         """One control step of the whole team: a plan per agent (the batched step runs once).
@@ -377,13 +379,14 @@ class Planner:
         n = self.scenario.n_agents
         share = assembly_time / n
         plans = []
-        for i in range(n):
-            t1 = time.perf_counter()
-            prob = self.agent_problem(team, i)
-            if self.dump_dir is not None:
-                self.dump_dir.mkdir(parents=True, exist_ok=True)
-                prob.qp.save(self.dump_dir / f"t{self._step:05d}_a{i:03d}.npz")
-            plans.append(self._solve(prob, i, share + time.perf_counter() - t1))
+        with single_threaded_blas():
+            for i in range(n):
+                t1 = time.perf_counter()
+                prob = self.agent_problem(team, i)
+                if self.dump_dir is not None:
+                    self.dump_dir.mkdir(parents=True, exist_ok=True)
+                    prob.qp.save(self.dump_dir / f"t{self._step:05d}_a{i:03d}.npz")
+                plans.append(self._solve(prob, i, share + time.perf_counter() - t1))
         self._step += 1
         return plans
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._threads import single_threaded_blas
 from .scenarios import Scenario
 
 __all__ = ["Run", "noise_samples", "simulate", "simulate_batch"]
@@ -244,10 +245,11 @@ def simulate(
         iterator = tqdm(iterator, desc=f"{getattr(planner, 'name', 'plan')} {scenario.name}",
                         unit="step")
     t_start = time.perf_counter()
-    for t in iterator:
-        rec.observed[t] = rec.states[t] + e[t]
-        rec.record(t, planner.plan_all(rec.observed[t]))
-        rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
+    with single_threaded_blas():
+        for t in iterator:
+            rec.observed[t] = rec.states[t] + e[t]
+            rec.record(t, planner.plan_all(rec.observed[t]))
+            rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
     return rec.finish(planner, seed, time.perf_counter() - t_start)
 
 
@@ -407,20 +409,21 @@ def simulate_batch(
 
         iterator = tqdm(iterator, desc=f"batch of {B}", unit="step")
     t_start = time.perf_counter()
-    for t in iterator:
-        for rec, (_, e) in zip(recs, noise, strict=True):
-            rec.observed[t] = rec.states[t] + e[t]
-        if lockstep:
-            t0 = time.perf_counter()
-            teams = lockstep_teams(planners, np.stack([rec.observed[t] for rec in recs]))
-            share = (time.perf_counter() - t0) / B
-            for planner, rec, team in zip(planners, recs, teams, strict=True):
-                rec.record(t, planner.plan_team(team, rec.observed[t], assembly_time=share))
-        else:
-            for planner, rec in zip(planners, recs, strict=True):
-                rec.record(t, planner.plan_all(rec.observed[t]))
-        for rec, (w, _), model in zip(recs, noise, models, strict=True):
-            rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
+    with single_threaded_blas():
+        for t in iterator:
+            for rec, (_, e) in zip(recs, noise, strict=True):
+                rec.observed[t] = rec.states[t] + e[t]
+            if lockstep:
+                t0 = time.perf_counter()
+                teams = lockstep_teams(planners, np.stack([rec.observed[t] for rec in recs]))
+                share = (time.perf_counter() - t0) / B
+                for planner, rec, team in zip(planners, recs, teams, strict=True):
+                    rec.record(t, planner.plan_team(team, rec.observed[t], assembly_time=share))
+            else:
+                for planner, rec in zip(planners, recs, strict=True):
+                    rec.record(t, planner.plan_all(rec.observed[t]))
+            for rec, (w, _), model in zip(recs, noise, models, strict=True):
+                rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
     wall = (time.perf_counter() - t_start) / B
     return [rec.finish(planner, seed, wall, batch_size=B, lockstep=lockstep)
             for rec, planner, seed in zip(recs, planners, seeds, strict=True)]
