@@ -83,6 +83,7 @@ def solve(
     qp_eps_abs: float = 1e-7,
     qp_max_iter: int = 200,
     heuristics: bool = True,
+    incumbent_node_limit: int | None = None,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -111,6 +112,10 @@ def solve(
         qp_eps_abs, qp_max_iter: ProxQP's absolute accuracy and iteration limit at nodes.
         heuristics: without an incumbent after the root, try the sides at the box centre and at
             the midpoint between it and the root's point (`Tree.try_points`, at most 2 QPs).
+        incumbent_node_limit: give up with `Status.NODE_LIMIT` (x None) when no feasible point is
+            found within this many nodes (None: only ``node_limit``). Proving infeasibility can
+            take far more nodes than finding a solution of a feasible problem; callers with a
+            fallback (the planner's soft problem) use this to stop early.
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
@@ -118,6 +123,10 @@ def solve(
     t0 = time.perf_counter()
     warm = _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection,
                           feas_tol, branching)
+    if incumbent_node_limit is not None and not (
+        isinstance(incumbent_node_limit, int | np.integer) and incumbent_node_limit >= 1
+    ):
+        raise BnBError(f"incumbent_node_limit must be a positive int or None, got {incumbent_node_limit!r}")
     red = _presolve.presolve(prob) if presolve else _presolve.identity(prob)
     tree = Tree(prob, red, gap_tol=gap_tol, feas_tol=feas_tol, branching=branching,
                 eps_abs=qp_eps_abs, max_iter=qp_max_iter)
@@ -137,7 +146,10 @@ def solve(
     lower_dropped = math.inf  # bounds of nodes left unresolved
     status = None
     while stack or heap or dive is not None:
-        if tree.nodes >= node_limit:
+        if tree.nodes >= node_limit or (
+            incumbent_node_limit is not None and not tree.has_incumbent
+            and tree.nodes >= incumbent_node_limit
+        ):
             status = Status.NODE_LIMIT
             break
         if time.perf_counter() - t0 > time_limit:

@@ -191,3 +191,23 @@ def test_statistics_are_consistent():
         rep.groups_made_always_on)
     assert "presolve:" in rep.summary()
     assert "OPTIMAL" in repr(sol)
+
+
+def test_incumbent_node_limit_stops_only_searches_without_a_feasible_point():
+    prob = mpc_instance(N=12, n_neighbours=4, seed=0)
+    full = bnb.solve(prob)
+    first = full.stats.nodes_to_first_incumbent
+    assert full.status is bnb.Status.OPTIMAL and full.nodes > first >= 1
+    # Once a feasible point exists the search runs to optimality.
+    same = bnb.solve(prob, incumbent_node_limit=first)
+    assert same.status is bnb.Status.OPTIMAL and same.objective == pytest.approx(full.objective)
+    # Proving infeasibility is cut short.
+    l = prob.l.copy()
+    l[prob.groups[0]] = 50.0
+    bad = bnb.DisjunctiveQP(prob.P, prob.q, prob.A, l, prob.u, prob.groups, prob.lb, prob.ub)
+    proof = bnb.solve(bad, presolve=False)
+    assert proof.status is bnb.Status.INFEASIBLE and proof.nodes > 2
+    cut = bnb.solve(bad, presolve=False, incumbent_node_limit=2)
+    assert cut.status is bnb.Status.NODE_LIMIT and cut.nodes == 2 and cut.x is None
+    with pytest.raises(bnb.BnBError, match="incumbent_node_limit"):
+        bnb.solve(prob, incumbent_node_limit=0)
