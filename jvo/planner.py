@@ -278,7 +278,8 @@ class Planner:
         p = self.params
         t0 = time.perf_counter()
         warm = self._warm_sides(agent, prob)
-        sol = bnb.solve(prob.qp, warm_sides=warm, node_limit=p.node_limit, time_limit=p.time_limit)
+        sol = bnb.solve(prob.qp, warm_sides=warm, node_limit=p.node_limit, time_limit=p.time_limit,
+                        incumbent_node_limit=p.feasibility_node_limit)
         soft, max_slack = False, 0.0
         U = sol.x
         status = sol.status
