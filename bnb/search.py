@@ -24,6 +24,7 @@ import numpy as np
 
 from . import presolve as _presolve
 from ._errors import BnBError
+from ._threads import single_threaded_blas
 from .problem import DisjunctiveQP
 from .solution import Solution, Stats, Status
 from .tree import Tree
@@ -119,7 +120,19 @@ def solve(
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
+
+    BLAS runs on one thread during the solve (`bnb._threads`): the matrices are small, and
+    multi-threaded OpenBLAS slowed the polishing solves by up to 400× on a loaded machine.
     """
+    with single_threaded_blas():
+        return _solve(prob, warm_sides, node_limit, time_limit, gap_tol, presolve=presolve,
+                      node_selection=node_selection, branching=branching, feas_tol=feas_tol,
+                      qp_eps_abs=qp_eps_abs, qp_max_iter=qp_max_iter, heuristics=heuristics,
+                      incumbent_node_limit=incumbent_node_limit)
+
+
+def _solve(prob, warm_sides, node_limit, time_limit, gap_tol, *, presolve, node_selection,
+           branching, feas_tol, qp_eps_abs, qp_max_iter, heuristics, incumbent_node_limit):
     t0 = time.perf_counter()
     warm = _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection,
                           feas_tol, branching)

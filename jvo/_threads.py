@@ -1,36 +1,5 @@
-"""One BLAS thread for the planner's small dense linear algebra.
+"""One BLAS thread around planning; the context manager lives in `bnb._threads`."""
 
-The planner's matrices are small (tens to a few hundred rows). Multi-threaded OpenBLAS gains
-nothing on them, and on a loaded machine its threads wait for each other: a 176 × 176
-``np.linalg.solve`` took 144 ms with the default threads against 0.33 ms with one, with the 2-core
-box at load 6. `single_threaded_blas` limits BLAS to one thread for the duration of a block.
-It uses threadpoolctl and restores the previous limit on exit. JAX's own thread pool is not
-affected.
-"""
-
-from __future__ import annotations
-
-import contextlib
-import functools
+from bnb._threads import single_threaded_blas
 
 __all__ = ["single_threaded_blas"]
-
-
-@functools.cache
-def _controller():
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:  # pragma: no cover - a dependency; degrade to a no-op without it
-        return None
-    return ThreadpoolController()
-
-
-@contextlib.contextmanager
-def single_threaded_blas():
-    """Context manager: BLAS libraries run on one thread inside the block."""
-    ctl = _controller()
-    if ctl is None:  # pragma: no cover
-        yield
-        return
-    with ctl.limit(limits=1, user_api="blas"):
-        yield
