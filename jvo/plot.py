@@ -98,11 +98,16 @@ def trajectories(run, ax=None, *, discs: bool = True, title: str | None = None):
     ax.scatter(run.goals[:, 0], run.goals[:, 1], c=colors, marker="x", s=30, zorder=3, label="goal")
     if discs:
         _discs(ax, pos[-1], np.asarray(run.radii), colors, alpha=0.6, zorder=4)
+    return _finish_map(ax, title if title is not None else run.info.get("scenario", "trajectories"))
+
+
+def _finish_map(ax, title: str):
+    """Equal axes in metres, fitted to the data, with a title."""
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(title if title is not None else run.info.get("scenario", "trajectories"))
+    ax.set_title(title)
     return ax
 
 
@@ -147,12 +152,7 @@ def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title:
     ax.scatter(pos0[:, 0], pos0[:, 1], facecolors="none", edgecolors="k", marker="o", s=30, zorder=3)
     ax.scatter(first.goals[:, 0], first.goals[:, 1], c="k", marker="x", s=30, zorder=3)
     ax.legend(loc="best", fontsize="small")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.autoscale_view()
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title if title is not None else first.info.get("scenario", "paths"))
-    return ax
+    return _finish_map(ax, title if title is not None else first.info.get("scenario", "paths"))
 
 
 def save_paths_by_parameter(runs: Sequence, labels: Sequence[str], path: str | Path, *,
