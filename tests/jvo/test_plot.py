@@ -109,3 +109,19 @@ def test_comparison_figures(tmp_path):
                                        "compare_input.png", "compare_solve_times.png"]
     assert all(p.stat().st_size > 1000 for p in paths)
     assert plt.get_fignums() == []
+
+
+def test_paths_by_parameter_draws_every_run_and_zooms(run, tmp_path):
+    runs = [run, run]
+    ax = plot.paths_by_parameter(runs, ["a", "b"])
+    assert len(ax.lines) == 2 * run.n_agents
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["a", "b"]
+    # the grown obstacle outline: the square pushed out by the first agent's radius (0.2 m)
+    outline = [p for p in ax.patches if not p.get_fill()]
+    assert len(outline) == 1
+    xs = outline[0].get_xy()[:, 0]
+    assert xs.min() == pytest.approx(-0.7) and xs.max() == pytest.approx(0.7)
+    path = plot.save_paths_by_parameter(runs, ["a", "b"], tmp_path / "p" / "paths.png")
+    assert path.stat().st_size > 1000
+    with pytest.raises(JvoError, match="one label per run"):
+        plot.paths_by_parameter(runs, ["a"])
