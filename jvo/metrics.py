@@ -8,7 +8,9 @@ them, all agents over the same interval. Two agents collide when their centres c
 ``r_i + r_j`` at any instant; an agent hits a convex polygon when the signed distance from its
 centre's segment to the polygon (negative inside) falls below ``r_i``.
 
-Besides the DESIGN.md keys, `summarize` reports ``obstacle_clearances`` (per obstacle, the
+Besides the DESIGN.md keys, `summarize` reports ``max_first_step_slack`` (the largest slack of
+an applied step, SPEC §6 "how close each soft step came"; ``max_slack`` is over all horizon
+steps), ``obstacle_clearances`` (per obstacle, the
 minimum over agents and continuous time of signed distance − r_i [m]) and ``path_length_m``
 (per agent, the length of the sampled path [m]).
 """
@@ -312,6 +314,10 @@ def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
         "soft_steps": int(soft.sum()),
         "soft_fraction": _num(soft.mean()) if soft.size else 0.0,
         "max_slack": _num(np.max(run.max_slack)) if np.size(run.max_slack) else 0.0,
+        "max_first_step_slack": (
+            _num(np.max(run.first_slack)) if getattr(run, "first_slack", None) is not None
+            and np.size(run.first_slack) else None
+        ),
         "overlaps": int(np.sum(run.overlaps)),
         "command_smoothness": None,
     }
@@ -354,7 +360,8 @@ def format_summary(metrics: dict) -> str:
         f"B&B nodes: mean {_fmt(nodes['mean'], '.1f')} (max {nodes['max']})   QP solves: mean "
         f"{_fmt(qps['mean'], '.1f')} (max {qps['max']})",
         f"soft steps: {m['soft_steps']} ({_fmt(100 * (m['soft_fraction'] or 0.0), '.2f')} %)   max "
-        f"slack {_fmt(m['max_slack'], '.3g')}   overlaps: {m['overlaps']}",
+        f"slack {_fmt(m['max_slack'], '.3g')} (first step {_fmt(m.get('max_first_step_slack'), '.3g')})"
+        f"   overlaps: {m['overlaps']}",
     ]
     cs = m.get("command_smoothness")
     if cs:

@@ -40,7 +40,9 @@ class PlanStats:
 
     time: wall time [s] of the solve (its share of the batched assembly included);
     nodes, qp_solves: B&B nodes and QP relaxations; soft: the soft fallback was used;
-    max_slack: largest slack [m/s] of a soft plan (0 when hard, inf for the braking last resort);
+    max_slack: largest slack [m/s; m for edges] of a soft plan over all horizon steps (0 when
+    hard, inf for the braking last resort); first_slack: the largest slack of the first predicted
+    step, the one that is applied (None: planners that report only ``max_slack``);
     gap: relative optimality gap;
     n_neighbours: |B_i|; n_groups: disjunctions after filtering; overlaps: predicted overlaps
     handled by the SPEC §3 fallback; warm_optimal: the warm-start sides were optimal.
@@ -56,6 +58,7 @@ class PlanStats:
     n_groups: int
     overlaps: int
     warm_optimal: bool | None = None
+    first_slack: float | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -280,7 +283,7 @@ class Planner:
         warm = self._warm_sides(agent, prob)
         sol = bnb.solve(prob.qp, warm_sides=warm, node_limit=p.node_limit, time_limit=p.time_limit,
                         incumbent_node_limit=p.feasibility_node_limit)
-        soft, max_slack = False, 0.0
+        soft, max_slack, first_slack = False, 0.0, 0.0
         U = sol.x
         status = sol.status
         nodes, qp_solves = sol.nodes, sol.qp_solves
@@ -297,7 +300,7 @@ class Planner:
             nodes, qp_solves = nodes + ssol.nodes, qp_solves + ssol.qp_solves
             soft, status = True, ssol.status
             if ssol.x is not None:
-                U, max_slack = soft_prob.split(ssol.x)
+                U, max_slack, first_slack = soft_prob.split_first(ssol.x)
                 sides, gap = ssol.sides, ssol.gap
             else:
                 # The soft problem is feasible by construction, but its first QP may not finish
@@ -305,7 +308,7 @@ class Planner:
                 log.warning("agent %d: soft problem gave no plan (%s); braking", agent,
                             ssol.status.name)
                 U, sides, gap = self._brake(agent), None, np.inf
-                max_slack = float("inf")  # no slack bound: the VO rows were not solved
+                max_slack = first_slack = float("inf")  # no slack bound: rows were not solved
                 status = _BRAKE
         else:
             sides = sol.sides
@@ -321,6 +324,7 @@ class Planner:
             n_neighbours=int(np.unique(prob.group_neighbour[prob.group_neighbour >= 0]).size),
             n_groups=int(prob.group_step.size), overlaps=prob.overlaps,
             warm_optimal=getattr(sol.stats, "warm_sides_optimal", None) if not soft else None,
+            first_slack=float(first_slack),
         )
         return Plan(
             u=U.reshape(p.horizon, nu), x=x, objective=objective,

@@ -34,7 +34,9 @@ class Run:
         qp_solves: (T, n) int64 QP solves per agent-step.
         soft: (T, n) bool, the agent-step used the soft fallback (SPEC §6).
         max_slack: (T, n) float64 largest slack of a soft step, in physical units (m/s for VO rows,
-            m for polygon edges); 0 elsewhere.
+            m for polygon edges) over all horizon steps; 0 elsewhere.
+        first_slack: (T, n) float64 largest slack of the first predicted step (the applied one) of
+            a soft step, same units; None in runs saved before it was recorded.
         overlaps: (T, n) int64 predicted-overlap pairs (SPEC §3 fallback) in the agent's problem.
         status: (T, n) array of str, the solver status per agent-step.
         objective: (T, n) float64 true cost of each plan (SPEC §2, constant included).
@@ -60,6 +62,7 @@ class Run:
     radii: np.ndarray
     obstacles: tuple = ()
     commands: np.ndarray | None = None
+    first_slack: np.ndarray | None = None
     info: dict = dataclasses.field(default_factory=dict)
 
     @property
@@ -92,9 +95,10 @@ class Run:
         arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         obstacles = arrays.pop("obstacles")
         info = arrays.pop("info")
-        commands = arrays.pop("commands")
-        if commands is not None:
-            arrays["commands"] = commands
+        for optional in ("commands", "first_slack"):
+            value = arrays.pop(optional)
+            if value is not None:
+                arrays[optional] = value
         arrays["status"] = np.asarray(arrays["status"], dtype=str)
         arrays["tau"] = np.float64(self.tau)
         for o, poly in enumerate(obstacles):
@@ -158,7 +162,8 @@ class _Recorder:
         self.states[0, :, :4] = scenario.initial_states
         self.observed = np.zeros((steps, n, nx))
         self.inputs = np.zeros((steps, n, model.nu))
-        self.floats = {k: np.zeros((steps, n)) for k in ("solve_time", "max_slack", "objective")}
+        self.floats = {k: np.zeros((steps, n))
+                       for k in ("solve_time", "max_slack", "first_slack", "objective")}
         self.ints = {k: np.zeros((steps, n), dtype=np.int64) for k in ("nodes", "qp_solves", "overlaps")}
         self.soft = np.zeros((steps, n), dtype=bool)
         self.status = np.empty((steps, n), dtype=object)
@@ -172,6 +177,8 @@ class _Recorder:
             s = plan.stats
             self.floats["solve_time"][t, i] = s.time
             self.floats["max_slack"][t, i] = s.max_slack
+            first = getattr(s, "first_slack", None)
+            self.floats["first_slack"][t, i] = s.max_slack if first is None else first
             self.floats["objective"][t, i] = plan.objective
             self.ints["nodes"][t, i], self.ints["qp_solves"][t, i] = s.nodes, s.qp_solves
             self.ints["overlaps"][t, i] = s.overlaps
@@ -200,7 +207,8 @@ class _Recorder:
             qp_solves=self.ints["qp_solves"], soft=self.soft, max_slack=self.floats["max_slack"],
             overlaps=self.ints["overlaps"], status=self.status.astype(str),
             objective=self.floats["objective"], goals=scenario.goals, radii=scenario.radii,
-            obstacles=scenario.obstacles, commands=self.commands, info=info,
+            obstacles=scenario.obstacles, commands=self.commands,
+            first_slack=self.floats["first_slack"], info=info,
         )
 
 

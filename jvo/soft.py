@@ -46,12 +46,21 @@ class SoftProblem:
     qp: bnb.DisjunctiveQP
     n_u: int
     n_groups: int
+    first: np.ndarray | None = None  # (G,) bool: the group constrains the first predicted step
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, float]:
-        """(U, largest total slack of a group [m/s])."""
+        """(U, largest total slack of a group [m/s, m for polygon edges])."""
+        U, largest, _ = self.split_first(x)
+        return U, largest
+
+    def split_first(self, x: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """(U, largest slack of any group, largest slack of a first-step group): the second is
+        how close the step that is applied came to its rows ("how close each soft step came",
+        SPEC §6); far-step slacks are cheap by design and often large."""
         U = x[: self.n_u]
-        s = x[self.n_u :].reshape(2, self.n_groups).sum(axis=0)
-        return U, float(s.max(initial=0.0))
+        s = np.maximum(x[self.n_u :].reshape(2, self.n_groups).sum(axis=0), 0.0)
+        first = s[self.first] if self.first is not None else s
+        return U, float(s.max(initial=0.0)), float(first.max(initial=0.0))
 
 
 def soften(prob, params: Params) -> SoftProblem:
@@ -77,4 +86,4 @@ def soften(prob, params: Params) -> SoftProblem:
     ub = np.concatenate([qp.ub, prob.group_max(prob.backoff), geom_max])
     groups = bnb.Groups(grouped, prob.group_ptr)
     soft = bnb.DisjunctiveQP(P, q, A, qp.l, qp.u, groups, lb=lb, ub=ub, const=qp.const)
-    return SoftProblem(qp=soft, n_u=n_u, n_groups=G)
+    return SoftProblem(qp=soft, n_u=n_u, n_groups=G, first=prob.group_step == 0)

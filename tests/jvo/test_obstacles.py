@@ -196,3 +196,16 @@ def test_soft_plans_keep_polygon_geometry_and_only_drop_its_tightening():
     for g in range(G):
         sl = slice(prob.group_ptr[g], prob.group_ptr[g + 1])
         assert np.any(rows[sl] >= lower[sl] - 1e-6), g
+
+
+def test_soft_steps_report_the_applied_steps_slack_apart_from_the_horizon_max():
+    wall = np.array([[-30.0, 4.0], [30.0, 4.0], [30.0, 6.0], [-30.0, 6.0]])
+    scen = jvo.Scenario(starts=[[0.0, 0.0]], goals=[[0.0, 3.0]], radii=[0.2], obstacles=(wall,))
+    planner = jvo.Planner(jvo.Params(horizon=20, epsilon=0.01), scen)
+    plan = planner.plan(np.array([[0.0, 2.23, 0.0, 5.5]]), 0)
+    s = plan.stats
+    assert s.soft and np.isfinite(s.max_slack) and s.max_slack > 0
+    assert 0.0 <= s.first_slack <= s.max_slack
+    assert s.first_slack < 0.5 * s.max_slack  # the far steps give up the most
+    hard = planner.plan(np.array([[0.0, 0.0, 0.0, 0.0]]), 0)
+    assert not hard.stats.soft and hard.stats.first_slack == 0.0 == hard.stats.max_slack
