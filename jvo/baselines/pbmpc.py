@@ -22,7 +22,7 @@ by default, as in the paper's comparison.
 
 The QP goes to ProxQP through `qpsolvers`, warm-started with the previous plan shifted by one.
 When it is infeasible (the agents are already closer than the linearised rows allow in one step)
-the soft QP adds one slack [m] per row with an L1 weight, and the step is marked soft (status
+the soft QP adds one slack [m] per neighbour with an L1 weight, and the step is marked soft (status
 ``soft:optimal``, largest slack in ``max_slack``); should that fail too, the agent brakes
 (``soft:brake``).
 """
@@ -98,20 +98,21 @@ class PBMPCPlanner:
             ``r_i + r_j`` of each pair.
         chance: tighten each row by the ego's position uncertainty (see the module docstring).
         neighbours: ``"all"`` (default) or ``"radius"`` (within ``sensing_radius`` m now).
-        soft_weight: L1 weight of the fallback's slacks [cost per m].
+        soft_weight: L1 weight of the fallback's slacks [cost per m] (default
+            ``params.soft_weight``, 1e3).
     """
 
     name = "pbmpc"
 
     def __init__(self, params: Params, scenario: Scenario, *, d_safe: float | None = 0.4,
                  chance: bool = False, neighbours: str = "all", sensing_radius: float = 4.0,
-                 soft_weight: float = 1e4):
+                 soft_weight: float | None = None):
         no_obstacles(scenario, "pbmpc")
         check_option("neighbours", neighbours, ("all", "radius"))
         self.params, self.scenario = params, scenario
         self.d_safe, self.chance = d_safe, bool(chance)
         self.neighbours, self.sensing_radius = neighbours, float(sensing_radius)
-        self.soft_weight = float(soft_weight)
+        self.soft_weight = float(params.soft_weight if soft_weight is None else soft_weight)
         mats = qp_matrices(params)
         m = params.model
         self._Sx, self._Su = np.asarray(mats.Sx), np.asarray(mats.Su)
@@ -170,7 +171,8 @@ class PBMPCPlanner:
             js = np.flatnonzero(mask[i])
             A = rows[i, js].reshape(-1, self._nU)
             b = lower[i, js].reshape(-1)
-            U, status, soft, slack = self._solve(i, q[i], vel_rows, vel_lower[i], vel_upper[i], A, b)
+            U, status, soft, slack = self._solve(i, q[i], vel_rows, vel_lower[i], vel_upper[i], A, b,
+                                                 js.size)
             objective = float(0.5 * U @ self._H @ U + q[i] @ U + const[i])
             self._prev[i] = U
             x = self._Sx @ states[i] + self._Su @ U
@@ -183,8 +185,15 @@ class PBMPCPlanner:
                               stats=stats))
         return plans
 
-    def _solve(self, i, q, vel_rows, vel_lower, vel_upper, A, b):
-        """Hard QP, then the soft one if it has no solution: (U, status, soft, max_slack [m])."""
+    def _solve(self, i, q, vel_rows, vel_lower, vel_upper, A, b, n_neighbours):
+        """Hard QP, then the soft one if it has no solution: (U, status, soft, max_slack [m]).
+
+        The soft QP has one slack ``s_j ≥ 0`` [m] per neighbour, shared by its N rows
+        (``a_jk·U + s_j ≥ b_jk``), costing ``soft_weight·s_j + 100·s_j²``. The quadratic term
+        and solving without ProxQP's preconditioner are what make ProxQP solve it: with a pure
+        L1 weight of 1e4 (and 1e-6·s²) it reported most such QPs of the 20-agent circle at N = 40
+        primal infeasible, although ``s`` large is always feasible (LP-checked); with these
+        settings it solved 12 of 12 recorded ones."""
         p = self.params
         nU = self._nU
         G = np.concatenate([vel_rows, -vel_rows, -A])
@@ -199,19 +208,16 @@ class PBMPCPlanner:
         if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
             U = np.clip(sol.x, lb, ub)
             return U, "optimal", False, 0.0
-        m = b.size
+        m = n_neighbours
         Ps = np.zeros((nU + m, nU + m))
         Ps[:nU, :nU] = self._H
-        Ps[nU:, nU:] = 2e-6 * np.eye(m)
+        Ps[nU:, nU:] = 200.0 * np.eye(m)
         qs = np.concatenate([q, np.full(m, self.soft_weight)])
         Gs = np.zeros((G.shape[0], nU + m))
         Gs[:, :nU] = G
-        Gs[G.shape[0] - m:, nU:] = -np.eye(m)
+        Gs[G.shape[0] - b.size:, nU:] = -np.kron(np.eye(m), np.ones((b.size // max(m, 1), 1)))
         lbs = np.concatenate([lb, np.zeros(m)])
         ubs = np.concatenate([ub, np.full(m, np.inf)])
-        # ProxQP's Ruiz preconditioner mis-scales this problem (the L1 weight is large) and then
-        # reports it primal infeasible although s = large is always feasible; unpreconditioned it
-        # solves (checked against DAQP on the recorded failures).
         ssol = qpsolvers.solve_problem(qpsolvers.Problem(Ps, qs, Gs, h, lb=lbs, ub=ubs),
                                        solver="proxqp", backend="dense", eps_abs=1e-7,
                                        max_iter=4000, compute_preconditioner=False)
