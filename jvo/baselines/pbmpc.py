@@ -22,9 +22,9 @@ by default, as in the paper's comparison.
 
 The QP goes to ProxQP through `qpsolvers`, warm-started with the previous plan shifted by one.
 When it is infeasible (the agents are already closer than the linearised rows allow in one step)
-the soft QP adds one slack [m] per neighbour with an L1 weight, and the step is marked soft (status
-``soft:optimal``, largest slack in ``max_slack``); should that fail too, the agent brakes
-(``soft:brake``).
+the soft fallback first minimises the violation (one slack [m] per neighbour), then the cost with
+the rows relaxed by it, and the step is marked soft (status ``soft:optimal``, largest slack in
+``max_slack``); should that fail too, the agent brakes (``soft:brake``).
 """
 
 from __future__ import annotations
@@ -98,21 +98,17 @@ class PBMPCPlanner:
             ``r_i + r_j`` of each pair.
         chance: tighten each row by the ego's position uncertainty (see the module docstring).
         neighbours: ``"all"`` (default) or ``"radius"`` (within ``sensing_radius`` m now).
-        soft_weight: L1 weight of the fallback's slacks [cost per m] (default
-            ``params.soft_weight``, 1e3).
     """
 
     name = "pbmpc"
 
     def __init__(self, params: Params, scenario: Scenario, *, d_safe: float | None = 0.4,
-                 chance: bool = False, neighbours: str = "all", sensing_radius: float = 4.0,
-                 soft_weight: float | None = None):
+                 chance: bool = False, neighbours: str = "all", sensing_radius: float = 4.0):
         no_obstacles(scenario, "pbmpc")
         check_option("neighbours", neighbours, ("all", "radius"))
         self.params, self.scenario = params, scenario
         self.d_safe, self.chance = d_safe, bool(chance)
         self.neighbours, self.sensing_radius = neighbours, float(sensing_radius)
-        self.soft_weight = float(params.soft_weight if soft_weight is None else soft_weight)
         mats = qp_matrices(params)
         m = params.model
         self._Sx, self._Su = np.asarray(mats.Sx), np.asarray(mats.Su)
@@ -188,12 +184,16 @@ class PBMPCPlanner:
     def _solve(self, i, q, vel_rows, vel_lower, vel_upper, A, b, n_neighbours):
         """Hard QP, then the soft one if it has no solution: (U, status, soft, max_slack [m]).
 
-        The soft QP has one slack ``s_j ≥ 0`` [m] per neighbour, shared by its N rows
-        (``a_jk·U + s_j ≥ b_jk``), costing ``soft_weight·s_j + 100·s_j²``. The quadratic term
-        and solving without ProxQP's preconditioner are what make ProxQP solve it: with a pure
-        L1 weight of 1e4 (and 1e-6·s²) it reported most such QPs of the 20-agent circle at N = 40
-        primal infeasible, although ``s`` large is always feasible (LP-checked); with these
-        settings it solved 12 of 12 recorded ones."""
+        Soft, lexicographically (avoidance before cost, as SPEC §6 asks of our planner): first
+        the smallest violation, one slack ``s_j ≥ 0`` [m] per neighbour shared by its N rows
+        (``a_jk·U + s_j ≥ b_jk``): minimise ``Σ s_j + ½‖s‖² + 1e-4/2·‖U‖²`` (ProxQP, not
+        preconditioned: it solved 15 of 15 recorded ones of the 20-agent circle at N = 40 so, 11
+        with a near-LP regularisation, 0 preconditioned); then the
+        original cost with every row of neighbour j relaxed by that ``s_j``. A single weighted
+        QP (cost + ``w·Σ s``) was tried first: at w = 1e4 ProxQP reported most such QPs of the
+        20-agent circle primal infeasible (they are feasible, LP-checked), at w = 1e3 the 4-agent
+        swap collided (0.011 m) because the penalty lost to the goal cost.
+        """
         p = self.params
         nU = self._nU
         G = np.concatenate([vel_rows, -vel_rows, -A])
@@ -202,29 +202,38 @@ class PBMPCPlanner:
         init = None
         if self._prev[i] is not None:
             init = np.concatenate([self._prev[i][2:], self._prev[i][-2:]])
-        prob = qpsolvers.Problem(self._H, q, G, h, lb=lb, ub=ub)
-        sol = qpsolvers.solve_problem(prob, solver="proxqp", initvals=init, backend="dense",
-                                      eps_abs=1e-7, max_iter=2000)
-        if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
-            U = np.clip(sol.x, lb, ub)
+        U = self._qp(self._H, q, G, h, lb, ub, init)
+        if U is not None:
             return U, "optimal", False, 0.0
-        m = n_neighbours
-        Ps = np.zeros((nU + m, nU + m))
-        Ps[:nU, :nU] = self._H
-        Ps[nU:, nU:] = 200.0 * np.eye(m)
-        qs = np.concatenate([q, np.full(m, self.soft_weight)])
+        m = max(int(n_neighbours), 1)
+        per = b.size // m
+        E = np.kron(np.eye(m), np.ones((per, 1)))  # shape: (m·N, m), row -> its neighbour's slack
+        Ps = np.diag(np.concatenate([np.full(nU, 1e-4), np.ones(m)]))
+        qs = np.concatenate([np.zeros(nU), np.ones(m)])
         Gs = np.zeros((G.shape[0], nU + m))
         Gs[:, :nU] = G
-        Gs[G.shape[0] - b.size:, nU:] = -np.kron(np.eye(m), np.ones((b.size // max(m, 1), 1)))
+        Gs[G.shape[0] - b.size:, nU:] = -E
         lbs = np.concatenate([lb, np.zeros(m)])
         ubs = np.concatenate([ub, np.full(m, np.inf)])
-        ssol = qpsolvers.solve_problem(qpsolvers.Problem(Ps, qs, Gs, h, lb=lbs, ub=ubs),
-                                       solver="proxqp", backend="dense", eps_abs=1e-7,
-                                       max_iter=4000, compute_preconditioner=False)
-        if ssol.found and ssol.x is not None and np.all(np.isfinite(ssol.x)):
-            x = ssol.x
-            return np.clip(x[:nU], lb, ub), "soft:optimal", True, float(np.max(x[nU:], initial=0.0))
-        return self._brake(i), "soft:brake", True, float("inf")
+        x = self._qp(Ps, qs, Gs, h, lbs, ubs, None, compute_preconditioner=False, max_iter=4000)
+        if x is None:
+            return self._brake(i), "soft:brake", True, float("inf")
+        slack = np.maximum(x[nU:], 0.0) + 1e-6
+        h2 = np.concatenate([vel_upper, -vel_lower, -(b - E @ slack)])
+        U = self._qp(self._H, q, G, h2, lb, ub, x[:nU])
+        if U is None:  # the first stage's plan is feasible for the relaxed rows
+            U = np.clip(x[:nU], lb, ub)
+        return U, "soft:optimal", True, float(slack.max())
+
+    @staticmethod
+    def _qp(P, q, G, h, lb, ub, init, **options) -> np.ndarray | None:
+        """ProxQP (dense, through qpsolvers): the solution, or None when none was found."""
+        kw = {"eps_abs": 1e-7, "max_iter": 2000, **options}
+        sol = qpsolvers.solve_problem(qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub), solver="proxqp",
+                                      initvals=init, backend="dense", **kw)
+        if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
+            return np.clip(sol.x, lb, ub)
+        return None
 
     def _brake(self, i) -> np.ndarray:
         """Last resort: cancel the velocity as fast as ``|u| ≤ u_max`` allows (as `jvo.Planner`)."""
