@@ -69,10 +69,12 @@ class Params:
 
     Solver:
         big_m: M of the big-M export (1e4).  node_limit, time_limit [s]: B&B limits per solve.
-        feasibility_node_limit: the hard B&B goes soft when it has found no feasible plan after
-            this many nodes (200). Proving infeasibility took up to ~900 nodes (about 1 s) while
-            every feasible hard problem of the circle tasks was solved within 268 nodes in total
-            (4 939 agent-steps of circle20, 1 785 of circle6, seeds 0–2).
+        feasibility_node_limit: when set, the hard B&B goes soft after this many nodes without a
+            feasible plan (default None: only ``node_limit`` and ``time_limit``). Proving
+            infeasibility took up to ~900 nodes (about 1 s) while every feasible hard problem of
+            circle6 (seeds 0–2) and circle20 (seed 0) needed at most 268 nodes, so 200 saves time;
+            but in one of 48 noise-study runs (circle6, W/4) the extra soft steps it caused ended
+            in a collision that the default avoids, so it is off by default.
         soft_node_limit: B&B node limit of the soft fallback (it starts from a complete side
             choice, so a limit returns a plan; its gap is reported).
         soft_weight: penalty weight [cost per m/s] on the first step's slack (SPEC §6, `jvo.soft`).
@@ -101,7 +103,7 @@ class Params:
     vo_horizon: float | None = None
     big_m: float = 1e4
     node_limit: int = 5000
-    feasibility_node_limit: int = 200
+    feasibility_node_limit: int | None = None
     soft_node_limit: int = 50
     time_limit: float = 1.0
     soft_weight: float = 1e3
@@ -150,7 +152,13 @@ class Params:
             raise ParamsError(
                 f"tightening_steps must be None or an integer >= 1, got {self.tightening_steps!r}."
             )
-        for name in ("node_limit", "feasibility_node_limit", "soft_node_limit"):
+        if self.feasibility_node_limit is not None and (
+            int(self.feasibility_node_limit) != self.feasibility_node_limit
+            or self.feasibility_node_limit < 1
+        ):
+            raise ParamsError("feasibility_node_limit must be None or an integer >= 1, got "
+                              f"{self.feasibility_node_limit!r}.")
+        for name in ("node_limit", "soft_node_limit"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
                 raise ParamsError(f"{name} must be an integer >= 1, got {value!r}.")

@@ -182,3 +182,10 @@ def test_batched_teams_equal_separate_team_calls():
             np.testing.assert_allclose(a, r, rtol=1e-12, atol=1e-12, err_msg=name)
     with pytest.raises(ValueError, match="equal params"):
         batched_teams([planners[0], jvo.Planner(jvo.Params(horizon=5), scens[1])], states[:2])
+
+
+def test_feasibility_node_limit_is_off_by_default_and_validated():
+    assert jvo.Params().feasibility_node_limit is None
+    assert jvo.Params(feasibility_node_limit=200).feasibility_node_limit == 200
+    with pytest.raises(jvo.ParamsError, match="feasibility_node_limit"):
+        jvo.Params(feasibility_node_limit=0)
