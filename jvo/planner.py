@@ -27,7 +27,7 @@ from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
 from .soft import soften
 
-__all__ = ["Plan", "PlanStats", "Planner", "AgentProblem", "batched_teams"]
+__all__ = ["Plan", "PlanStats", "Planner", "AgentProblem"]
 
 log = logging.getLogger(__name__)
 
@@ -106,10 +106,6 @@ class AgentProblem:
     ttc: np.ndarray
     n_always: int
     overlaps: int
-
-    @property
-    def n_vo_groups(self) -> int:
-        return int(np.sum(self.group_neighbour >= 0))
 
     def group_max(self, values: np.ndarray) -> np.ndarray:
         """(G,) maximum of per-grouped-row ``values`` (R,) within each group."""
@@ -372,7 +368,7 @@ class Planner:
         return self.plan_team(team, states, assembly_time=time.perf_counter() - t0)
 
     def plan_team(self, team: TeamProblems, states, assembly_time: float = 0.0) -> list[Plan]:
-        """One control step from team arrays already computed (e.g. by `batched_teams`).
+        """One control step from team arrays already computed (e.g. by `jvo.simulate.lockstep_teams`).
 
         Args:
             team: numpy `TeamProblems` of this planner's team at ``states`` (no batch axes).
@@ -395,33 +391,3 @@ class Planner:
         self._step += 1
         return plans
 
-
-def batched_teams(planners: Sequence[Planner], states) -> list[TeamProblems]:
-    """The team arrays of several independent runs in ONE jitted call (lockstep studies).
-
-    Args:
-        planners: B planners with equal ``params`` and team size (their scenarios may differ).
-        states: (B, n, 4) float64 observed states, one team per planner.
-
-    Returns:
-        B numpy `TeamProblems`, ``out[b]`` equal to ``planners[b].team(states[b])``.
-    """
-    if not planners:
-        return []
-    p0 = planners[0]
-    same = p0.params.to_dict()
-    if any(
-        (p.params is not p0.params and p.params.to_dict() != same)
-        or p.scenario.n_agents != p0.scenario.n_agents
-        for p in planners
-    ):
-        raise StateError("batched_teams needs planners with equal params and team size.")
-    states = np.asarray(states, dtype=np.float64)
-    if states.shape[0] != len(planners):
-        raise StateError(f"states must have shape (B={len(planners)}, n, nx), got {states.shape}.")
-    for p, s in zip(planners, states, strict=True):
-        p._check(s)
-    per_run = [p._team_inputs() for p in planners]
-    inputs = {key: np.stack([r[key] for r in per_run]) for key in per_run[0]}
-    out = _to_numpy(team_problems(states, mats=p0.mats, params=p0.params, **inputs))
-    return [TeamProblems(*(a[b] for a in out)) for b in range(len(planners))]

@@ -286,10 +286,8 @@ def _mapped_team_fn(params, per_run_mats: bool):
     key = (_formulation_key(params), per_run_mats)
     fn = _MAPPED_TEAMS.get(key)
     if fn is None:
-        def one(x, inputs, mats):
-            if isinstance(inputs, dict):  # keyword inputs (refs, radii, deltas, polygons, ...)
-                return team_problems(x, mats=mats, params=params, **inputs)
-            return team_problems(x, *inputs, mats, params)
+        def one(x, inputs, mats):  # inputs: `Planner._team_inputs()` (refs, radii, polygons, ...)
+            return team_problems(x, mats=mats, params=params, **inputs)
 
         if per_run_mats:
             def mapped(states, inputs, mats):
@@ -312,7 +310,7 @@ def lockstep_teams(planners: Sequence, states) -> list:
 
     Returns:
         B numpy `jvo.problem.TeamProblems`; ``out[b]`` is bitwise ``planners[b].team(states[b])``
-        (tested), unlike `jvo.planner.batched_teams` (``vmap``, equal to ~1e-12).
+        (tested); a ``vmap`` over runs differed by ~1e-12, which B&B can turn into other sides.
     """
     import jax
 

@@ -169,21 +169,6 @@ def test_planner_brakes_when_no_solver_returns_a_plan(monkeypatch):
         assert np.all(np.abs(plan.u) <= params.u_max)
 
 
-def test_batched_teams_equal_separate_team_calls():
-    from jvo.planner import batched_teams
-
-    scens = [jvo.scenarios.antipodal_circle(4, phase=0.3 * b) for b in range(3)]
-    planners = [jvo.Planner(jvo.Params(), s) for s in scens]
-    rng = np.random.default_rng(0)
-    states = np.stack([s.initial_states for s in scens]) + rng.normal(0, 0.2, (3, 4, 4))
-    for b, team in enumerate(batched_teams(planners, states)):
-        ref = planners[b].team(states[b])
-        for name, a, r in zip(team._fields, team, ref, strict=True):
-            np.testing.assert_allclose(a, r, rtol=1e-12, atol=1e-12, err_msg=name)
-    with pytest.raises(ValueError, match="equal params"):
-        batched_teams([planners[0], jvo.Planner(jvo.Params(horizon=5), scens[1])], states[:2])
-
-
 def test_feasibility_node_limit_is_off_by_default_and_validated():
     assert jvo.Params().feasibility_node_limit is None
     assert jvo.Params(feasibility_node_limit=200).feasibility_node_limit == 200

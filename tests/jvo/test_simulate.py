@@ -40,6 +40,8 @@ def test_lockstep_teams_are_bitwise_the_separate_team_calls():
     noisy = [jvo.Planner(params.replace(W=params.W * s), scen) for s in (0.25, 1.0, 4.0)]
     for b, team in enumerate(lockstep_teams(noisy, states[:3])):
         np.testing.assert_array_equal(team.vo_lower, noisy[b].team(states[b]).vo_lower)
+    with pytest.raises(ValueError, match="one formulation"):
+        lockstep_teams([planners[0], jvo.Planner(jvo.Params(horizon=5), scen)], states[:2])
 
 
 def test_simulate_batch_equals_separate_simulate_calls():
