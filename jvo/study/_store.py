@@ -81,14 +81,24 @@ class ResultStore:
     def table(self):
         """Every finished run as one pyarrow Table, sorted by run id (empty table if none)."""
         import pyarrow as pa
-        import pyarrow.parquet as pq
 
         files = sorted(self.parts.glob("*.parquet")) if self.parts.exists() else []
         if not files:
             merged = self.root / "runs.parquet"
-            return pq.read_table(merged) if merged.exists() else self._schema().empty_table()
-        table = pa.concat_tables([pq.read_table(f, schema=self._schema()) for f in files])
+            return self._read(merged) if merged.exists() else self._schema().empty_table()
+        table = pa.concat_tables([self._read(f) for f in files])
         return table.sort_by("run_id")
+
+    def _read(self, path):
+        """One part in the current schema; columns added since it was written read as nulls."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        schema = self._schema()
+        part = pq.read_table(path)
+        columns = [part.column(f.name).cast(f.type) if f.name in part.column_names
+                   else pa.nulls(part.num_rows, f.type) for f in schema]
+        return pa.Table.from_arrays(columns, schema=schema)
 
     def done(self) -> set[str]:
         """Run ids of every finished run."""

@@ -23,8 +23,10 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
     ``*_low``/``*_high`` intervals at ``confidence``; collision_rate (runs with a collision, the
     empirical collision risk per run) with its interval; min_distance_mean and min_distance_min
     over the successful runs (the paper's Table II convention) and min_distance_all (over all
-    runs) [m]; soft_steps_mean; solve_ms_median (median of the runs' medians), solve_ms_p90
-    (median of the runs' p90), solve_ms_max [ms]; time_limited_runs.
+    runs) [m]; soft_steps_mean; first_step_slack_max (the largest slack of an applied step over
+    the runs, SPEC §6; inf when an agent braked; None when no row recorded it); solve_ms_median
+    (median of the runs' medians), solve_ms_p90 (median of the runs' p90), solve_ms_max [ms];
+    time_limited_runs.
     """
     rows = table.to_pylist() if hasattr(table, "to_pylist") else list(table)
     groups: dict = {}
@@ -53,6 +55,9 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
         s["min_distance_min"] = _f(np.min(good)) if good else None
         s["min_distance_all"] = _f(np.min(every)) if every else None
         s["soft_steps_mean"] = float(np.mean([r["soft_steps"] for r in runs]))
+        first = [r.get("max_first_step_slack") for r in runs]
+        first = [x for x in first if x is not None]
+        s["first_step_slack_max"] = float(np.max(first)) if first else None  # inf: braked
         med = [r["solve_ms_median"] for r in runs if r["solve_ms_median"] is not None]
         p90 = [r["solve_ms_p90"] for r in runs if r["solve_ms_p90"] is not None]
         mx = [r["solve_ms_max"] for r in runs if r["solve_ms_max"] is not None]
@@ -74,8 +79,9 @@ def format_markdown(summary: list[dict]) -> str:
     lines = [
         "| scenario | planner | noise | params | runs | success [%] (95% CI) | safe [%] "
         "| collision rate [%] (95% CI) "
-        "| min distance mean / min [m] (successful) | soft steps | solve ms median / p90 / max |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| min distance mean / min [m] (successful) | soft steps | max first-step slack "
+        "| solve ms median / p90 / max |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         params = ", ".join(f"{k}={v}" for k, v in json.loads(s["params"]).items()) or "–"
@@ -86,6 +92,7 @@ def format_markdown(summary: list[dict]) -> str:
             f"{100 * s['collision_rate']:.1f} ({100 * s['collision_low']:.1f}–"
             f"{100 * s['collision_high']:.1f}) | {_fmt(s['min_distance_mean'])} / "
             f"{_fmt(s['min_distance_min'])} | {s['soft_steps_mean']:.1f} | "
+            f"{_fmt(s.get('first_step_slack_max'), '.3g')} | "
             f"{_fmt(s['solve_ms_median'], '.2f')} / {_fmt(s['solve_ms_p90'], '.2f')} / "
             f"{_fmt(s['solve_ms_max'], '.0f')} |"
         )

@@ -18,7 +18,7 @@ COLUMNS = (
     "study_seed", "n_agents", "success", "safe", "reached", "collisions", "min_distance",
     "min_obstacle_clearance", "time_to_goal_max_s", "time_to_goal_mean_s", "settle_error_max_m",
     "mean_squared_jerk", "total_variation", "path_length_ratio", "soft_steps", "soft_fraction",
-    "max_slack", "nodes_mean", "nodes_max", "qp_solves_mean", "time_limited_steps",
+    "max_slack", "max_first_step_slack", "nodes_mean", "nodes_max", "qp_solves_mean", "time_limited_steps",
     *TIMING_COLUMNS, "code_version",
 )
 """The columns of a study's result table (one row per run)."""
@@ -60,7 +60,10 @@ def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
         "total_variation": _num(m["total_variation"]),
         "path_length_ratio": _num(m["path_length_ratio"]),
         "soft_steps": int(m["soft_steps"]), "soft_fraction": _num(m["soft_fraction"]),
-        "max_slack": _num(m["max_slack"]), "nodes_mean": _num(m["nodes"]["mean"]),
+        "max_slack": _num(m["max_slack"]),
+        "max_first_step_slack": (None if m.get("max_first_step_slack") is None
+                                 else float(m["max_first_step_slack"])),  # inf: braked
+        "nodes_mean": _num(m["nodes"]["mean"]),
         "nodes_max": int(m["nodes"]["max"] or 0), "qp_solves_mean": _num(m["qp_solves"]["mean"]),
         "time_limited_steps": int(np.sum(np.char.find(status, "time_limit") >= 0)),
         "solve_ms_median": _num(np.median(ms)), "solve_ms_p90": _num(np.percentile(ms, 90)),

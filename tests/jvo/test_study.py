@@ -55,9 +55,26 @@ def test_inprocess_study_writes_rows_and_skips_finished_runs(tmp_path):
     # lockstep batches give exactly the rows of runs made one at a time
     single = study.run_study(study.StudySpec(**TINY, batch_size=1), tmp_path / "one", progress=False)
     assert comparable(single.table) == comparable(res.table)
+    for r in res.table.to_pylist():  # the applied step's slack is part of the horizon's
+        assert r["max_first_step_slack"] is not None and 0 <= r["max_first_step_slack"] <= r["max_slack"]
     summary = study.summarize_table(res.table)
     assert len(summary) == 2 and all(s["runs"] == 3 for s in summary)
     assert all(0 <= s["success_low"] <= s["success"] <= s["success_high"] <= 1 for s in summary)
+
+
+def test_parts_written_before_a_column_existed_read_as_nulls(tmp_path):
+    spec = study.StudySpec(**{**TINY, "noise": (1.0,), "runs": 2}, batch_size=2)
+    out = tmp_path / "s"
+    study.run_study(spec, out, progress=False)
+    (part,) = (out / "parts").glob("*.parquet")
+    old = pq.read_table(part)
+    pq.write_table(old.drop_columns(["max_first_step_slack"]), part)  # an older study's part
+    table = study.ResultStore(out).table()
+    assert table.column_names == list(study.COLUMNS)
+    assert table.column("max_first_step_slack").null_count == 2
+    assert table.drop_columns(["max_first_step_slack"]).equals(old.drop_columns(["max_first_step_slack"]))
+    (s,) = study.summarize_table(table)
+    assert s["first_step_slack_max"] is None and s["runs"] == 2
 
 
 SCRIPT = textwrap.dedent("""
