@@ -85,6 +85,7 @@ def solve(
     qp_max_iter: int = 200,
     heuristics: bool = True,
     incumbent_node_limit: int | None = None,
+    priorities: np.ndarray | None = None,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -117,6 +118,12 @@ def solve(
             found within this many nodes (None: only ``node_limit``). Proving infeasibility can
             take far more nodes than finding a solution of a feasible problem; callers with a
             fallback (the planner's soft problem) use this to stop early.
+        priorities: (n_groups,) int branching priorities (lower first), or None. Until the first
+            incumbent, branching only considers the violated groups of the lowest priority
+            present (``branching`` picks among them). For MPC groups, the prediction step: the
+            depth-first search then settles conflicts in time order, so an infeasible early step
+            is proved in a few nodes instead of after exploring every later step's sides, and
+            the dive towards a first plan follows the dynamics. Never changes the optimum.
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
@@ -128,21 +135,34 @@ def solve(
         return _solve(prob, warm_sides, node_limit, time_limit, gap_tol, presolve=presolve,
                       node_selection=node_selection, branching=branching, feas_tol=feas_tol,
                       qp_eps_abs=qp_eps_abs, qp_max_iter=qp_max_iter, heuristics=heuristics,
-                      incumbent_node_limit=incumbent_node_limit)
+                      incumbent_node_limit=incumbent_node_limit, priorities=priorities)
+
+
+def _check_priorities(prob, priorities):
+    if priorities is None:
+        return None
+    pr = np.asarray(priorities)
+    if pr.shape != (prob.n_groups,) or not (np.issubdtype(pr.dtype, np.integer) or pr.size == 0):
+        raise BnBError(f"priorities must be an int array of shape ({prob.n_groups},) (one per "
+                       f"group), got shape {pr.shape} dtype {pr.dtype}")
+    return pr.astype(np.int64)
 
 
 def _solve(prob, warm_sides, node_limit, time_limit, gap_tol, *, presolve, node_selection,
-           branching, feas_tol, qp_eps_abs, qp_max_iter, heuristics, incumbent_node_limit):
+           branching, feas_tol, qp_eps_abs, qp_max_iter, heuristics, incumbent_node_limit,
+           priorities):
     t0 = time.perf_counter()
     warm = _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection,
                           feas_tol, branching)
+    priorities = _check_priorities(prob, priorities)
     if incumbent_node_limit is not None and not (
         isinstance(incumbent_node_limit, int | np.integer) and incumbent_node_limit >= 1
     ):
         raise BnBError(f"incumbent_node_limit must be a positive int or None, got {incumbent_node_limit!r}")
     red = _presolve.presolve(prob) if presolve else _presolve.identity(prob)
     tree = Tree(prob, red, gap_tol=gap_tol, feas_tol=feas_tol, branching=branching,
-                eps_abs=qp_eps_abs, max_iter=qp_max_iter)
+                eps_abs=qp_eps_abs, max_iter=qp_max_iter,
+                priorities=None if priorities is None else priorities[red.group_ids])
     if red.report.infeasible:
         logger.debug("%s", red.report.summary())
         return tree.solution(Status.INFEASIBLE, t0, -math.inf, warm)

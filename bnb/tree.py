@@ -50,9 +50,10 @@ class Tree:
     """State of one search; see module docstring."""
 
     def __init__(self, prob: DisjunctiveQP, red: Reduced, *, gap_tol, feas_tol, eps_abs, max_iter,
-                 branching="most_violated"):
+                 branching="most_violated", priorities=None):
         self.prob, self.red, self.feas_tol, self.gap_tol = prob, red, feas_tol, gap_tol
         self.branching = branching
+        self.priorities = priorities  # (n_kept_groups,) int or None; used until an incumbent
         amin, amax = row_ranges(prob.A, prob.lb, prob.ub)
         width = np.where(np.isfinite(amax - amin), amax - amin, 0.0)
         pad = 1.0 + 0.1 * width
@@ -255,6 +256,17 @@ class Tree:
         gv[self.row_group[fixed]] = 0.0
         return gv
 
+    def _candidates(self, gv):
+        """Violated groups branching may pick: all, or (priorities, no incumbent yet) those of
+        the lowest priority among them. Returns the violation with the others zeroed."""
+        if self.priorities is None or self.has_incumbent:
+            return gv
+        violated = gv > self.feas_tol
+        if not violated.any():
+            return gv
+        top = self.priorities[violated].min()
+        return np.where(violated & (self.priorities == top), gv, 0.0)
+
     def _order(self, g: int, x) -> np.ndarray:
         """Rows (indices into group_rows) of kept group g, warm side first, then least violated."""
         idx = np.arange(self.gp[g], self.gp[g + 1])
@@ -280,6 +292,7 @@ class Tree:
         if est.ok and z is not None:
             d, x0 = est.parent(self.prob.q, l, u, self.prob.lb, self.prob.ub, z)
             d += self.prob.const
+        gv = self._candidates(gv)
         g = int(np.argmax(gv))
         if x0 is not None and self.branching == "bound_gain":
             gain = est.gain(x0, self.all_rows, self.Lg, self.Ug)

@@ -75,6 +75,11 @@ class Params:
             circle6 (seeds 0–2) and circle20 (seed 0) needed at most 268 nodes, so 200 saves time;
             but in one of 48 noise-study runs (circle6, W/4) the extra soft steps it caused ended
             in a collision that the default avoids, so it is off by default.
+        branch_by_step: until the hard B&B has a plan, branch on the earliest prediction step's
+            violated groups first (`bnb.solve` ``priorities``). An infeasible problem is then
+            usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
+            that took 1 s, the time limit, without it) and the first plan is found in time
+            order. Never changes an optimum; False: the search order of `bnb.solve` alone.
         soft_node_limit: B&B node limit of the soft fallback (it starts from a complete side
             choice, so a limit returns a plan; its gap is reported).
         soft_weight: penalty weight [cost per m/s] on the first step's slack (SPEC §6, `jvo.soft`).
@@ -104,6 +109,7 @@ class Params:
     big_m: float = 1e4
     node_limit: int = 5000
     feasibility_node_limit: int | None = None
+    branch_by_step: bool = True
     soft_node_limit: int = 50
     time_limit: float = 1.0
     soft_weight: float = 1e3
@@ -158,6 +164,8 @@ class Params:
         ):
             raise ParamsError("feasibility_node_limit must be None or an integer >= 1, got "
                               f"{self.feasibility_node_limit!r}.")
+        if not isinstance(self.branch_by_step, bool | np.bool_):
+            raise ParamsError(f"branch_by_step must be True or False, got {self.branch_by_step!r}.")
         for name in ("node_limit", "soft_node_limit"):
             value = getattr(self, name)
             if int(value) != value or value < 1:

@@ -278,7 +278,8 @@ class Planner:
         t0 = time.perf_counter()
         warm = self._warm_sides(agent, prob)
         sol = bnb.solve(prob.qp, warm_sides=warm, node_limit=p.node_limit, time_limit=p.time_limit,
-                        incumbent_node_limit=p.feasibility_node_limit)
+                        incumbent_node_limit=p.feasibility_node_limit,
+                        priorities=prob.group_step if p.branch_by_step else None)
         soft, max_slack, first_slack = False, 0.0, 0.0
         U = sol.x
         status = sol.status
