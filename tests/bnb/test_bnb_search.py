@@ -1,6 +1,7 @@
 """bnb.solve against brute force, plus infeasible, unbounded, limits, warm sides and presolve."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,7 +69,9 @@ def test_warm_sides_presolve_and_selection_never_change_the_optimum(prob, data):
     ref = bnb.solve(prob)
     sizes = np.diff(prob.group_ptr)
     warm = np.array([data.draw(st.integers(-1, int(s) - 1)) for s in sizes], dtype=np.int64)
-    for kw in (dict(warm_sides=warm), dict(presolve=False), dict(node_selection="best_bound"),
+    prio = np.array([data.draw(st.integers(0, 3)) for _ in sizes], dtype=np.int64)
+    for kw in (dict(warm_sides=warm), dict(priorities=prio), dict(warm_sides=warm, priorities=prio),
+               dict(presolve=False, priorities=prio), dict(presolve=False), dict(node_selection="best_bound"),
                dict(node_selection="depth_first"), dict(node_selection="hybrid"),
                dict(branching="most_violated"), dict(heuristics=False),
                dict(warm_sides=warm, presolve=False, node_selection="depth_first")):
@@ -211,3 +214,28 @@ def test_incumbent_node_limit_stops_only_searches_without_a_feasible_point():
     assert cut.status is bnb.Status.NODE_LIMIT and cut.nodes == 2 and cut.x is None
     with pytest.raises(bnb.BnBError, match="incumbent_node_limit"):
         bnb.solve(prob, incumbent_node_limit=0)
+
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def test_step_priorities_prove_an_infeasible_planner_problem_in_a_few_nodes():
+    """A hard problem of a colliding circle6 run (W/4, run 73 of study seed 0, agent-step that
+    ran into the 1 s time limit): infeasible (Gurobi proves it in presolve). Branching on the
+    earliest step first proves it in a handful of nodes; the default order does not in 150."""
+    d = np.load(DATA / "circle6_infeasible_step.npz")
+    groups = bnb.Groups(d["group_rows"], d["group_ptr"])
+    prob = bnb.DisjunctiveQP(d["P"], d["q"], d["A"], d["l"], d["u"], groups, d["lb"], d["ub"],
+                             float(d["const"]))
+    fast = bnb.solve(prob, warm_sides=d["warm_sides"], priorities=d["step"], node_limit=150)
+    assert fast.status is bnb.Status.INFEASIBLE and fast.nodes <= 20
+    slow = bnb.solve(prob, warm_sides=d["warm_sides"], node_limit=150)
+    assert slow.status is bnb.Status.NODE_LIMIT and slow.x is None
+
+
+def test_priorities_are_validated():
+    prob = mpc_instance(N=4, n_neighbours=2, seed=0)
+    with pytest.raises(bnb.BnBError, match="priorities"):
+        bnb.solve(prob, priorities=np.zeros(prob.n_groups + 1, np.int64))
+    with pytest.raises(bnb.BnBError, match="priorities"):
+        bnb.solve(prob, priorities=np.zeros(prob.n_groups))

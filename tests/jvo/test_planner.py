@@ -174,3 +174,18 @@ def test_feasibility_node_limit_is_off_by_default_and_validated():
     assert jvo.Params(feasibility_node_limit=200).feasibility_node_limit == 200
     with pytest.raises(jvo.ParamsError, match="feasibility_node_limit"):
         jvo.Params(feasibility_node_limit=0)
+
+
+def test_branch_by_step_is_validated_and_never_changes_an_optimum():
+    with pytest.raises(jvo.ParamsError, match="branch_by_step"):
+        jvo.Params(branch_by_step="yes")
+    scen = jvo.scenarios.antipodal_circle(6, 4.0, 0.2)
+    rng = np.random.default_rng(5)
+    states = scen.initial_states.copy()
+    states[:, :2] *= 0.35  # a crowded ring: several neighbours in every agent's B_i
+    states[:, 2:] = rng.normal(scale=2.0, size=(6, 2))
+    plans = {flag: jvo.Planner(jvo.Params(branch_by_step=flag), scen).plan_all(states)
+             for flag in (True, False)}
+    for a, b in zip(plans[True], plans[False], strict=True):
+        assert a.stats.soft == b.stats.soft
+        assert a.objective == pytest.approx(b.objective, rel=1e-6, abs=1e-9)

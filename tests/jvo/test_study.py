@@ -123,6 +123,40 @@ def test_dask_local_cluster_gives_the_in_process_table(tmp_path):
     assert comparable(dask.table) == comparable(inproc.table)
 
 
+def test_dask_study_survives_a_worker_killed_mid_task(tmp_path):
+    distributed = pytest.importorskip("distributed")
+
+    class KillFirstExecuting(distributed.WorkerPlugin):
+        """The first worker to start executing a study task kills itself with SIGKILL."""
+
+        def __init__(self, marker):
+            self.marker = str(marker)
+
+        def transition(self, key, start, finish, **kwargs):
+            if finish == "executing" and str(key).startswith("jvo-study-"):
+                try:  # one kill in the whole cluster: the first to create the marker
+                    os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+                except FileExistsError:
+                    return
+                os.kill(os.getpid(), signal.SIGKILL)
+
+    spec = study.StudySpec(**{**TINY, "noise": (1.0,)}, batch_size=1)
+    marker = tmp_path / "killed"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster, \
+            distributed.Client(cluster) as client:
+        client.register_plugin(KillFirstExecuting(marker), name="kill-first")
+        pids = set(client.run(os.getpid).values())
+        dask = study.run_study(spec, tmp_path / "b", scheduler=cluster.scheduler_address,
+                               progress=False)
+        after = set(client.run(os.getpid).values())
+    assert marker.exists(), "no worker was killed: the test did not test worker loss"
+    assert after != pids  # the nanny replaced the killed worker
+    assert dask.n_new == 3
+    inproc = study.run_study(spec, tmp_path / "a", progress=False)
+    assert comparable(dask.table) == comparable(inproc.table)
+
+
 def test_cli_study_noise_and_summary(tmp_path, capsys):
     out = tmp_path / "cli"
     rc = main(["study", "noise", "--scenario", "circle2", "--noise", "1", "--runs", "2", "--steps", "8",
