@@ -1,4 +1,4 @@
-"""Throughput of open-loop Monte-Carlo rollouts: `jvo.rollouts` (JAX, vmap over keys) vs numpy.
+"""Throughput of open-loop Monte-Carlo rollouts: `jvo.rollouts` (JAX, vmap over draws) vs numpy.
 
     python bench/rollouts.py            # 6 agents x N = 20, 10^5 samples
     python bench/rollouts.py --small    # CI smoke run
@@ -6,7 +6,9 @@
 Work unit: one agent-step (x_{k+1} = A x_k + B u_k + w_k for one agent and sample, including its
 noise draw). Baselines in the same process: the numpy loop (a Python loop over samples and steps,
 numpy over the agents: how a rollout is written without vmap) and fully vectorised numpy (no
-Python loop; bound by the random-number generator like JAX). Prints a markdown table and writes
+Python loop; bound by the random-number generator like JAX), and the floor: drawing the same unit
+normals alone with `jax.random.normal`, which no rollout that samples them can beat. Prints a
+markdown table (speed-ups against the numpy loop) and writes
 bench/results/study/rollouts.json.
 """
 
@@ -87,6 +89,11 @@ def main() -> int:
         return rollouts.rollout(x0, us, params, key, S).block_until_ready()
     jax_fn()
     t_jax = best_of(jax_fn, 3)
+    # the floor of any rollout that draws the same unit normals: drawing them alone
+    n_normals = S * n * (N + 1) * A.shape[0]
+    draw = jax.jit(lambda k: jax.random.normal(k, (n_normals,), dtype=jax.numpy.float32))
+    draw(key).block_until_ready()
+    t_draw = best_of(lambda: draw(key).block_until_ready(), 3)
     rng = np.random.default_rng(0)
     t_loop = best_of(lambda: numpy_loop(x0, us, A, B, Ph, Wh, S_loop, rng), 2) * S / S_loop
     t_vec = best_of(lambda: numpy_vectorised(x0, us, A, B, Ph, Wh, S, rng), 2)
@@ -99,16 +106,17 @@ def main() -> int:
     t_risk = best_of(risk_fn, 2)
     work = S * n * N
     rows = [("jvo.rollouts.rollout (JAX, vmap)", t_jax), ("numpy loop (samples x steps)", t_loop),
-            ("numpy vectorised over samples", t_vec), ("jvo.rollouts.empirical_risk (rows counted)", t_risk)]
+            ("numpy vectorised over samples", t_vec), ("jvo.rollouts.empirical_risk (rows counted)", t_risk),
+            (f"drawing the {n_normals:,} unit normals alone (the floor)", t_draw)]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=Path(__file__).resolve().parents[1]).stdout.strip()
     print(f"rollouts: {n} agents x N = {N}, {S:,} samples ({work:,} agent-steps); jvo "
           f"{jvo.__version__} {commit}, {platform.processor() or platform.machine()}, "
           f"{datetime.date.today()}; numpy loop timed on {S_loop:,} samples and scaled\n")
-    print("| method | time [s] | agent-steps / s | JAX speed-up |")
+    print("| method | time [s] | agent-steps / s | vs the numpy loop |")
     print("|---|---|---|---|")
     for name, t in rows:
-        print(f"| {name} | {t:.3f} | {work / t:,.0f} | {t / t_jax:.1f}× |")
+        print(f"| {name} | {t:.3f} | {work / t:,.0f} | {t_loop / t:.1f}× |")
     args.out.mkdir(parents=True, exist_ok=True)
     out = args.out / ("rollouts-small.json" if args.small else "rollouts.json")
     out.write_text(json.dumps({
@@ -116,6 +124,7 @@ def main() -> int:
         "agents": n, "horizon": N, "samples": S, "loop_samples": S_loop,
         "seconds": {name: t for name, t in rows},
         "speedup_vs_numpy_loop": t_loop / t_jax, "speedup_vs_numpy_vectorised": t_vec / t_jax,
+        "draw_floor_vs_numpy_loop": t_loop / t_draw,
     }, indent=2))
     print(f"\nwrote {out}")
     return 0

@@ -1,4 +1,4 @@
-"""Open-loop Monte-Carlo of plans under ``vmap`` over noise keys: empirical risk per constraint row.
+"""Open-loop Monte-Carlo of plans under ``vmap`` over noise draws: empirical risk per constraint row.
 
 A plan ``U`` of agent ``i`` made from the observed state ``x̂_0`` is rolled out open loop on the
 model the planner assumed: ``x_0 ~ N(x̂_0, P)``, ``x_{k+1} = A x_k + B u_k + w_k``, ``w_k ~ N(0, W)``
@@ -72,32 +72,65 @@ def _sqrt_psd(S) -> np.ndarray:
     return V * np.sqrt(np.clip(w, 0.0, None))
 
 
-def _rollout_one(key, x0_mean, us, A, B, P_half, W_half):
-    """One sample path of one agent: x0_mean (nx,), us (N, nu) → xs (N, nx) = x_1..x_N.
+def _noise_map(A, P_half, W_half, N):
+    """(N, nx, N + 1, nx) ``G``: the deviation of x_{k+1} from its mean is ``Σ_j G[k, :, j] z_j``.
 
-    The standard normals are drawn in float32 and used in float64: random bits are what a
-    rollout costs, float32 halves them, and the quantisation (~1e-7 σ, tails to 5.4 σ, i.e.
-    probabilities down to ~1e-7) is far below any Monte-Carlo interval.
+    ``z_0`` drives the initial state (``x_0 = x̂_0 + P^½ z_0``) and ``z_{j+1}`` the process noise
+    ``w_j = W^½ z_{j+1}``, so ``G[k, :, 0] = A^{k+1} P^½``, ``G[k, :, j] = A^{k+1-j} W^½``
+    (1 ≤ j ≤ k + 1) and zero for j > k + 1: the dynamics rolled once for the unit noises.
     """
-    N, nx = us.shape[0], A.shape[0]
-    z = jax.random.normal(key, (N + 1, nx), dtype=jnp.float32).astype(x0_mean.dtype)
-    x0 = x0_mean + P_half @ z[0]
-    ws = z[1:] @ W_half.T  # shape: (N, nx)
+    nx = A.shape[0]
+    D0 = jnp.zeros((nx, N + 1, nx), A.dtype).at[:, 0, :].set(P_half)
 
-    def step(x, uw):
-        u, w = uw
-        x_next = A @ x + B @ u + w
-        return x_next, x_next
+    def step(D, k):
+        D = jnp.einsum("ab,bjc->ajc", A, D).at[:, k + 1, :].add(W_half)
+        return D, D
 
-    _, xs = jax.lax.scan(step, x0, (us, ws))
-    return xs
+    _, G = jax.lax.scan(step, D0, jnp.arange(N))
+    return G
+
+
+def _mean_paths(x0_means, us, A, B):
+    """(n, N, nx) noise-free paths x̄_1..x̄_N of the plans: x̄_{k+1} = A x̄_k + B u_k."""
+
+    def one(x0, u):
+        def step(x, uk):
+            x = A @ x + B @ uk
+            return x, x
+
+        return jax.lax.scan(step, x0, u)[1]
+
+    return jax.vmap(one)(x0_means, us)
+
+
+def _deviations(key, G, n_agents, n_samples):
+    """(S, n, rows) sampled deviations ``z @ Gᵀ`` for a flattened noise map G (rows, (N+1)·nx).
+
+    The standard normals are drawn in float32 and the map is applied in float32: random bits
+    and memory traffic are what a rollout costs, and float32 halves both. The error is a
+    relative ~1e-7 of each deviation (probabilities move by < 1e-9), far below any
+    Monte-Carlo interval; means are added in float64 by the callers.
+    """
+    z = jax.random.normal(key, (n_samples, n_agents, G.shape[1]), dtype=jnp.float32)
+    G = G.astype(jnp.float32)
+
+    def one_path(z_i):  # one agent's sample path: its unit noises through the dynamics
+        return G @ z_i
+
+    return jax.vmap(jax.vmap(one_path))(z)  # over samples and agents: one matrix product
 
 
 @functools.partial(jax.jit, static_argnames="n_samples")
-def _rollout_plan(key, x0_mean, us, A, B, P_half, W_half, n_samples):
-    keys = jax.random.split(key, n_samples)
-    return jax.vmap(_rollout_one, in_axes=(0, None, None, None, None, None, None))(
-        keys, x0_mean, us, A, B, P_half, W_half)
+def _rollout_team(key, x0_means, us, A, B, P_half, W_half, n_samples, L=None):
+    """(S, n, N, nx) samples of x_1..x_N, or (S, n, N, ny) of the outputs L x when L is given."""
+    n, N = us.shape[:2]
+    G = _noise_map(A, P_half, W_half, N)  # shape: (N, nx, N+1, nx)
+    mean = _mean_paths(x0_means, us, A, B)  # shape: (n, N, nx)
+    if L is not None:
+        G, mean = jnp.einsum("ax,kxjy->kajy", L, G), mean @ L.T
+    ny = G.shape[1]
+    dev = _deviations(key, G.reshape(N * ny, -1), n, n_samples)
+    return mean + dev.reshape(n_samples, n, N, ny).astype(mean.dtype)
 
 
 def _model_arrays(params):
@@ -107,7 +140,10 @@ def _model_arrays(params):
 
 
 def rollout_plan(x0_mean, us, params, key, n_samples: int):
-    """Monte-Carlo sample paths of one agent's plan, open loop (pure JAX, ``vmap`` over keys).
+    """Monte-Carlo sample paths of one agent's plan, open loop (pure JAX, jitted).
+
+    Draws ``x_0 ~ N(x̂_0, P)`` and ``w_k ~ N(0, W)`` and rolls ``x_{k+1} = A x_k + B u_k + w_k``
+    through the dynamics' noise map (`_noise_map`), the same for every sample.
 
     Args:
         x0_mean: (nx,) float64 observed state x̂_0 [m, m, m/s, m/s].
@@ -118,20 +154,14 @@ def rollout_plan(x0_mean, us, params, key, n_samples: int):
     Returns:
         (S, N, nx) float64 samples of x_1..x_N.
     """
-    A, B, Ph, Wh = _model_arrays(params)
-    return _rollout_plan(key, jnp.asarray(x0_mean), jnp.asarray(us), A, B, Ph, Wh, int(n_samples))
-
-
-@functools.partial(jax.jit, static_argnames="n_samples")
-def _rollout_team(key, x0_means, us, A, B, P_half, W_half, n_samples):
-    keys = jax.random.split(key, x0_means.shape[0])
-    per_agent = jax.vmap(_rollout_plan.__wrapped__, in_axes=(0, 0, 0, None, None, None, None, None))
-    xs = per_agent(keys, x0_means, us, A, B, P_half, W_half, n_samples)  # shape: (n, S, N, nx)
-    return jnp.swapaxes(xs, 0, 1)
+    return rollout(jnp.asarray(x0_mean)[None], jnp.asarray(us)[None], params, key, n_samples)[:, 0]
 
 
 def rollout(states, us, params, key, n_samples: int):
     """Monte-Carlo sample paths of every agent's plan at one control step (independent agents).
+
+    One draw of unit noises for all agents and samples; each sample path is the noise map
+    (`_noise_map`) applied to its noises, under ``vmap`` over samples and agents.
 
     Args:
         states: (n, nx) float64 observed states x̂_0; us: (n, N, nu) [m/s²] the plans' inputs.
@@ -307,8 +337,8 @@ def _count(key, states, us, A, B, Ph, Wh, L, normals, bounds, steps, active, val
     N = us.shape[1]
 
     def body(carry, k):
-        xs = _rollout_team.__wrapped__(jax.random.fold_in(key, k), states, us, A, B, Ph, Wh, chunk)
-        outputs = jnp.einsum("ax,sikx->sika", L, xs)  # shape: (S, n, N, 2)
+        outputs = _rollout_team.__wrapped__(jax.random.fold_in(key, k), states, us, A, B, Ph, Wh,
+                                            chunk, L)  # shape: (S, n, N, 2)
         c = _count_block(outputs, normals, bounds, steps, active, valid, N)
         return jax.tree_util.tree_map(jnp.add, carry, c), None
 

@@ -56,6 +56,21 @@ def test_rollout_mean_and_covariance_match_the_prediction():
     assert team.shape == (100, 2, 6, 4)
 
 
+def test_noise_map_equals_the_step_by_step_recursion():
+    """mean + G z (the rollout's one matrix product) against x_{k+1} = A x_k + B u_k + W^½ z_{k+1}."""
+    params = jvo.Params(horizon=7, P=(1e-2, 2e-2, 3e-2, 4e-2))
+    A, B, Ph, Wh = (np.asarray(a) for a in rollouts._model_arrays(params))
+    rng = np.random.default_rng(3)
+    x0, us, z = rng.normal(size=4), rng.normal(size=(7, 2)), rng.normal(size=(8, 4))
+    x, ref = x0 + Ph @ z[0], []
+    for k in range(7):
+        x = A @ x + B @ us[k] + Wh @ z[k + 1]
+        ref.append(x)
+    G = np.asarray(rollouts._noise_map(*(jax.numpy.asarray(a) for a in (A, Ph, Wh)), 7))
+    mean = np.asarray(rollouts._mean_paths(x0[None], us[None], A, B))[0]
+    np.testing.assert_allclose(mean + np.einsum("kxjy,jy->kx", G, z), np.array(ref), atol=1e-12)
+
+
 @pytest.mark.parametrize("output", [rollouts.VELOCITY, rollouts.POSITION])
 def test_empirical_violation_of_tightened_rows_matches_the_closed_form(output):
     """Rows n·(L x_{k+1}) ≥ b at a known mean and covariance: tightened to δ exactly, and two
