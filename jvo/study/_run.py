@@ -125,8 +125,9 @@ def _dask(payloads, workers: int | None, scheduler: str | None, retries: int, **
         client = Client(scheduler)
     else:
         with _worker_env() as env:
+            # dashboard on a free port: a second study (or any cluster on 8787) must not collide
             cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR, env=env)
+                                   dashboard_address=":0", silence_logs=logging.ERROR, env=env)
         client = Client(cluster)
     try:
         token = uuid.uuid4().hex[:8]

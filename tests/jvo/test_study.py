@@ -118,7 +118,20 @@ def test_dask_local_cluster_gives_the_in_process_table(tmp_path):
     pytest.importorskip("distributed")
     spec = study.StudySpec(**{**TINY, "noise": (1.0,)}, batch_size=1)
     inproc = study.run_study(spec, tmp_path / "a", progress=False)
-    dask = study.run_study(spec, tmp_path / "b", executor="dask", workers=2, progress=False)
+    # another cluster's dashboard on Dask's default port must not stop the study (it did: the
+    # "port in use" warning is an error under pytest, and the study's dashboard is not needed)
+    import socket
+
+    busy = socket.socket()
+    try:
+        busy.bind(("127.0.0.1", 8787))
+        busy.listen()
+    except OSError:
+        pass  # already taken, which is the case under test anyway
+    try:
+        dask = study.run_study(spec, tmp_path / "b", executor="dask", workers=2, progress=False)
+    finally:
+        busy.close()
     assert dask.n_new == 3
     assert comparable(dask.table) == comparable(inproc.table)
 
