@@ -120,17 +120,28 @@ def _deviations(key, G, n_agents, n_samples):
     return jax.vmap(jax.vmap(one_path))(z)  # over samples and agents: one matrix product
 
 
-@functools.partial(jax.jit, static_argnames="n_samples")
-def _rollout_team(key, x0_means, us, A, B, P_half, W_half, n_samples, L=None):
-    """(S, n, N, nx) samples of x_1..x_N, or (S, n, N, ny) of the outputs L x when L is given."""
-    n, N = us.shape[:2]
+def _path_map(x0_means, us, A, B, P_half, W_half, L=None):
+    """Mean paths (n, N, ny) and flattened noise map (N·ny, (N+1)·nx) of x (or of L x)."""
+    N = us.shape[1]
     G = _noise_map(A, P_half, W_half, N)  # shape: (N, nx, N+1, nx)
     mean = _mean_paths(x0_means, us, A, B)  # shape: (n, N, nx)
     if L is not None:
         G, mean = jnp.einsum("ax,kxjy->kajy", L, G), mean @ L.T
-    ny = G.shape[1]
-    dev = _deviations(key, G.reshape(N * ny, -1), n, n_samples)
+    return mean, G.reshape(N * G.shape[1], -1)
+
+
+def _sample_paths(key, mean, G, n_samples):
+    """(S, n, N, ny) samples: ``mean`` plus the noise map applied to fresh unit normals."""
+    n, N, ny = mean.shape
+    dev = _deviations(key, G, n, n_samples)
     return mean + dev.reshape(n_samples, n, N, ny).astype(mean.dtype)
+
+
+@functools.partial(jax.jit, static_argnames="n_samples")
+def _rollout_team(key, x0_means, us, A, B, P_half, W_half, n_samples):
+    """(S, n, N, nx) samples of x_1..x_N of every agent."""
+    mean, G = _path_map(x0_means, us, A, B, P_half, W_half)
+    return _sample_paths(key, mean, G, n_samples)
 
 
 def _model_arrays(params):
@@ -335,10 +346,10 @@ def _count_block(outputs, normals, bounds, steps, active, valid, N):
 @functools.partial(jax.jit, static_argnames=("n_chunks", "chunk"))
 def _count(key, states, us, A, B, Ph, Wh, L, normals, bounds, steps, active, valid, n_chunks, chunk):
     N = us.shape[1]
+    mean, G = _path_map(states, us, A, B, Ph, Wh, L)  # once: the same for every chunk
 
     def body(carry, k):
-        outputs = _rollout_team.__wrapped__(jax.random.fold_in(key, k), states, us, A, B, Ph, Wh,
-                                            chunk, L)  # shape: (S, n, N, 2)
+        outputs = _sample_paths(jax.random.fold_in(key, k), mean, G, chunk)  # shape: (S, n, N, 2)
         c = _count_block(outputs, normals, bounds, steps, active, valid, N)
         return jax.tree_util.tree_map(jnp.add, carry, c), None
 
