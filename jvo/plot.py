@@ -122,7 +122,7 @@ def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title:
         ax: matplotlib Axes, or None for a new one.
         title: axes title (default: the scenario name).
         inflate: also outline each obstacle grown by the first agent's radius (the region its
-            centre must avoid; the square-cut union of edge half-planes of `jvo.obstacles`).
+            centre must avoid: no edge or corner row of `jvo.obstacles` holds there).
     """
     if len(runs) != len(labels) or not runs:
         raise JvoError(f"paths_by_parameter needs one label per run, got {len(runs)} runs and "
@@ -131,15 +131,11 @@ def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title:
     first = runs[0]
     obstacles(first.obstacles, ax)
     if inflate and len(first.obstacles):
-        from .obstacles import halfplanes
+        from .obstacles import inflated_outline
 
         r = float(np.asarray(first.radii)[0])
         for poly in first.obstacles:
-            a, c = halfplanes(poly)
-            # Vertices of the grown polygon {p: a p <= c + r}: intersections of consecutive lines.
-            a2, c2 = np.roll(a, -1, axis=0), np.roll(c, -1)
-            grown = np.array([np.linalg.solve(np.stack([a[k], a2[k]]), [c[k] + r, c2[k] + r])
-                              for k in range(len(a))])
+            grown = inflated_outline(poly, r)  # grown by r, corners chamfered (the planner's rows)
             ax.add_patch(Polygon(grown, closed=True, fill=False, edgecolor="0.4", linestyle=":",
                                  linewidth=0.8, zorder=1))
     colors = [f"C{k % 10}" for k in range(len(runs))]

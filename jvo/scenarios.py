@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import ParamsError, ScenarioError
-from .obstacles import check_polygon, signed_distance
+from .obstacles import band_limit, check_polygon, row_clearance, signed_distance
 
 __all__ = ["Scenario", "antipodal_circle", "corridor", "load", "random_team", "save"]
 
@@ -51,7 +51,9 @@ class Scenario:
 
     Raises:
         ScenarioError: bad shapes, NaN, non-positive radii, overlapping starts, invalid polygons
-            (`jvo.obstacles.check_polygon`), a start or goal whose disc meets an obstacle.
+            (`jvo.obstacles.check_polygon`), a start or goal whose disc meets an obstacle, or
+            one clear of it but satisfying none of its edge or corner rows
+            (`jvo.obstacles.row_clearance` < 0: the planner could never accept it).
     """
 
     starts: np.ndarray
@@ -110,6 +112,18 @@ class Scenario:
                     raise ScenarioError(
                         f"agent {i}'s {what[:-1]} {points[i].tolist()} is inside obstacles[{o}] "
                         f"(clearance {clear[i]:.3f} m < 0 with radius {self.radii[i]} m)."
+                    )
+                # Clear, but in the band by a corner that no edge or corner row covers: the
+                # planner's polygon group could never hold there (`jvo.obstacles`).
+                rows = row_clearance(points, poly, self.radii)
+                if np.any(rows < 0.0):
+                    i = int(np.argmin(rows))
+                    raise ScenarioError(
+                        f"agent {i}'s {what[:-1]} {points[i].tolist()} is clear of obstacles[{o}] "
+                        f"(clearance {clear[i]:.3f} m with radius {self.radii[i]} m) but satisfies "
+                        f"none of its edge or corner rows (best row {rows[i]:.3g} m < 0), so the "
+                        "planner could never accept it; move it away from the corner (a distance "
+                        f"of {band_limit(poly, self.radii[i]).max():.3f} m from it always suffices)."
                     )
         d = np.linalg.norm(self.starts[:, None] - self.starts[None], axis=-1)
         gap = d - (self.radii[:, None] + self.radii[None])
@@ -252,7 +266,9 @@ def random_team(n: int, seed: int = 0, extent: float = 5.0, agent_radius: float 
             for _ in range(10_000):
                 p = rng.uniform(-extent, extent, 2)
                 if all(np.linalg.norm(p - q) >= separation for q in pts) and all(
-                    signed_distance(p, poly) >= agent_radius for poly in polys
+                    signed_distance(p, poly) >= agent_radius
+                    and row_clearance(p, poly, agent_radius) >= 0.0  # what the Scenario checks
+                    for poly in polys
                 ):
                     pts.append(p)
                     break

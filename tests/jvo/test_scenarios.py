@@ -171,3 +171,34 @@ def test_random_team_is_deterministic_separated_and_clear_of_obstacles():
         assert np.all(obs.signed_distance(pts, block) >= 0.2)
     with pytest.raises(jvo.ScenarioError, match="could not place"):
         jvo.scenarios.random_team(50, extent=1.0)
+
+
+@pytest.mark.parametrize("what", ["start", "goal"])
+def test_clear_points_in_a_corners_uncovered_band_are_rejected(what):
+    """0.212 m from the square's corner (1, 1), 22.5° off its bisector: clear of the square by
+    r = 0.2 m, but below r / cos(22.5°) = 0.2165 m no edge or corner row holds there, so the
+    planner's polygon group could never accept an agent at that point."""
+    ang = np.pi / 4 + np.pi / 8
+    point = [1.0 + 0.212 * np.cos(ang), 1.0 + 0.212 * np.sin(ang)]
+    assert obs.signed_distance(point, SQUARE) > 0.2
+    assert obs.row_clearance(point, SQUARE, 0.2) < 0.0
+    far = [5.0, 5.0]
+    kw = dict(starts=[point], goals=[far]) if what == "start" else dict(starts=[far], goals=[point])
+    with pytest.raises(
+        jvo.ScenarioError,
+        match=rf"agent 0's {what} .* is clear of obstacles\[0\] "
+        r"\(clearance 0.012 m .* none of its edge or corner rows .* 0.216 m",
+    ):
+        jvo.Scenario(radii=0.2, obstacles=(SQUARE,), **kw)
+    # Beyond the band (and on a bisector just past r) points are accepted.
+    out = [1.0 + 0.217 * np.cos(ang), 1.0 + 0.217 * np.sin(ang)]
+    diag = [-1.0 - 0.201 / np.sqrt(2.0)] * 2  # the opposite corner
+    jvo.Scenario(starts=[out, diag], goals=[far, [-5.0, 5.0]], radii=0.2, obstacles=(SQUARE,))
+
+
+def test_random_team_draws_only_plannable_points():
+    block = np.array(SQUARE)
+    for seed in range(5):
+        scen = jvo.scenarios.random_team(40, seed=seed, extent=2.5, separation=0.4, obstacles=(block,))
+        for pts in (scen.starts, scen.goals):
+            assert np.all(obs.row_clearance(pts, block, scen.radii) >= 0.0)
