@@ -86,6 +86,7 @@ def solve(
     heuristics: bool = True,
     incumbent_node_limit: int | None = None,
     priorities: np.ndarray | None = None,
+    first_feasible: bool = False,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -124,6 +125,8 @@ def solve(
             depth-first search then settles conflicts in time order, so an infeasible early step
             is proved in a few nodes instead of after exploring every later step's sides, and
             the dive towards a first plan follows the dynamics. Never changes the optimum.
+        first_feasible: stop at the first feasible point with `Status.FEASIBLE` (a feasibility
+            check: callers that only need to know whether some point exists, and one of them).
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
@@ -135,7 +138,8 @@ def solve(
         return _solve(prob, warm_sides, node_limit, time_limit, gap_tol, presolve=presolve,
                       node_selection=node_selection, branching=branching, feas_tol=feas_tol,
                       qp_eps_abs=qp_eps_abs, qp_max_iter=qp_max_iter, heuristics=heuristics,
-                      incumbent_node_limit=incumbent_node_limit, priorities=priorities)
+                      incumbent_node_limit=incumbent_node_limit, priorities=priorities,
+                      first_feasible=first_feasible)
 
 
 def _check_priorities(prob, priorities):
@@ -150,7 +154,7 @@ def _check_priorities(prob, priorities):
 
 def _solve(prob, warm_sides, node_limit, time_limit, gap_tol, *, presolve, node_selection,
            branching, feas_tol, qp_eps_abs, qp_max_iter, heuristics, incumbent_node_limit,
-           priorities):
+           priorities, first_feasible):
     t0 = time.perf_counter()
     warm = _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection,
                           feas_tol, branching)
@@ -179,6 +183,9 @@ def _solve(prob, warm_sides, node_limit, time_limit, gap_tol, *, presolve, node_
     lower_dropped = math.inf  # bounds of nodes left unresolved
     status = None
     while stack or heap or dive is not None:
+        if first_feasible and tree.has_incumbent:
+            status = Status.FEASIBLE
+            break
         if tree.nodes >= node_limit or (
             incumbent_node_limit is not None and not tree.has_incumbent
             and tree.nodes >= incumbent_node_limit

@@ -30,6 +30,10 @@ class Status(Enum):
         "time_limit: time_limit seconds passed; x is the best incumbent (None if none was found) "
         "and gap how far it may be from optimal. Increase time_limit"
     )
+    FEASIBLE = (
+        "feasible: stopped at the first feasible point (first_feasible=True); x satisfies every "
+        "row and group but is not proven optimal (gap says how far it may be)"
+    )
     NUMERICAL = (
         "numerical: some relaxations could neither be solved nor proven infeasible by ProxQP (and "
         "the LP check); x is the best incumbent found but optimality (or infeasibility) is "
