@@ -7,6 +7,7 @@ the bench scripts and the notebooks do).
 
 from importlib import metadata as _metadata
 
+from . import fallback as fallback
 from . import geometry as geometry
 from . import metrics as metrics
 from . import models as models
@@ -15,6 +16,7 @@ from . import problem as problem
 from . import registry as registry
 from . import risk as risk
 from . import scenarios as scenarios
+from . import step_one as step_one
 from ._errors import JvoError as JvoError
 from ._errors import ParamsError as ParamsError
 from ._errors import ScenarioError as ScenarioError
@@ -33,8 +35,8 @@ except _metadata.PackageNotFoundError:  # pragma: no cover - running from a sour
 
 __all__ = [
     "JvoError", "Params", "ParamsError", "Plan", "Planner", "Run", "Scenario", "ScenarioError",
-    "StateError", "geometry", "metrics", "models", "plot", "prediction", "problem", "registry", "risk",
-    "scenarios", "simulate",
+    "StateError", "fallback", "geometry", "metrics", "models", "plot", "prediction", "problem", "registry", "risk",
+    "scenarios", "simulate", "step_one",
 ]
 
 

@@ -80,9 +80,15 @@ class Params:
             usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
             that took 1 s, the time limit, without it) and the first plan is found in time
             order. Never changes an optimum; False: the search order of `bnb.solve` alone.
-        soft_node_limit: B&B node limit of the soft fallback (it starts from a complete side
-            choice, so a limit returns a plan; its gap is reported).
-        soft_weight: penalty weight [cost per m/s] on the first step's slack (SPEC §6, `jvo.soft`).
+        time_budget: wall time [s] per agent-step of the real-time contract (SPEC §6): the hard
+            B&B may use half of it (at most ``time_limit``); when it ends without a plan the
+            previous plan shifted by one step is used if it still satisfies the applied step's
+            rows, else the prioritised fallback (`jvo.fallback`) runs until the budget is spent
+            and returns the best plan it has. The budget is checked between B&B nodes, so a
+            step can overrun it by one node's relaxation; `bench/suite.py` reports overruns.
+        fallback_node_limit: B&B node limit of each feasibility check of the fallback.
+        soft_node_limit, soft_weight: node limit and slack weight [cost per m/s] of the pure-VO
+            baseline's soft problem (`jvo.baselines.VOPlanner`); not used by `jvo.Planner`.
     """
 
     horizon: int = 20
@@ -113,13 +119,15 @@ class Params:
     soft_node_limit: int = 50
     time_limit: float = 1.0
     soft_weight: float = 1e3
+    time_budget: float = 0.02
+    fallback_node_limit: int = 200
     model: LinearModel | None = None
 
     def __post_init__(self):
         if int(self.horizon) != self.horizon or self.horizon < 1:
             raise ParamsError(f"horizon must be an integer >= 1, got {self.horizon!r}.")
         object.__setattr__(self, "horizon", int(self.horizon))
-        for name in ("tau", "v_max", "u_max", "big_m", "time_limit", "soft_weight"):
+        for name in ("tau", "v_max", "u_max", "big_m", "time_limit", "soft_weight", "time_budget"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ParamsError(f"{name} must be a positive finite number, got {value!r}.")
@@ -166,7 +174,7 @@ class Params:
                               f"{self.feasibility_node_limit!r}.")
         if not isinstance(self.branch_by_step, bool | np.bool_):
             raise ParamsError(f"branch_by_step must be True or False, got {self.branch_by_step!r}.")
-        for name in ("node_limit", "soft_node_limit"):
+        for name in ("node_limit", "soft_node_limit", "fallback_node_limit"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
                 raise ParamsError(f"{name} must be an integer >= 1, got {value!r}.")

@@ -9,6 +9,7 @@ When an agent's hard problem is infeasible the planner solves the soft problem o
 from __future__ import annotations
 
 import dataclasses
+import enum
 import logging
 import time
 from collections.abc import Sequence
@@ -25,13 +26,28 @@ from .obstacles import pack
 from .params import Params
 from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
-from .soft import soften
+from .fallback import FallbackReport, Level, assess, fallback, first_step_rows
+from .step_one import feasible_point
 
-__all__ = ["Plan", "PlanStats", "Planner", "AgentProblem"]
+__all__ = ["AgentProblem", "Ending", "Plan", "PlanStats", "Planner"]
 
 log = logging.getLogger(__name__)
 
-_BRAKE = "brake"
+
+
+class Ending(enum.Enum):
+    """Why a plan ended (`PlanStats.ending`); the value says what the plan is."""
+
+    OPTIMAL = "optimal: the hard problem's optimum"
+    BUDGET = ("budget: the hard B&B stopped at the time budget or node limit with a plan; the "
+              "best hard plan found (every row holds, optimality unproven)")
+    SHIFTED = ("shifted: no hard plan within the budget; the previous plan shifted by one step, "
+               "which still satisfies the applied step's rows")
+    STEP_ONE = ("step_one: the exact first-step check proved the hard problem infeasible; the "
+                "prioritised fallback (`jvo.fallback`)")
+    INFEASIBLE = "infeasible: the B&B proved the hard problem infeasible; the prioritised fallback"
+    LIMIT = ("limit: no hard plan within the budget and no usable previous plan; the prioritised "
+             "fallback")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,10 +55,15 @@ class PlanStats:
     """Solver statistics of one agent's plan at one control step.
 
     time: wall time [s] of the solve (its share of the batched assembly included);
-    nodes, qp_solves: B&B nodes and QP relaxations; soft: the soft fallback was used;
-    max_slack: largest slack [m/s; m for edges] of a soft plan over all horizon steps (0 when
-    hard, inf for the braking last resort); first_slack: the largest slack of the first predicted
-    step, the one that is applied (None: planners that report only ``max_slack``);
+    nodes, qp_solves: B&B nodes and QP relaxations (all solves); soft: the fallback was used;
+    max_slack: the largest shortfall of a group from its hard (tightened) rows over all horizon
+    steps [m/s for VO rows, m for edges], 0 when every row holds; first_slack: the same over the
+    first predicted step, the one that is applied (None: planners that report only ``max_slack``);
+    level: the SPEC §6 priority levels the plan meets (`jvo.fallback.Level`: 5 optimal, 4 every
+    row holds, 3 all geometry, 2 the first step's geometry, 1 the first step's polygons only, 0
+    least polygon penetration; None for planners without levels); ending: why the plan ended
+    (`Ending`); fallback: what each fallback level reached (`jvo.fallback.FallbackReport`), None
+    when no fallback ran;
     gap: relative optimality gap;
     n_neighbours: |B_i|; n_groups: disjunctions after filtering; overlaps: predicted overlaps
     handled by the SPEC §3 fallback; warm_optimal: the warm-start sides were optimal.
@@ -59,6 +80,9 @@ class PlanStats:
     overlaps: int
     warm_optimal: bool | None = None
     first_slack: float | None = None
+    level: int | None = None
+    ending: Ending | None = None
+    fallback: FallbackReport | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -183,6 +207,7 @@ class Planner:
         n, N = self.scenario.n_agents, self.params.horizon
         self._prev_sides = np.full((n, n, N), -1, dtype=np.int64)
         self._prev_obs_sides = np.full((n, len(self.scenario.obstacles), N), -1, dtype=np.int64)
+        self._prev_U: list[np.ndarray | None] = [None] * n
         self._step = 0
 
     # ----------------------------------------------------------------- assembly
@@ -223,7 +248,7 @@ class Planner:
                             self._LvSu[np.tile(np.arange(N), js.size)]).reshape(G_vo * M, self._H.shape[0])
         # Polygon groups: the active (step, obstacle) pairs, one row per valid edge.
         ks, os = np.nonzero(team.obs_active[i])  # shape: (G_o,) each
-        sel = team.obs_valid[os]  # shape: (G_o, E)
+        sel = team.obs_usable[i, ks, os]  # shape: (G_o, E)
         gi, es = np.nonzero(sel)
         kr, orow = ks[gi], os[gi]
         obs_rows = np.einsum("rd,rdu->ru", team.obs_normals[orow, es], self._LpSu[kr]).reshape(
@@ -273,67 +298,86 @@ class Planner:
         self._prev_sides[agent, prob.group_neighbour[vo], prob.group_step[vo]] = sides[vo]
         self._prev_obs_sides[agent, prob.group_obstacle[~vo], prob.group_step[~vo]] = sides[~vo]
 
-    def _solve(self, prob: AgentProblem, agent: int, t_assembly: float) -> Plan:
+    def _shifted(self, agent: int) -> np.ndarray | None:
+        """The previous plan shifted by one step (its last input repeated), or None."""
+        prev = self._prev_U[agent]
+        if prev is None:
+            return None
+        nu = self.params.model.nu
+        return np.concatenate([prev[nu:], prev[-nu:]])
+
+    def _solve(self, prob: AgentProblem, agent: int, t_assembly: float, x0: np.ndarray) -> Plan:
+        """The real-time contract of SPEC §6 for one agent problem (see `Params.time_budget`)."""
         p = self.params
+        nu = p.model.nu
         t0 = time.perf_counter()
+        deadline = t0 + p.time_budget
         warm = self._warm_sides(agent, prob)
-        sol = bnb.solve(prob.qp, warm_sides=warm, node_limit=p.node_limit, time_limit=p.time_limit,
-                        incumbent_node_limit=p.feasibility_node_limit,
-                        priorities=prob.group_step if p.branch_by_step else None)
-        soft, max_slack, first_slack = False, 0.0, 0.0
-        U = sol.x
-        status = sol.status
-        nodes, qp_solves = sol.nodes, sol.qp_solves
-        if U is None:
-            soft_prob = soften(prob, p)
-            # Every side choice is feasible in the soft problem: complete the warm sides (the
-            # largest free-motion margin where there is none) so that B&B starts from a plan.
-            lower = prob.qp.l[prob.n_always:]
-            full = np.where(warm >= 0, warm, prob.group_argmax(-lower))
-            ssol = bnb.solve(
-                soft_prob.qp, warm_sides=full, node_limit=p.soft_node_limit,
-                time_limit=p.time_limit,
-            )
-            nodes, qp_solves = nodes + ssol.nodes, qp_solves + ssol.qp_solves
-            soft, status = True, ssol.status
-            if ssol.x is not None:
-                U, max_slack, first_slack = soft_prob.split_first(ssol.x)
-                sides, gap = ssol.sides, ssol.gap
+        shifted = self._shifted(agent)
+        # The exact first-step check: when no u_0 satisfies the first step's hard rows, neither
+        # does any plan, and the B&B is skipped.
+        planar = first_step_rows(prob, nu)
+        hints = np.zeros((1, nu)) if shifted is None else np.stack([shifted[:nu], np.zeros(nu)])
+        first_ok = feasible_point(planar, hints=hints) is not None
+        nodes = qp_solves = 0
+        U = sides = report = None
+        gap = np.nan
+        warm_optimal = None
+        if first_ok:
+            sol = bnb.solve(prob.qp, warm_sides=warm, node_limit=p.node_limit,
+                            time_limit=min(p.time_limit, 0.5 * p.time_budget),
+                            incumbent_node_limit=p.feasibility_node_limit,
+                            priorities=prob.group_step if p.branch_by_step else None)
+            nodes, qp_solves = sol.nodes, sol.qp_solves
+            warm_optimal = getattr(sol.stats, "warm_sides_optimal", None)
+            if sol.x is not None:
+                U, sides, gap = sol.x, sol.sides, sol.gap
+                ending = Ending.OPTIMAL if sol.status is bnb.Status.OPTIMAL else Ending.BUDGET
+            elif sol.status is bnb.Status.INFEASIBLE:
+                ending = Ending.INFEASIBLE
             else:
-                # The soft problem is feasible by construction, but its first QP may not finish
-                # within the limits on very large problems: brake as hard as the bounds allow.
-                log.warning("agent %d: soft problem gave no plan (%s); braking", agent,
-                            ssol.status.name)
-                U, sides, gap = self._brake(agent), None, np.inf
-                max_slack = first_slack = float("inf")  # no slack bound: rows were not solved
-                status = _BRAKE
+                ending = Ending.LIMIT
+                if shifted is not None and assess(prob, shifted)[2] <= 1e-6:
+                    U, ending = shifted, Ending.SHIFTED
+                    sides = prob.qp.sides_at(U) if prob.group_step.size else np.zeros(0, np.int64)
         else:
-            sides = sol.sides
-            gap = sol.gap
+            ending = Ending.STEP_ONE
+        if U is None:
+            fb = fallback(prob, nu, p.horizon, warm, deadline, p.fallback_node_limit,
+                          brake=self._brake(agent, x0), branch_by_step=p.branch_by_step,
+                          tight_first_feasible=first_ok,
+                          proved_infeasible=ending is not Ending.LIMIT)
+            U, sides, report = fb.U, fb.sides, fb.report
+            nodes, qp_solves = nodes + fb.nodes, qp_solves + fb.qp_solves
+        level, max_slack, first_slack = assess(prob, U)
+        if ending is Ending.OPTIMAL:
+            level = Level.OPTIMAL
         self._remember(agent, prob, sides)
+        self._prev_U[agent] = U
         qp = prob.qp
         objective = float(0.5 * U @ qp.P @ U + qp.q @ U + qp.const)
-        nu = p.model.nu
-        x = (self._Sx @ self._x0[agent] + self._Su @ U)  # shape: (N, nx)
+        x = self._Sx @ x0 + self._Su @ U  # shape: (N, nx)
+        soft = report is not None
         stats = PlanStats(
             time=time.perf_counter() - t0 + t_assembly, nodes=int(nodes), qp_solves=int(qp_solves),
-            soft=soft, max_slack=float(max_slack), gap=float(gap if gap is not None else np.nan),
+            soft=soft, max_slack=float(max_slack), gap=float(gap),
             n_neighbours=int(np.unique(prob.group_neighbour[prob.group_neighbour >= 0]).size),
             n_groups=int(prob.group_step.size), overlaps=prob.overlaps,
-            warm_optimal=getattr(sol.stats, "warm_sides_optimal", None) if not soft else None,
-            first_slack=float(first_slack),
+            warm_optimal=warm_optimal if not soft else None, first_slack=float(first_slack),
+            level=int(level), ending=ending, fallback=report,
         )
-        return Plan(
-            u=U.reshape(p.horizon, nu), x=x, objective=objective,
-            status=("soft:" if soft else "") + (status if isinstance(status, str) else
-                                                 status.name.lower()),
-            stats=stats, sides=sides,
-        )
+        status = ending.name.lower()
+        if soft:
+            status = "fallback:" + status
+            if level <= Level.POLYGONS:
+                status += ":penetration"
+        return Plan(u=U.reshape(p.horizon, nu), x=x, objective=objective, status=status,
+                    stats=stats, sides=sides)
 
-    def _brake(self, agent: int) -> np.ndarray:
-        """Inputs that cancel the velocity as fast as ``|u| ≤ u_max`` allows (last resort)."""
+    def _brake(self, agent: int, x0: np.ndarray) -> np.ndarray:
+        """(nU,) inputs that cancel the velocity as fast as ``|u| ≤ u_max`` allows, from x0 (nx,)."""
         p = self.params
-        x = self._x0[agent].copy()
+        x = np.array(x0, dtype=np.float64)
         U = np.zeros((p.horizon, p.model.nu))
         B_v = p.model.Lv @ p.model.B  # shape: (2, nu)
         for k in range(p.horizon):
@@ -350,10 +394,10 @@ class Planner:
             raise StateError(f"agent must be in [0, {n}), got {agent}.")
         t0 = time.perf_counter()
         team = self.team(states)
-        self._x0 = np.asarray(states, dtype=np.float64)
+        x0 = np.asarray(states, dtype=np.float64)[int(agent)]
         with single_threaded_blas():
             prob = self.agent_problem(team, int(agent))
-            return self._solve(prob, int(agent), time.perf_counter() - t0)
+            return self._solve(prob, int(agent), time.perf_counter() - t0, x0)
 
     def plan_all(self, states) -> list[Plan]:
         """One control step of the whole team: a plan per agent (the batched step runs once).
@@ -377,7 +421,6 @@ class Planner:
             assembly_time: wall time [s] of the batched step, shared equally by the agents.
         """
         states = self._check(states)
-        self._x0 = states
         n = self.scenario.n_agents
         share = assembly_time / n
         plans = []
@@ -388,7 +431,7 @@ class Planner:
                 if self.dump_dir is not None:
                     self.dump_dir.mkdir(parents=True, exist_ok=True)
                     prob.qp.save(self.dump_dir / f"t{self._step:05d}_a{i:03d}.npz")
-                plans.append(self._solve(prob, i, share + time.perf_counter() - t1))
+                plans.append(self._solve(prob, i, share + time.perf_counter() - t1, states[i]))
         self._step += 1
         return plans
 

@@ -72,7 +72,9 @@ class TeamProblems(NamedTuple):
     padding; obs_lower: (..., n, N, O, E) [m] lower bounds of the rows ``(a_n · LpSu_k) U``;
     obs_backoff: (..., n, N, O, E) [m] the tightening g_n included in ``obs_lower``;
     obs_active: (..., n, N, O) the group can be violated by some input in the box;
-    obs_risk: (..., n, O) ε_on of each agent's rows on polygon o.
+    obs_risk: (..., n, O) ε_on of each agent's rows on polygon o;
+    obs_usable: (..., n, N, O, E) rows the group may choose: the valid ones, and at the first step
+    only those the current position already satisfies when it satisfies any (the chord rule).
     """
 
     q: jax.Array
@@ -92,6 +94,7 @@ class TeamProblems(NamedTuple):
     obs_backoff: jax.Array
     obs_active: jax.Array
     obs_risk: jax.Array
+    obs_usable: jax.Array
 
 
 def qp_matrices(params: Params) -> QPMatrices:
@@ -155,7 +158,7 @@ def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats
     """Tightened polygon-edge rows of every agent, step and polygon (see the module docstring)."""
     O = offsets.shape[0]
     p_free = jnp.einsum("kax,ix->ika", mats.LpSx, states)  # shape: (n, N, 2)
-    n_edges = jnp.maximum(jnp.sum(valid, axis=1), 1)  # shape: (O,)
+    n_edges = jnp.maximum(jnp.sum(valid[:, : valid.shape[1] // 2], axis=1), 1)  # (O,): edges, `pack`
     obs_risk = epsilons[:, None] / (n_edges[None, :] * max(O, 1))  # shape: (n, O)
     backoff = risk.tightening(
         normals[None, None], mats.SigmaP[None, :, None, None], obs_risk[:, None, :, None]
@@ -167,10 +170,17 @@ def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats
     # Smallest value of the row over the input box: -u_max,i Σ_u |(a_n · LpSu_k)_u|.
     spread = jnp.sum(jnp.abs(jnp.einsum("oed,kdu->koeu", normals, mats.LpSu)), axis=-1)  # (N, O, E)
     row_min = -u_max[:, None, None, None] * spread[None]
-    always = jnp.any(valid[None, None] & (row_min >= lower), axis=-1)  # shape: (n, N, O)
+    # The applied step moves straight from p_0 to p_1: at the first step only rows that p_0
+    # already satisfies (untightened) may be chosen, when there is one, so that the whole chord
+    # stays in that row's half-plane (no corner cutting, no tunnelling through a thin wall).
+    now = jnp.einsum("oed,id->ioe", normals, states[:, :2]) - offsets[None] - radii[:, None, None]
+    holds = valid[None] & (now >= 0.0)  # shape: (n, O, E)
+    first = jnp.where(jnp.any(holds, axis=-1, keepdims=True), holds, valid[None])
+    usable = jnp.broadcast_to(valid[None, None], lower.shape).at[:, 0].set(first)
+    always = jnp.any(usable & (row_min >= lower), axis=-1)  # shape: (n, N, O)
     lower = jnp.where(valid[None, None], lower, 0.0)
     backoff = jnp.where(valid[None, None], backoff, 0.0)
-    return lower, backoff, ~always, obs_risk
+    return lower, backoff, ~always, obs_risk, usable
 
 
 def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid,
@@ -221,7 +231,7 @@ def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_
         )
         vo_lower = offsets + backoff - jnp.einsum("ijkmd,ikd->ijkm", normals, v_free)
     with jax.named_scope("obstacles"):
-        obs_lower, obs_backoff, obs_active, obs_risk = _obstacle_rows(
+        obs_lower, obs_backoff, obs_active, obs_risk, obs_usable = _obstacle_rows(
             states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s
         )
     return TeamProblems(
@@ -229,6 +239,7 @@ def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_
         vo_lower=vo_lower, vo_backoff=backoff, mask=mask, overlap=overlap & mask[:, :, None],
         ttc=ttc, row_risk=row_risk, obs_normals=obs_normals, obs_valid=obs_valid,
         obs_lower=obs_lower, obs_backoff=obs_backoff, obs_active=obs_active, obs_risk=obs_risk,
+        obs_usable=obs_usable,
     )
 
 

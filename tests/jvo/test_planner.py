@@ -30,7 +30,9 @@ def _crossing_states(rng, n, speed=(0.5, 3.0), radius=(0.8, 2.0)):
 
 @pytest.mark.parametrize(
     "params",
-    [jvo.Params(horizon=6), jvo.Params.paper(horizon=6), jvo.Params(horizon=6, vo_horizon=0.5)],
+    [jvo.Params(horizon=6, time_budget=60.0, time_limit=30.0),
+     jvo.Params.paper(horizon=6, time_budget=60.0, time_limit=30.0),
+     jvo.Params(horizon=6, vo_horizon=0.5, time_budget=60.0, time_limit=30.0)],
     ids=["default", "paper", "truncated"],
 )
 def test_plan_is_optimal_against_scip(params):
@@ -149,9 +151,13 @@ def test_two_agent_head_on_swap_is_safe_and_reaches():
     assert m["min_distance"] >= 0.4
 
 
-def test_planner_brakes_when_no_solver_returns_a_plan(monkeypatch):
-    """Last resort: when neither the hard nor the soft solve returns a point, the agent brakes."""
+def test_without_any_b_and_b_answer_the_plan_is_the_exact_first_step_then_braking(monkeypatch):
+    """Last resort: when no B&B solve returns a point (limits), the applied input is still the
+    exact planar answer of the first step and the rest of the plan brakes."""
     import types
+
+    from jvo.fallback import first_step_rows
+    from jvo.step_one import least_penetration
 
     scen = jvo.scenarios.antipodal_circle(3, 1.5, 0.2)
     params = jvo.Params(horizon=6)
@@ -159,14 +165,23 @@ def test_planner_brakes_when_no_solver_returns_a_plan(monkeypatch):
     nothing = types.SimpleNamespace(x=None, status=bnb.Status.TIME_LIMIT, nodes=1, qp_solves=1,
                                     sides=None, gap=np.inf, stats=None)
     monkeypatch.setattr(jvo.planner.bnb, "solve", lambda *a, **k: nothing)
+    monkeypatch.setattr(jvo.fallback.bnb, "solve", lambda *a, **k: nothing)
     states = scen.initial_states.copy()
     states[:, 2:] = [[3.0, -4.0], [0.2, 0.0], [-12.0, 1.0]]
+    team = planner.team(states)
     for i, plan in enumerate(planner.plan_all(states)):
-        assert plan.status == "soft:brake" and plan.stats.soft
-        assert plan.stats.max_slack == np.inf
-        speeds = np.linalg.norm(plan.x[:, 2:], axis=1)
-        assert np.all(np.diff(np.concatenate([[np.linalg.norm(states[i, 2:])], speeds])) <= 1e-12)
-        assert np.all(np.abs(plan.u) <= params.u_max)
+        assert plan.status.startswith("fallback:limit") and plan.stats.soft
+        assert plan.stats.ending is jvo.planner.Ending.LIMIT
+        prob = planner.agent_problem(team, i)
+        geom = prob.qp.l[prob.n_always:] - prob.backoff
+        t, _ = least_penetration(first_step_rows(prob, 2, lower=geom))
+        assert plan.stats.fallback.vo_penetration == pytest.approx(t, abs=1e-5)
+        rows = first_step_rows(prob, 2, lower=geom)
+        margin = rows.group_margin(plan.u[:1], t + 1e-6).min(initial=np.inf)
+        assert margin >= -1e-9  # the applied input meets the first step at the least penetration
+        speeds = np.linalg.norm(plan.x[1:, 2:], axis=1)
+        assert np.all(np.diff(speeds) <= 1e-12)  # the later inputs brake
+        assert np.all(np.abs(plan.u) <= params.u_max + 1e-9)
 
 
 def test_feasibility_node_limit_is_off_by_default_and_validated():
@@ -184,7 +199,8 @@ def test_branch_by_step_is_validated_and_never_changes_an_optimum():
     states = scen.initial_states.copy()
     states[:, :2] *= 0.35  # a crowded ring: several neighbours in every agent's B_i
     states[:, 2:] = rng.normal(scale=2.0, size=(6, 2))
-    plans = {flag: jvo.Planner(jvo.Params(branch_by_step=flag), scen).plan_all(states)
+    plans = {flag: jvo.Planner(jvo.Params(branch_by_step=flag, time_budget=60.0, time_limit=30.0),
+                               scen).plan_all(states)
              for flag in (True, False)}
     for a, b in zip(plans[True], plans[False], strict=True):
         assert a.stats.soft == b.stats.soft

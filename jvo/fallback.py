@@ -1,0 +1,343 @@
+"""The prioritised fallback of SPEC §6: the plan of an agent whose hard problem has no solution.
+
+Strict priorities, each level solved exactly and never traded for a lower one:
+
+1. the polygons' inflated geometry (rows without the chance tightening), at every step where
+   some plan satisfies it;
+2. the first predicted step's inflated velocity obstacles;
+3. the later steps' velocity-obstacle geometry, earliest step first;
+4. the risk tightening, earliest step first;
+5. the cost.
+
+The first step is the one the plant applies, and it is a planar problem in ``u_0``
+(`jvo.step_one`): where no input in the box clears the polygons at step one, the rows of level
+1 at step one are relaxed by the least worst penetration ``t_1`` [m] (ORCA's third linear
+program); then, with the polygons so held, the first step's VO rows by the least worst
+penetration ``t_2`` [m/s]. Both are exact (vertex enumeration).
+
+Later levels are *prefixes*: the largest ``K_1`` such that the polygons' geometry holds at steps
+1…K_1, then the largest ``K_3`` such that the VO geometry holds at steps 1…K_3 as well, then the
+largest ``K_4`` such that the tightening holds at steps 1…K_4. A prefix is feasible whenever a
+longer one is, so each is found by bisection over feasibility checks (`bnb.solve` with
+``first_feasible``, exact unless a limit stops it, which counts as "no": the answer is then a
+shorter, still valid prefix). Level 5 minimises the cost with every row of the chosen prefixes
+hard and every other row dropped. The result records each level (`FallbackReport`).
+
+Rows beyond the prefixes are dropped rather than penalised: a penalty would let the cost trade
+them against each other again, and the plan is recomputed at the next step anyway.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+import bnb
+
+from .step_one import PlanarRows, feasible_point, least_penetration
+
+__all__ = ["FallbackReport", "FallbackPlan", "Level", "assess", "first_step_rows", "fallback"]
+
+
+class Level:
+    """Priority levels a plan meets, counted from the top (SPEC §6); `assess` computes them.
+
+    0: the polygons' geometry fails at the first step (least penetration applied);
+    1: polygons hold at the first step, its VO geometry fails (least penetration applied);
+    2: the whole first step's geometry holds, a later step's fails;
+    3: the geometry holds at every step, some tightening fails;
+    4: every row holds (the plan is feasible for the hard problem, not proven optimal);
+    5: the hard problem's optimum.
+    """
+
+    PENETRATION = 0
+    POLYGONS = 1
+    STEP_ONE = 2
+    GEOMETRY = 3
+    FEASIBLE = 4
+    OPTIMAL = 5
+    NAMES = ("penetration", "polygons", "step_one", "geometry", "feasible", "optimal")
+
+
+@dataclasses.dataclass(frozen=True)
+class FallbackReport:
+    """What each priority level reached.
+
+    polygon_penetration: t_1 [m] worst polygon penetration accepted at the first step (0: none);
+    vo_penetration: t_2 [m/s] worst first-step VO penetration accepted (0: none);
+    polygon_steps, vo_steps, tightened_steps: the prefixes K_1, K_3, K_4 (steps 1…K held; the
+    horizon N when all did); checks: feasibility solves made; budget_out: the time budget ended
+    the search before every level was settled (the prefixes are then valid but maybe short).
+    """
+
+    polygon_penetration: float
+    vo_penetration: float
+    polygon_steps: int
+    vo_steps: int
+    tightened_steps: int
+    checks: int
+    budget_out: bool
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FallbackPlan:
+    """U (nU,) the plan; sides (G,) the row chosen in every group of the full problem;
+    report: `FallbackReport`; nodes, qp_solves: B&B work of all the solves."""
+
+    U: np.ndarray
+    sides: np.ndarray
+    report: FallbackReport
+    nodes: int
+    qp_solves: int
+
+
+# ------------------------------------------------------------------------------ rows of a problem
+def _row_info(prob):
+    """Per grouped row: owning group, prediction step and whether it is a polygon row."""
+    sizes = np.diff(prob.group_ptr)
+    owner = np.repeat(np.arange(sizes.size), sizes)
+    return owner, prob.group_step[owner], prob.group_obstacle[owner] >= 0
+
+
+def first_step_rows(prob, nu: int, lower: np.ndarray | None = None,
+                    groups: np.ndarray | None = None) -> PlanarRows:
+    """The first step's rows of an `jvo.planner.AgentProblem` in the plane of ``u_0``.
+
+    Args:
+        prob: the agent problem; its step-0 rows depend on ``u_0`` (the first ``nu`` entries of U)
+            only.
+        nu: input dimension.
+        lower: (R,) lower bounds of the grouped rows to use (default: the hard, tightened ones).
+        groups: (G,) bool, the step-0 groups to include (default: all of them).
+    """
+    qp, na = prob.qp, prob.n_always
+    lower = qp.l[na:] if lower is None else lower
+    sel = prob.group_step == 0 if groups is None else groups & (prob.group_step == 0)
+    g = np.flatnonzero(sel)
+    sizes = np.diff(prob.group_ptr)[g]
+    rows = np.concatenate([np.arange(prob.group_ptr[k], prob.group_ptr[k + 1]) for k in g]) if g.size \
+        else np.zeros(0, np.int64)
+    A = qp.A
+    always = np.flatnonzero(~np.any(A[:na, nu:], axis=1))
+    return PlanarRows(
+        a=A[na + rows, :nu], b=lower[rows], ptr=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+        C=A[always, :nu], cl=qp.l[always], cu=qp.u[always], lo=qp.lb[:nu], hi=qp.ub[:nu],
+    )
+
+
+def _group_shortfall(prob, U: np.ndarray, lower: np.ndarray) -> np.ndarray:
+    """(G,) by how much each group misses its best row at U: ``min_r (l_r − A_r U)``, ≤ 0 holds."""
+    if prob.group_step.size == 0:
+        return np.zeros(0)
+    short = lower - prob.qp.A[prob.n_always:] @ U
+    return np.minimum.reduceat(short, prob.group_ptr[:-1])
+
+
+def assess(prob, U: np.ndarray, tol: float = 1e-6) -> tuple[int, float, float]:
+    """The priority level (`Level`, 0–4) a plan U meets, and its slacks.
+
+    Returns:
+        (level, max_slack, first_slack): level as in `Level` (4 = every hard row holds; the
+        caller knows whether it is optimal); the largest shortfall of any group from its tightened
+        rows over the horizon, and over the first step [m/s for VO rows, m for polygon edges].
+    """
+    if prob.group_step.size == 0:
+        return Level.FEASIBLE, 0.0, 0.0
+    tight = prob.qp.l[prob.n_always:]
+    short_t = _group_shortfall(prob, U, tight)
+    short_g = _group_shortfall(prob, U, tight - prob.backoff)
+    first = prob.group_step == 0
+    poly = prob.group_obstacle >= 0
+    if np.any(short_g[first & poly] > tol):
+        level = Level.PENETRATION
+    elif np.any(short_g[first] > tol):
+        level = Level.POLYGONS
+    elif np.any(short_g > tol):
+        level = Level.STEP_ONE
+    elif np.any(short_t > tol):
+        level = Level.GEOMETRY
+    else:
+        level = Level.FEASIBLE
+    slack = np.maximum(short_t, 0.0)
+    return level, float(slack.max(initial=0.0)), float(slack[first].max(initial=0.0))
+
+
+# ------------------------------------------------------------------------------------ the search
+class _Search:
+    """Feasibility checks of prefix problems of one agent problem (a sub-`DisjunctiveQP` each)."""
+
+    def __init__(self, prob, warm: np.ndarray, node_limit: int, deadline: float, priorities: bool):
+        self.prob, self.deadline, self.node_limit = prob, deadline, node_limit
+        self.priorities = priorities
+        self.owner, self.row_step, self.row_poly = _row_info(prob)
+        self.tight = prob.qp.l[prob.n_always:]
+        self.geom = self.tight - prob.backoff
+        self.shift = np.zeros_like(self.tight)  # first-step relaxation t_1 / t_2 per row
+        self.group_poly = prob.group_obstacle >= 0
+        self.sides = np.asarray(warm, dtype=np.int64).copy()
+        self.checks = self.nodes = self.qp_solves = 0
+        self.best = None  # (U, sides) of the last feasible check
+        self.budget_out = False
+
+    def _lower(self, K4: int) -> np.ndarray:
+        """Row bounds: tightened at steps < K4 (the first step only without relaxation), else
+        the geometry; first-step rows relaxed by their shift."""
+        tightened = (self.row_step < K4) & (self.shift == 0.0)
+        return np.where(tightened, self.tight, self.geom - self.shift)
+
+    def _keep(self, K1: int, K3: int) -> np.ndarray:
+        step = self.prob.group_step
+        return np.where(self.group_poly, step < K1, step < K3)
+
+    def solve(self, K1: int, K3: int, K4: int, optimal: bool = False):
+        """Solve the prefix problem; (U, sides) or None (infeasible, or stopped by a limit)."""
+        left = self.deadline - time.perf_counter()
+        if left <= 0.0:
+            self.budget_out = True
+            return None
+        prob = self.prob
+        keep = self._keep(K1, K3)
+        lower = self._lower(K4)
+        g = np.flatnonzero(keep)
+        sizes = np.diff(prob.group_ptr)[g]
+        rows = np.concatenate([np.arange(prob.group_ptr[k], prob.group_ptr[k + 1]) for k in g]) \
+            if g.size else np.zeros(0, np.int64)
+        qp, na = prob.qp, prob.n_always
+        ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        sub = bnb.DisjunctiveQP(
+            qp.P, qp.q, np.concatenate([qp.A[:na], qp.A[na + rows]]),
+            np.concatenate([qp.l[:na], lower[rows]]), np.concatenate([qp.u[:na], qp.u[na + rows]]),
+            bnb.Groups(na + np.arange(rows.size), ptr), lb=qp.lb, ub=qp.ub, const=qp.const,
+        )
+        sol = bnb.solve(sub, warm_sides=self.sides[g], node_limit=self.node_limit, time_limit=left,
+                        first_feasible=not optimal,
+                        priorities=prob.group_step[g] if self.priorities else None)
+        self.checks += 1
+        self.nodes += sol.nodes
+        self.qp_solves += sol.qp_solves
+        if sol.status is bnb.Status.TIME_LIMIT:
+            self.budget_out = True
+        if sol.x is None:
+            return None
+        sides = self.sides.copy()
+        sides[g] = sol.sides
+        self.sides = sides
+        self.best = (sol.x, sides)
+        return self.best
+
+    def prefix(self, lo: int, hi: int, make, hi_known_infeasible: bool = False) -> int:
+        """The largest K in [lo, hi] with ``solve(*make(K))`` feasible, given that K = lo is.
+
+        Tries K = hi first (the whole horizon, the common case) unless it is known to fail, then
+        gallops up from lo (lo+1, lo+2, lo+4, …: short prefixes are the usual answer in a jam)
+        and bisects the last bracket. A check stopped by a limit counts as infeasible.
+        """
+        if hi <= lo:
+            return lo
+        if not hi_known_infeasible:
+            if self.solve(*make(hi)) is not None:
+                return hi
+        good, bad, step = lo, hi, 1
+        while good + step < bad and not self.budget_out:
+            if self.solve(*make(good + step)) is not None:
+                good, step = good + step, 2 * step
+            else:
+                bad = good + step
+                break
+        while bad - good > 1 and not self.budget_out:
+            mid = (good + bad) // 2
+            if self.solve(*make(mid)) is not None:
+                good = mid
+            else:
+                bad = mid
+        return good
+
+
+def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, node_limit: int,
+             brake: np.ndarray, branch_by_step: bool = True,
+             tight_first_feasible: bool = True, proved_infeasible: bool = True) -> FallbackPlan:
+    """The prioritised fallback plan of an agent problem (see the module docstring).
+
+    Args:
+        prob: the `jvo.planner.AgentProblem` whose hard problem has no (known) solution.
+        nu: input dimension; horizon: N.
+        warm: (G,) warm-start sides (−1: none).
+        deadline: `time.perf_counter()` value after which no new check starts (the budget).
+        node_limit: B&B node limit of each check.
+        brake: (nU,) a plan to complete the first-step input with when no check finishes in time
+            (e.g. braking); its first input is replaced by the planar solution.
+        branch_by_step: pass the prediction steps as B&B priorities.
+        tight_first_feasible: False when the first step's tightened rows are known to be
+            infeasible (`jvo.step_one.feasible_point` said so): no tightening is then tried.
+        proved_infeasible: the hard problem is known to be infeasible (not only unsolved within
+            the limits), so the whole tightening is not tried again.
+
+    Returns:
+        `FallbackPlan`; it always has a plan: at worst the exact first-step answer followed by
+        ``brake``'s later inputs.
+    """
+    s = _Search(prob, warm, node_limit, deadline, branch_by_step)
+    owner, row_step, row_poly = s.owner, s.row_step, s.row_poly
+    first_rows = row_step == 0
+    # Levels 1 and 2 at the first step, exactly in the plane of u_0.
+    g_first = prob.group_step == 0
+    planar = first_step_rows(prob, nu, lower=s.geom, groups=g_first)
+    row_ids = np.flatnonzero(first_rows)  # same order as planar's rows (groups are contiguous)
+    poly_p = row_poly[row_ids]
+    only_poly = first_step_rows(prob, nu, lower=s.geom, groups=g_first & s.group_poly)
+    t1 = least_penetration(only_poly)[0] if only_poly.ptr.size > 1 else 0.0
+    t2, u0 = least_penetration(planar, weights=np.where(poly_p, 0.0, 1.0),
+                               base_shift=np.where(poly_p, t1, 0.0))
+    s.shift[row_ids] = np.where(poly_p, t1, t2)
+    N = horizon
+    has_poly, has_vo = s.group_poly.any(), (~s.group_poly).any()
+    # Levels 1–3 at once when every step's geometry can hold (the common case: the hard problem
+    # failed on its tightening or on a first-step penetration).
+    K1 = K3 = N
+    all_geometry = s.solve(N, N, 0) is not None
+    if not all_geometry:
+        # Level 1: the polygons' prefix, without the VO rows.
+        K1 = s.prefix(1, N, lambda K: (K, 0, 0)) if has_poly else N
+        K3 = 0
+        if has_vo and not s.budget_out:
+            # Level 2: the first step's VO rows with the polygons' prefix; relaxed further if the
+            # later polygon rows, which the planar problem does not see, conflict with them.
+            for extra in (0.0, 0.5, 2.0):
+                if extra:
+                    s.shift[row_ids[~poly_p]] = t2 + extra
+                if s.solve(K1, 1, 0) is not None:
+                    K3, t2 = 1, t2 + extra
+                    break
+                if s.budget_out:
+                    break
+            if K3 == 0:
+                s.shift[row_ids[~poly_p]] = 0.0
+            else:  # Level 3: the later steps' VO geometry, earliest first.
+                K3 = s.prefix(1, N, lambda K: (K1, K, 0), hi_known_infeasible=K1 == N)
+        elif not has_vo:
+            K3 = N
+    # Level 4: the tightening, earliest first (none when the first step's tightened rows are
+    # already infeasible in the plane; all of it cannot hold when the hard problem was proved
+    # infeasible and every step's geometry holds).
+    top = min(K1, K3)
+    K4 = 0
+    if tight_first_feasible and top > 0 and not s.budget_out:
+        K4 = s.prefix(0, top, lambda K: (K1, K3, K),
+                      hi_known_infeasible=proved_infeasible and K1 == K3 == N)
+    # Level 5: the cost.
+    best = s.solve(K1, K3, K4, optimal=True) or s.best
+    if best is None:
+        U = np.array(brake, dtype=np.float64)
+        U[:nu] = u0
+        sides = np.asarray(prob.qp.sides_at(U)) if prob.group_step.size else np.zeros(0, np.int64)
+    else:
+        U, sides = best
+    report = FallbackReport(
+        polygon_penetration=float(t1),
+        vo_penetration=float(t2) if K3 >= 1 or not has_vo else float("inf"),
+        polygon_steps=int(K1), vo_steps=int(K3), tightened_steps=int(K4),
+        checks=s.checks, budget_out=s.budget_out,
+    )
+    return FallbackPlan(U=U, sides=sides, report=report, nodes=s.nodes, qp_solves=s.qp_solves)
