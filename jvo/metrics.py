@@ -13,6 +13,11 @@ an applied step, SPEC §6 "how close each soft step came"; ``max_slack`` is over
 steps), ``obstacle_clearances`` (per obstacle, the
 minimum over agents and continuous time of signed distance − r_i [m]) and ``path_length_m``
 (per agent, the length of the sampled path [m]).
+
+Deadlock (`deadlocks`): an agent is stuck over a window of ``window`` seconds when its net speed
+(displacement over the window / its length) is below ``speed``, it stays farther than ``far``
+from its goal, and its goal distance falls by less than ``progress``; `summarize` reports
+``deadlocked_agents``, ``deadlock_time_s`` and ``n_deadlocked`` with the defaults.
 """
 
 from __future__ import annotations
@@ -36,11 +41,13 @@ __all__ = [
     "GOAL_TOLERANCE",
     "SETTLE_WINDOW",
     "Arrival",
+    "Deadlocks",
     "PairDistances",
     "arrival",
     "closest_approach",
     "command_inputs",
     "command_smoothness",
+    "deadlocks",
     "format_summary",
     "mean_squared_jerk",
     "obstacle_clearance",
@@ -102,6 +109,75 @@ def arrival(states, goals, tau: float, tol: float = GOAL_TOLERANCE,
         stayed=stayed,
         final_error=err[-1],
         settle_error=err[last].mean(axis=0),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Deadlocks:
+    """Per-agent deadlock diagnostics (see `deadlocks`).
+
+    Attributes:
+        deadlocked: (n,) bool, stuck over at least one window of the run.
+        time_s: (n,) float64 [s], total time covered by the agent's stuck windows (their union).
+        first_time_s: (n,) float64 [s], start of its first stuck window; NaN if never stuck.
+    """
+
+    deadlocked: np.ndarray
+    time_s: np.ndarray
+    first_time_s: np.ndarray
+
+
+def deadlocks(
+    states,
+    goals,
+    tau: float,
+    *,
+    window: float = 1.0,
+    speed: float = 0.1,
+    far: float = 0.5,
+    progress: float = 0.1,
+) -> Deadlocks:
+    """Agents stuck away from their goals: slow, far, and not getting closer, over a window.
+
+    The window ``[t, t + w·tau]`` (``w = max(1, round(window / tau))`` steps, every start ``t``
+    of the run) is *stuck* for agent ``i`` when all three hold:
+
+    - net speed ``||p_{t+w} - p_t|| / (w·tau) < speed`` — the displacement over the window, not
+      the sampled path length: the SPEC §7 position noise alone (0.01 m per step and axis) gives a
+      parked agent a sampled-path speed near 0.25 m/s at ``tau`` = 0.05 s, while its net
+      displacement over a second stays a few centimetres;
+    - ``min_{s in [t, t+w]} ||p_s - g|| > far`` — an agent parked at its goal is never stuck;
+    - ``||p_t - g|| - ||p_{t+w} - g|| < progress`` — creeping towards the goal is not stuck.
+
+    A run shorter than one window has no window, so no deadlock.
+
+    Args:
+        states: (T+1, n, >=2) float64 [m]; goals: (n, 2) float64 [m]; tau: sampling time [s].
+        window [s], speed [m/s], far [m], progress [m]: the thresholds above.
+
+    Returns:
+        A `Deadlocks`; ``time_s`` counts each step covered by some stuck window once.
+    """
+    pos = np.asarray(states, dtype=np.float64)[..., :2]
+    dist = np.linalg.norm(pos - np.asarray(goals, dtype=np.float64), axis=-1)  # shape: (T+1, n)
+    n_steps, n = pos.shape[0] - 1, pos.shape[1]
+    w = max(1, round(window / tau))
+    if n_steps < w:
+        return Deadlocks(np.zeros(n, bool), np.zeros(n), np.full(n, np.nan))
+    net = np.linalg.norm(pos[w:] - pos[:-w], axis=-1) / (w * tau)  # shape: (K, n), K = T+1-w
+    nearest = np.lib.stride_tricks.sliding_window_view(dist, w + 1, axis=0).min(axis=-1)
+    stuck = (net < speed) & (nearest > far) & (dist[:-w] - dist[w:] < progress)  # shape: (K, n)
+    # step s (the interval [s, s+1]) is covered when a stuck window starts in [s - w + 1, s]
+    starts = np.concatenate([np.zeros((1, n), np.int64), np.cumsum(stuck, axis=0)])  # (K+1, n)
+    s = np.arange(n_steps)
+    hi = np.minimum(s, stuck.shape[0] - 1) + 1
+    lo = np.maximum(s - w + 1, 0)
+    covered = starts[hi] - starts[lo] > 0  # shape: (T, n)
+    any_stuck = stuck.any(axis=0)
+    return Deadlocks(
+        deadlocked=any_stuck,
+        time_s=tau * covered.sum(axis=0),
+        first_time_s=np.where(any_stuck, tau * np.argmax(stuck, axis=0), np.nan),
     )
 
 
@@ -280,6 +356,7 @@ def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
     obstacle_hits = int(np.sum(clear < 0.0)) if clear is not None else 0
     collisions = pairs.collisions + obstacle_hits
     arr = arrival(states, goals, tau)
+    stuck = deadlocks(states, goals, tau)
     reached = bool(arr.reached.all())
     soft = np.asarray(run.soft, dtype=bool)
     ratio = path_length_ratio(states, goals)
@@ -304,6 +381,9 @@ def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
         "time_to_goal_s": [_num(x) for x in arr.time_to_goal],
         "final_goal_error_m": [_num(x) for x in arr.final_error],
         "settle_error_m": [_num(x) for x in arr.settle_error],
+        "deadlocked_agents": [bool(x) for x in stuck.deadlocked],
+        "deadlock_time_s": [float(x) for x in stuck.time_s],
+        "n_deadlocked": int(stuck.deadlocked.sum()),
         "mean_squared_jerk": _num(mean_squared_jerk(inputs, tau)),
         "total_variation": _num(total_variation(inputs).mean()) if n_steps else None,
         "path_length_ratio": _num(np.nanmean(ratio)) if np.isfinite(ratio).any() else None,
@@ -352,6 +432,9 @@ def format_summary(metrics: dict) -> str:
         f"{_fmt(max(ttg) if ttg else None, '.2f', ' s')}   settle error (last 1 s): mean "
         f"{_fmt(float(np.mean(settle)) if settle else None, unit=' m')}, max "
         f"{_fmt(max(settle) if settle else None, unit=' m')}",
+        f"deadlocked: {m.get('n_deadlocked', 'n/a')}/{m['n_agents']} agents (stuck "
+        f"{_fmt(max(m['deadlock_time_s'], default=0.0) if 'deadlock_time_s' in m else None, '.2f')}"
+        " s at most)",
         f"smoothness: mean sq. jerk {_fmt(m['mean_squared_jerk'], '.3g', ' m^2/s^6')}   total "
         f"variation {_fmt(m['total_variation'], '.3g', ' m/s^2')}   path/straight "
         f"{_fmt(m['path_length_ratio'])}",

@@ -60,7 +60,7 @@ class ResultStore:
             "success": pa.bool_(), "safe": pa.bool_(), "reached": pa.bool_(),
         }
         ints = {"steps", "run_index", "seed", "study_seed", "n_agents", "collisions", "soft_steps",
-                "nodes_max", "time_limited_steps"}
+                "nodes_max", "time_limited_steps", "n_deadlocked"}
         return pa.schema([(c, types.get(c, pa.int64() if c in ints else pa.float64()))
                           for c in COLUMNS])
 

@@ -26,7 +26,9 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
     runs) [m]; soft_steps_mean; first_step_slack_max (the largest slack of an applied step over
     the runs, SPEC §6; inf when an agent braked; None when no row recorded it); solve_ms_median
     (median of the runs' medians), solve_ms_p90 (median of the runs' p90), solve_ms_max [ms];
-    time_limited_runs.
+    time_limited_runs; deadlocked_runs (runs with an agent stuck away from its goal,
+    `jvo.metrics.deadlocks`) and deadlocked_rate (over the runs that recorded it; both None when
+    no row did: parts written before the column existed).
     """
     rows = table.to_pylist() if hasattr(table, "to_pylist") else list(table)
     groups: dict = {}
@@ -65,6 +67,10 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
         s["solve_ms_p90"] = _f(np.median(p90)) if p90 else None
         s["solve_ms_max"] = _f(np.max(mx)) if mx else None
         s["time_limited_runs"] = int(sum(r["time_limited_steps"] > 0 for r in runs))
+        stuck = [r.get("n_deadlocked") for r in runs]
+        stuck = [x for x in stuck if x is not None]
+        s["deadlocked_runs"] = int(sum(x > 0 for x in stuck)) if stuck else None
+        s["deadlocked_rate"] = s["deadlocked_runs"] / len(stuck) if stuck else None
         out.append(s)
     out.sort(key=lambda s: (s["scenario"], s["params"], s["noise"], s["planner"]))
     return out
@@ -80,8 +86,8 @@ def format_markdown(summary: list[dict]) -> str:
         "| scenario | planner | noise | params | runs | success [%] (95% CI) | safe [%] "
         "| collision rate [%] (95% CI) "
         "| min distance mean / min [m] (successful) | soft steps | max first-step slack "
-        "| solve ms median / p90 / max |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| solve ms median / p90 / max | deadlocked runs |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         params = ", ".join(f"{k}={v}" for k, v in json.loads(s["params"]).items()) or "–"
@@ -94,7 +100,7 @@ def format_markdown(summary: list[dict]) -> str:
             f"{_fmt(s['min_distance_min'])} | {s['soft_steps_mean']:.1f} | "
             f"{_fmt(s.get('first_step_slack_max'), '.3g')} | "
             f"{_fmt(s['solve_ms_median'], '.2f')} / {_fmt(s['solve_ms_p90'], '.2f')} / "
-            f"{_fmt(s['solve_ms_max'], '.0f')} |"
+            f"{_fmt(s['solve_ms_max'], '.0f')} | {_fmt(s.get('deadlocked_runs'), 'd')} |"
         )
     return "\n".join(lines)
 

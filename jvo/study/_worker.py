@@ -19,7 +19,7 @@ COLUMNS = (
     "min_obstacle_clearance", "time_to_goal_max_s", "time_to_goal_mean_s", "settle_error_max_m",
     "mean_squared_jerk", "total_variation", "path_length_ratio", "soft_steps", "soft_fraction",
     "max_slack", "max_first_step_slack", "nodes_mean", "nodes_max", "qp_solves_mean", "time_limited_steps",
-    *TIMING_COLUMNS, "code_version",
+    "n_deadlocked", *TIMING_COLUMNS, "code_version",
 )
 """The columns of a study's result table (one row per run)."""
 
@@ -65,7 +65,12 @@ def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
                                  else float(m["max_first_step_slack"])),  # inf: braked
         "nodes_mean": _num(m["nodes"]["mean"]),
         "nodes_max": int(m["nodes"]["max"] or 0), "qp_solves_mean": _num(m["qp_solves"]["mean"]),
-        "time_limited_steps": int(np.sum(np.char.find(status, "time_limit") >= 0)),
+        # agent-steps a limit (the time budget or a node limit) ended early: a hard plan that is
+        # not proven optimal, the previous plan shifted, or the fallback without an infeasibility
+        # proof (`jvo.planner.Ending` BUDGET, SHIFTED, LIMIT); baselines' "time_limit" statuses.
+        "time_limited_steps": int(np.sum(
+            np.isin(status, ["budget", "shifted"]) | (np.char.find(status, "limit") >= 0))),
+        "n_deadlocked": int(m["n_deadlocked"]),  # agents stuck away from their goals
         "solve_ms_median": _num(np.median(ms)), "solve_ms_p90": _num(np.percentile(ms, 90)),
         "solve_ms_max": _num(ms.max()), "solve_ms_mean": _num(ms.mean()),
         "wall_s": float(run.info.get("wall_time_s", math.nan)),

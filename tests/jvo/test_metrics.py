@@ -1,6 +1,7 @@
 """SPEC §9 metrics against brute-force references and hand-computed closed forms."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -303,3 +304,81 @@ def test_summarize_reports_per_obstacle_clearance_and_path_length():
     assert m["min_obstacle_clearance"] == pytest.approx(0.4)
     assert m["path_length_m"] == pytest.approx([4.0])
     assert metrics.summarize(make_run(pos, radii=0.1))["obstacle_clearances"] is None
+
+
+def deadlock_positions(tau=0.05, T=80):
+    """Four agents over 4 s, goals at x = 10 (agent 3: at its start)."""
+    t = np.arange(T + 1) * tau
+    stopped = 3.0 * np.clip(t, 0.0, 1.0) + 3.0 * np.clip(t - 3.0, 0.0, None)  # 3 m/s, stops 2 s
+    moving = 1.0 * t  # 1 m/s throughout
+    creep = 0.15 * t  # 0.15 m/s: slower than 0.2 m/s but 0.15 m of progress per second
+    x = np.stack([stopped, moving, creep, np.full_like(t, 10.0)], axis=1)
+    y = np.stack([np.zeros_like(t), np.full_like(t, 1.0), np.full_like(t, 2.0), np.full_like(t, 3.0)], axis=1)
+    goals = np.array([[10.0, 0.0], [10.0, 1.0], [10.0, 2.0], [10.0, 3.0]])
+    return np.stack([x, y], axis=-1), goals
+
+
+def brute_deadlocks(pos, goals, tau, window=1.0, speed=0.1, far=0.5, progress=0.1):
+    """Loop over agents and windows; the time is the union of the stuck intervals."""
+    w = round(window / tau)
+    T, n = pos.shape[0] - 1, pos.shape[1]
+    time, first = np.zeros(n), np.full(n, np.nan)
+    for i in range(n):
+        covered = set()
+        for t in range(T - w + 1):
+            d = [math.dist(pos[s, i], goals[i]) for s in range(t, t + w + 1)]
+            if (math.dist(pos[t + w, i], pos[t, i]) / (w * tau) < speed and min(d) > far
+                    and d[0] - d[-1] < progress):
+                covered.update(range(t, t + w))
+                first[i] = t * tau if np.isnan(first[i]) else first[i]
+        time[i] = tau * len(covered)
+    return time, first
+
+
+def test_deadlocks_on_synthetic_trajectories():
+    tau = 0.05
+    pos, goals = deadlock_positions(tau)
+    d = metrics.deadlocks(pos, goals, tau)
+    # stopped 2 s far from its goal: stuck; moving, parked at goal: not; creeping with progress: not
+    np.testing.assert_array_equal(d.deadlocked, [True, False, False, False])
+    # stuck windows: the 1 s windows inside the stop (one more step at 3 m/s is 0.15 m of net
+    # motion): their union is the stop [1, 3] s
+    assert d.time_s[0] == pytest.approx(2.0)
+    assert d.first_time_s[0] == pytest.approx(1.0)
+    assert np.isnan(d.first_time_s[1:]).all() and np.all(d.time_s[1:] == 0.0)
+    ref_time, ref_first = brute_deadlocks(pos, goals, tau)
+    np.testing.assert_allclose(d.time_s, ref_time)
+    np.testing.assert_allclose(d.first_time_s, ref_first)
+    # the creeping agent is stuck when its progress threshold exceeds what it makes (0.15 m / s)
+    strict = metrics.deadlocks(pos, goals, tau, speed=0.2, progress=0.2)
+    np.testing.assert_array_equal(strict.deadlocked, [True, False, True, False])
+    assert strict.time_s[2] == pytest.approx(4.0)
+    ref_time, ref_first = brute_deadlocks(pos, goals, tau, speed=0.2, progress=0.2)
+    np.testing.assert_allclose(strict.time_s, ref_time)
+    np.testing.assert_allclose(strict.first_time_s, ref_first)
+    # a stop shorter than the window is not a deadlock
+    assert not metrics.deadlocks(pos, goals, tau, window=2.5).deadlocked[0]
+    # a run shorter than one window has none
+    short = metrics.deadlocks(pos[:10], goals, tau)
+    assert not short.deadlocked.any() and np.isnan(short.first_time_s).all()
+
+
+def test_deadlocks_ignore_sampling_noise_of_a_parked_agent():
+    # a stopped agent jittering by 0.01 m per sample (sampled-path speed ~0.25 m/s) is stuck
+    tau, T = 0.05, 60
+    rng = np.random.default_rng(0)
+    pos = np.zeros((T + 1, 1, 2)) + rng.normal(scale=0.01, size=(T + 1, 1, 2))
+    speed = np.linalg.norm(np.diff(pos, axis=0), axis=-1).mean() / tau
+    assert speed > 0.1
+    d = metrics.deadlocks(pos, [[5.0, 0.0]], tau)
+    assert d.deadlocked[0] and d.time_s[0] == pytest.approx(T * tau)
+
+
+def test_summarize_reports_deadlocks():
+    tau = 0.05
+    pos, goals = deadlock_positions(tau)
+    m = json.loads(json.dumps(metrics.summarize(make_run(pos, tau=tau, goals=goals, radii=0.1)),
+                              allow_nan=False))
+    assert m["deadlocked_agents"] == [True, False, False, False] and m["n_deadlocked"] == 1
+    assert m["deadlock_time_s"] == pytest.approx([2.0, 0.0, 0.0, 0.0])
+    assert "deadlocked: 1/4 agents" in metrics.format_summary(m)

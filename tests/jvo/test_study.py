@@ -17,8 +17,9 @@ from jvo.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 
+# A generous time budget: rows are compared bitwise, and a wall-clock stop would make them differ.
 TINY = dict(scenarios=("circle2",), planners=("ours",), noise=(1.0, 4.0), runs=3, steps=12,
-            fixed=(("horizon", 6),), seed=7)
+            fixed=(("horizon", 6), ("time_budget", 60.0)), seed=7)
 
 
 def comparable(table):
@@ -57,8 +58,13 @@ def test_inprocess_study_writes_rows_and_skips_finished_runs(tmp_path):
     assert comparable(single.table) == comparable(res.table)
     for r in res.table.to_pylist():  # the applied step's slack is part of the horizon's
         assert r["max_first_step_slack"] is not None and 0 <= r["max_first_step_slack"] <= r["max_slack"]
+        assert r["n_deadlocked"] is not None and 0 <= r["n_deadlocked"] <= r["n_agents"]
     summary = study.summarize_table(res.table)
     assert len(summary) == 2 and all(s["runs"] == 3 for s in summary)
+    for s in summary:
+        stuck = [r["n_deadlocked"] > 0 for r in res.table.to_pylist() if r["noise"] == s["noise"]]
+        assert s["deadlocked_runs"] == sum(stuck) and s["deadlocked_rate"] == sum(stuck) / 3
+    assert "deadlocked runs" in study.format_markdown(summary)
     assert all(0 <= s["success_low"] <= s["success"] <= s["success_high"] <= 1 for s in summary)
 
 
@@ -68,13 +74,16 @@ def test_parts_written_before_a_column_existed_read_as_nulls(tmp_path):
     study.run_study(spec, out, progress=False)
     (part,) = (out / "parts").glob("*.parquet")
     old = pq.read_table(part)
-    pq.write_table(old.drop_columns(["max_first_step_slack"]), part)  # an older study's part
+    added = ["max_first_step_slack", "n_deadlocked"]
+    pq.write_table(old.drop_columns(added), part)  # an older study's part
     table = study.ResultStore(out).table()
     assert table.column_names == list(study.COLUMNS)
-    assert table.column("max_first_step_slack").null_count == 2
-    assert table.drop_columns(["max_first_step_slack"]).equals(old.drop_columns(["max_first_step_slack"]))
+    assert all(table.column(c).null_count == 2 for c in added)
+    assert table.drop_columns(added).equals(old.drop_columns(added))
     (s,) = study.summarize_table(table)
     assert s["first_step_slack_max"] is None and s["runs"] == 2
+    assert s["deadlocked_runs"] is None and s["deadlocked_rate"] is None
+    assert "| – |" in study.format_markdown([s])
 
 
 SCRIPT = textwrap.dedent("""
