@@ -16,7 +16,8 @@ seeds, and one overall row per planner:
 - min gap: smallest ``distance - r_i - r_j`` [m]; min clear.: smallest obstacle clearance [m].
 - reached: agents that came within 0.1 m of their goal; soft %: agent-steps on the soft fallback;
   brake %: agent-steps whose status names the last resorts ("brake", "penetration").
-- ms per agent-step (mean / p99 / max of ``run.solve_time``, pooled over seeds); wall ÷ sim: the
+- ms per agent-step (mean / p99 / max of ``run.solve_time``, pooled over seeds); > budget %: the
+  agent-steps whose solve overran ``Params.time_budget`` (the real-time contract); wall ÷ sim: the
   closed loop's wall time over the simulated time; deadlocked: summed ``deadlocked_agents`` of the
   summary ("—" where `summarize` does not report it).
 
@@ -75,6 +76,12 @@ def _is_last_resort(status: np.ndarray) -> np.ndarray:
     return (np.char.find(s, "brake") >= 0) | (np.char.find(s, "penetration") >= 0)
 
 
+def _levels(status: np.ndarray) -> dict:
+    """How many agent-steps ended each way (`jvo.planner.Ending` names, fallbacks by cause)."""
+    names, counts = np.unique(np.asarray(status, dtype=str), return_counts=True)
+    return {str(k): int(v) for k, v in zip(names, counts, strict=True)}
+
+
 def run_one(scen, planner_name: str, seed: int, steps: int | None, save_dir: Path | None) -> dict:
     """One closed loop; returns its record (summary, per-agent safety, pooled arrays).
 
@@ -127,6 +134,8 @@ def run_one(scen, planner_name: str, seed: int, steps: int | None, save_dir: Pat
             wall_s=float(run.info["wall_time_s"]),
             sim_s=float(run.n_steps * run.tau),
             deadlocked=None if deadlocked is None else int(np.sum(deadlocked)),
+            over_budget_steps=int(np.sum(run.solve_time > params.time_budget)),
+            fallback_levels=_levels(run.status),
         )
         rec["_solve_ms"] = 1e3 * np.asarray(run.solve_time, dtype=np.float64).ravel()
         if save_dir is not None:
@@ -169,6 +178,7 @@ def aggregate(recs: list[dict]) -> dict:
         p99_ms=float(np.percentile(times, 99)),
         max_ms=float(times.max()),
         wall_over_sim=sum(r["wall_s"] for r in ok) / sum(r["sim_s"] for r in ok),
+        over_budget_pct=100.0 * sum(r["over_budget_steps"] for r in ok) / agent_steps,
         deadlocked=None if any(d is None for d in dead) else int(sum(dead)),
     )
     return row
@@ -187,6 +197,7 @@ COLUMNS = (
     "soft %",
     "brake %",
     "ms / agent-step (mean / p99 / max)",
+    "> budget %",
     "wall ÷ sim",
     "deadlocked",
     "notes",
@@ -214,6 +225,7 @@ def _cells(label: tuple[str, str], n: str, row: dict) -> list[str]:
         f"{row['soft_pct']:.1f}",
         f"{row['brake_pct']:.2f}",
         f"{row['mean_ms']:.2f} / {row['p99_ms']:.1f} / {row['max_ms']:.1f}",
+        f"{row['over_budget_pct']:.2f}",
         f"{row['wall_over_sim']:.2f}",
         str(row["deadlocked"]) if row["deadlocked"] is not None else DASH,
         notes,

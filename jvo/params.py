@@ -87,6 +87,14 @@ class Params:
             and returns the best plan it has. The budget is checked between B&B nodes, so a
             step can overrun it by one node's relaxation; `bench/suite.py` reports overruns.
         fallback_node_limit: B&B node limit of each feasibility check of the fallback.
+
+    Guidance (maps):
+        guide: in scenarios with obstacles, the MPC reference follows the shortest path over a
+            visibility roadmap of the inflated obstacles (`jvo.guidance.Roadmap`) instead of
+            pointing straight at the goal, so agents use the gaps between obstacles and do not
+            stall against a wall between them and their goal. False: the goal (the paper).
+        guide_lookahead: distance [m] along the path of the reference point (the goal itself
+            once it is closer or in sight).
         soft_node_limit, soft_weight: node limit and slack weight [cost per m/s] of the pure-VO
             baseline's soft problem (`jvo.baselines.VOPlanner`); not used by `jvo.Planner`.
     """
@@ -120,6 +128,8 @@ class Params:
     time_limit: float = 1.0
     soft_weight: float = 1e3
     time_budget: float = 0.02
+    guide: bool = True
+    guide_lookahead: float = 3.0
     fallback_node_limit: int = 200
     model: LinearModel | None = None
 
@@ -172,6 +182,11 @@ class Params:
         ):
             raise ParamsError("feasibility_node_limit must be None or an integer >= 1, got "
                               f"{self.feasibility_node_limit!r}.")
+        if not isinstance(self.guide, bool | np.bool_):
+            raise ParamsError(f"guide must be True or False, got {self.guide!r}.")
+        if not (np.isfinite(self.guide_lookahead) and self.guide_lookahead > 0):
+            raise ParamsError(f"guide_lookahead must be a positive number of metres, got "
+                              f"{self.guide_lookahead!r}.")
         if not isinstance(self.branch_by_step, bool | np.bool_):
             raise ParamsError(f"branch_by_step must be True or False, got {self.branch_by_step!r}.")
         for name in ("node_limit", "soft_node_limit", "fallback_node_limit"):

@@ -26,6 +26,7 @@ from .obstacles import pack
 from .params import Params
 from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
+from .guidance import Roadmap
 from .fallback import FallbackReport, Level, assess, fallback, first_step_rows
 from .step_one import feasible_point
 
@@ -189,6 +190,8 @@ class Planner:
             own = getattr(scenario, name)
             setattr(self, name, np.full(n, getattr(params, name)) if own is None else np.asarray(own))
         self._obstacles = pack(scenario.obstacles)
+        self.roadmap = (Roadmap(scenario.obstacles, scenario.radii, scenario.goals)
+                        if params.guide and scenario.obstacles else None)
         self.mats = qp_matrices(params)
         self._H = np.asarray(self.mats.H)
         self._LvSu = np.asarray(self.mats.LvSu)  # shape: (N, 2, nU)
@@ -224,17 +227,27 @@ class Planner:
             )
         return states
 
-    def _team_inputs(self) -> dict:
+    def references(self, states) -> np.ndarray:
+        """(n, nx) reference states ``[p_ref, 0, 0]``: the goals, or in maps with ``params.guide``
+        the point ``guide_lookahead`` metres ahead on each agent's roadmap path from ``states``."""
+        if self.roadmap is None:
+            return self.scenario.references
+        points = self.roadmap.references(np.asarray(states)[:, :2], self.params.guide_lookahead)
+        refs = np.zeros((self.scenario.n_agents, self.params.model.nx))
+        refs[:, :2] = points
+        return refs
+
+    def _team_inputs(self, states) -> dict:
         """The per-run keyword arguments of `team_problems` besides ``states``."""
         normals, offsets, valid = self._obstacles
-        return dict(refs=self.scenario.references, radii=self.scenario.radii, deltas=self.deltas,
+        return dict(refs=self.references(states), radii=self.scenario.radii, deltas=self.deltas,
                     epsilons=self.epsilons, v_max=self.v_max, u_max=self.u_max,
                     obs_normals=normals, obs_offsets=offsets, obs_valid=valid)
 
     def team(self, states) -> TeamProblems:
         """Every agent's QP data for team ``states`` (n, 4), as numpy arrays (one JAX call)."""
         states = self._check(states)
-        out = team_problems(states, mats=self.mats, params=self.params, **self._team_inputs())
+        out = team_problems(states, mats=self.mats, params=self.params, **self._team_inputs(states))
         return _to_numpy(out)
 
     def agent_problem(self, team: TeamProblems, agent: int) -> AgentProblem:

@@ -325,7 +325,7 @@ def lockstep_teams(planners: Sequence, states) -> list:
     for p, x in zip(planners, states, strict=True):
         p._check(x)
     p0 = planners[0]
-    per_run = [p._team_inputs() for p in planners]
+    per_run = [p._team_inputs(x) for p, x in zip(planners, states, strict=True)]
     inputs = jax.tree_util.tree_map(lambda *a: np.stack([np.asarray(x) for x in a]), *per_run)
     shared = all(
         p.params is p0.params
@@ -372,7 +372,8 @@ def simulate_batch(
     every run. Planners without ``plan_team`` (the baselines) fall back to ``plan_all`` per run.
     Every field of ``out[b]`` equals ``simulate(scenarios[b], planners[b], steps, seeds[b])``
     bitwise, except the wall-clock measurements (``solve_time``, ``info["wall_time_s"]``), as long
-    as no B&B solve stops at its wall-clock ``time_limit`` (its status then says so).
+    as no solve stops at its wall clock (``Params.time_budget``, ``time_limit``; the status then
+    says so: ``budget``, ``shifted`` or ``fallback:limit``).
 
     Args:
         scenarios: one `Scenario` for every run, or a sequence of B (same team size).
