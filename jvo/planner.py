@@ -119,6 +119,9 @@ class AgentProblem:
     group_ptr: (G+1,) offsets of the groups into the grouped rows;
     backoff: (R,) tightening of each grouped row [m/s for VO rows, m for edges];
     ttc: (G,) [s] time of closest approach of a VO pair, 0 for polygons (most urgent);
+    row_side: (R,) what each grouped row is within its disjunction: the VO side m, or the polygon
+    row e (edge or corner, `jvo.obstacles.pack` order); a group may hold a subset of its
+    polygon's rows (the first step's chord rule), so warm starts go by this id, not by position;
     overlaps: predicted-overlap pairs handled by the SPEC §3 fallback.
     """
 
@@ -131,6 +134,7 @@ class AgentProblem:
     ttc: np.ndarray
     n_always: int
     overlaps: int
+    row_side: np.ndarray | None = None
 
     def group_max(self, values: np.ndarray) -> np.ndarray:
         """(G,) maximum of per-grouped-row ``values`` (R,) within each group."""
@@ -288,18 +292,26 @@ class Planner:
             backoff=np.concatenate([team.vo_backoff[i, js].reshape(G_vo * M),
                                     team.obs_backoff[i, kr, orow, es]]),
             ttc=np.concatenate([np.repeat(team.ttc[i, js], N), np.zeros(G_o)]),
+            row_side=np.concatenate([np.tile(np.arange(M), G_vo), es]).astype(np.int64),
             n_always=n_always, overlaps=int(team.overlap[i, js].sum()),
         )
 
     # ----------------------------------------------------------------- solving
     def _warm_sides(self, agent: int, prob: AgentProblem) -> np.ndarray:
-        """The previous step's sides shifted by one step (the last step repeats its predecessor's)."""
+        """The previous step's sides shifted by one step (the last step repeats its predecessor's),
+        as positions in this step's groups (−1 where the remembered row is not in the group)."""
         N = self.params.horizon
+        G = prob.group_step.size
         shifted = np.minimum(prob.group_step + 1, N - 1)
         vo = prob.group_neighbour >= 0
-        warm = np.empty(prob.group_step.size, dtype=np.int64)
-        warm[vo] = self._prev_sides[agent, prob.group_neighbour[vo], shifted[vo]]
-        warm[~vo] = self._prev_obs_sides[agent, prob.group_obstacle[~vo], shifted[~vo]]
+        want = np.empty(G, dtype=np.int64)  # remembered row ids
+        want[vo] = self._prev_sides[agent, prob.group_neighbour[vo], shifted[vo]]
+        want[~vo] = self._prev_obs_sides[agent, prob.group_obstacle[~vo], shifted[~vo]]
+        warm = np.full(G, -1, dtype=np.int64)
+        if G:
+            owner = np.repeat(np.arange(G), np.diff(prob.group_ptr))
+            hit = np.flatnonzero((prob.row_side == want[owner]) & (want[owner] >= 0))
+            warm[owner[hit]] = hit - prob.group_ptr[owner[hit]]
         return warm
 
     def _remember(self, agent: int, prob: AgentProblem, sides: np.ndarray | None) -> None:
@@ -307,9 +319,10 @@ class Planner:
         self._prev_obs_sides[agent].fill(-1)
         if sides is None or not sides.size:
             return
+        ids = prob.row_side[prob.group_ptr[:-1] + sides]  # shape: (G,) row ids of the chosen sides
         vo = prob.group_neighbour >= 0
-        self._prev_sides[agent, prob.group_neighbour[vo], prob.group_step[vo]] = sides[vo]
-        self._prev_obs_sides[agent, prob.group_obstacle[~vo], prob.group_step[~vo]] = sides[~vo]
+        self._prev_sides[agent, prob.group_neighbour[vo], prob.group_step[vo]] = ids[vo]
+        self._prev_obs_sides[agent, prob.group_obstacle[~vo], prob.group_step[~vo]] = ids[~vo]
 
     def _shifted(self, agent: int) -> np.ndarray | None:
         """The previous plan shifted by one step (its last input repeated), or None."""

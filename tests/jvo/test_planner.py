@@ -205,3 +205,28 @@ def test_branch_by_step_is_validated_and_never_changes_an_optimum():
     for a, b in zip(plans[True], plans[False], strict=True):
         assert a.stats.soft == b.stats.soft
         assert a.objective == pytest.approx(b.objective, rel=1e-6, abs=1e-9)
+
+
+def test_warm_sides_go_by_row_id_when_a_group_holds_a_subset_of_its_rows():
+    """Regression: the first step's polygon group keeps only the rows the current position
+    satisfies, so the previous step's side (a position in a larger group) overran it
+    (BnBError: warm_sides[g] = 1 but group g has 1 rows). Warm sides now map by row id."""
+    block = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    scen = jvo.Scenario(starts=[[-3.0, 1.4]], goals=[[3.0, 1.4]], radii=[0.2], obstacles=(block,))
+    planner = jvo.Planner(jvo.Params(horizon=10), scen)
+    states = np.array([[-1.5, 1.22, 4.0, -0.3]])  # along the top face, the corner ahead
+    subsets = 0
+    for _ in range(6):
+        team = planner.team(states)
+        prob = planner.agent_problem(team, 0)
+        warm = planner._warm_sides(0, prob)
+        held = warm >= 0
+        ids = planner._prev_obs_sides[0, prob.group_obstacle, np.minimum(prob.group_step + 1, 9)]
+        assert np.array_equal(prob.row_side[prob.group_ptr[:-1][held] + warm[held]], ids[held])
+        sizes = np.diff(prob.group_ptr)
+        assert np.all(warm < sizes)
+        first = prob.group_step == 0
+        subsets += bool(first.any() and sizes[first].max() < sizes[~first].max())
+        plan = planner.plan_all(states)[0]
+        states = np.concatenate([plan.x[0, :2], plan.x[0, 2:]])[None]
+    assert subsets >= 1  # the first step's group was a strict subset of its rows
