@@ -68,7 +68,8 @@ class FallbackReport:
     polygon_penetration: t_1 [m] worst polygon penetration accepted at the first step (0: none);
     vo_penetration: t_2 [m/s] worst first-step VO penetration accepted (0: none);
     polygon_steps, vo_steps, tightened_steps: the prefixes K_1, K_3, K_4 (steps 1…K held; the
-    horizon N when all did); checks: feasibility solves made; budget_out: the time budget ended
+    horizon N when all did; K_4 the shorter of the polygons' and the VOs' tightening prefixes,
+    which are searched in that order: polygon_tightened_steps, vo_tightened_steps); checks: feasibility solves made; budget_out: the time budget ended
     the search before every level was settled (the prefixes are then valid but maybe short).
     """
 
@@ -79,6 +80,8 @@ class FallbackReport:
     tightened_steps: int
     checks: int
     budget_out: bool
+    polygon_tightened_steps: int = 0
+    vo_tightened_steps: int = 0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -181,17 +184,17 @@ class _Search:
         self.best = None  # (U, sides) of the last feasible check
         self.budget_out = False
 
-    def _lower(self, K4: int) -> np.ndarray:
-        """Row bounds: tightened at steps < K4 (the first step only without relaxation), else
-        the geometry; first-step rows relaxed by their shift."""
-        tightened = (self.row_step < K4) & (self.shift == 0.0)
+    def _lower(self, K4p: int, K4v: int) -> np.ndarray:
+        """Row bounds: polygon rows tightened at steps < K4p, VO rows at steps < K4v (the first
+        step only without relaxation), else the geometry; first-step rows relaxed by their shift."""
+        tightened = (self.row_step < np.where(self.row_poly, K4p, K4v)) & (self.shift == 0.0)
         return np.where(tightened, self.tight, self.geom - self.shift)
 
     def _keep(self, K1: int, K3: int) -> np.ndarray:
         step = self.prob.group_step
         return np.where(self.group_poly, step < K1, step < K3)
 
-    def solve(self, K1: int, K3: int, K4: int, optimal: bool = False):
+    def solve(self, K1: int, K3: int, K4p: int, K4v: int = 0, optimal: bool = False):
         """Solve the prefix problem; (U, sides) or None (infeasible, or stopped by a limit)."""
         left = self.deadline - time.perf_counter()
         if left <= 0.0:
@@ -199,7 +202,7 @@ class _Search:
             return None
         prob = self.prob
         keep = self._keep(K1, K3)
-        lower = self._lower(K4)
+        lower = self._lower(K4p, K4v)
         g = np.flatnonzero(keep)
         sizes = np.diff(prob.group_ptr)[g]
         rows = np.concatenate([np.arange(prob.group_ptr[k], prob.group_ptr[k + 1]) for k in g]) \
@@ -318,16 +321,21 @@ def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, nod
                 K3 = s.prefix(1, N, lambda K: (K1, K, 0), hi_known_infeasible=K1 == N)
         elif not has_vo:
             K3 = N
-    # Level 4: the tightening, earliest first (none when the first step's tightened rows are
-    # already infeasible in the plane; all of it cannot hold when the hard problem was proved
-    # infeasible and every step's geometry holds).
-    top = min(K1, K3)
-    K4 = 0
-    if tight_first_feasible and top > 0 and not s.budget_out:
-        K4 = s.prefix(0, top, lambda K: (K1, K3, K),
-                      hi_known_infeasible=proved_infeasible and K1 == K3 == N)
+    # Level 4: the tightening, earliest first, the polygons' before the VOs' (a wall's margin is
+    # what keeps the noise from pushing a squeezed agent into it); none when the first step's
+    # tightened rows are already infeasible in the plane, and not all of it when the hard
+    # problem was proved infeasible with every step's geometry held.
+    K4p = K4v = 0
+    if has_poly and not s.budget_out:
+        K4p = s.prefix(0, K1, lambda K: (K1, K3, K, 0),
+                       hi_known_infeasible=proved_infeasible and K1 == K3 == N and not has_vo)
+    if tight_first_feasible and not s.budget_out:
+        if has_vo and K3 > 0:
+            K4v = s.prefix(0, K3, lambda K: (K1, K3, K4p, K),
+                           hi_known_infeasible=proved_infeasible and K1 == K3 == K4p == N)
+    K4 = min(K4p if has_poly else N, K4v if has_vo else N)
     # Level 5: the cost.
-    best = s.solve(K1, K3, K4, optimal=True) or s.best
+    best = s.solve(K1, K3, K4p, K4v, optimal=True) or s.best
     if best is None:
         U = np.array(brake, dtype=np.float64)
         U[:nu] = u0
@@ -338,6 +346,7 @@ def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, nod
         polygon_penetration=float(t1),
         vo_penetration=float(t2) if K3 >= 1 or not has_vo else float("inf"),
         polygon_steps=int(K1), vo_steps=int(K3), tightened_steps=int(K4),
-        checks=s.checks, budget_out=s.budget_out,
+        checks=s.checks, budget_out=s.budget_out, polygon_tightened_steps=int(K4p),
+        vo_tightened_steps=int(K4v),
     )
     return FallbackPlan(U=U, sides=sides, report=report, nodes=s.nodes, qp_solves=s.qp_solves)

@@ -57,15 +57,16 @@ def _rows(prob):
     return owner, prob.group_step[owner], prob.group_obstacle[owner] >= 0
 
 
-def _prefix_qp(prob, K1, K3, K4, shift):
-    """The prefix problem of levels (K1, K3, K4), built here independently of `jvo.fallback`:
-    polygon groups of steps < K1, VO groups of steps < K3, rows tightened at steps < K4 (first
-    step only when unshifted), the first step's rows relaxed by ``shift`` (R,)."""
+def _prefix_qp(prob, K1, K3, K4p, K4v, shift):
+    """The prefix problem of levels (K1, K3, K4p, K4v), built here independently of
+    `jvo.fallback`: polygon groups of steps < K1, VO groups of steps < K3, polygon rows tightened
+    at steps < K4p and VO rows at steps < K4v (first step only when unshifted), the first step's
+    rows relaxed by ``shift`` (R,)."""
     qp, na = prob.qp, prob.n_always
     owner, step, poly = _rows(prob)
     tight = qp.l[na:]
     geom = tight - prob.backoff
-    lower = np.where((step < K4) & (shift == 0), tight, geom - shift)
+    lower = np.where((step < np.where(poly, K4p, K4v)) & (shift == 0), tight, geom - shift)
     keep_group = np.where(prob.group_obstacle >= 0, prob.group_step < K1, prob.group_step < K3)
     rows = np.flatnonzero(keep_group[owner])
     groups = [na + np.flatnonzero(owner[rows] == g) for g in np.flatnonzero(keep_group)]
@@ -122,16 +123,19 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
             assert t1_grid <= rep.polygon_penetration + res
         shift = np.where(step == 0, np.where(poly, rep.polygon_penetration, rep.vo_penetration), 0.0)
         # Each prefix holds, and one step more does not (the levels above unchanged).
-        K1, K3, K4 = rep.polygon_steps, rep.vo_steps, rep.tightened_steps
-        assert _feasible(_prefix_qp(prob, K1, K3, K4, shift))
+        K1, K3 = rep.polygon_steps, rep.vo_steps
+        K4p, K4v = rep.polygon_tightened_steps, rep.vo_tightened_steps
+        assert _feasible(_prefix_qp(prob, K1, K3, K4p, K4v, shift))
         if group_poly.any() and K1 < N:
-            assert not _feasible(_prefix_qp(prob, K1 + 1, 0, 0, shift))
+            assert not _feasible(_prefix_qp(prob, K1 + 1, 0, 0, 0, shift))
         if 1 <= K3 < N:
-            assert not _feasible(_prefix_qp(prob, K1, K3 + 1, 0, shift))
-        if first_ok and K4 < min(K1, K3):
-            assert not _feasible(_prefix_qp(prob, K1, K3, K4 + 1, shift))
+            assert not _feasible(_prefix_qp(prob, K1, K3 + 1, 0, 0, shift))
+        if group_poly.any() and K4p < K1:
+            assert not _feasible(_prefix_qp(prob, K1, K3, K4p + 1, 0, shift))
+        if first_ok and K4v < K3:
+            assert not _feasible(_prefix_qp(prob, K1, K3, K4p, K4v + 1, shift))
         # The plan meets its prefix problem and is its optimum (level 5: the cost).
-        sub = _prefix_qp(prob, K1, K3, K4, shift)
+        sub = _prefix_qp(prob, K1, K3, K4p, K4v, shift)
         assert sub.violation(fb.U) <= 1e-6
         ref = scip_big_m(sub, M=1e4, time_limit=60.0)
         assert sub.objective(fb.U) == pytest.approx(ref.objective, rel=1e-5, abs=1e-6)
