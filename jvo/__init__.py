@@ -35,8 +35,8 @@ except _metadata.PackageNotFoundError:  # pragma: no cover - running from a sour
 
 __all__ = [
     "JvoError", "Params", "ParamsError", "Plan", "Planner", "Run", "Scenario", "ScenarioError",
-    "StateError", "fallback", "geometry", "metrics", "models", "plot", "prediction", "problem", "registry", "risk",
-    "scenarios", "simulate", "step_one",
+    "StateError", "fallback", "geometry", "metrics", "models", "plot", "prediction", "problem",
+    "registry", "risk", "scenarios", "simulate", "step_one",
 ]
 
 

@@ -36,7 +36,7 @@ import numpy as np
 
 import bnb
 
-from .step_one import PlanarRows, feasible_point, least_penetration
+from .step_one import PlanarRows, least_penetration
 
 __all__ = ["FallbackReport", "FallbackPlan", "Level", "assess", "first_step_rows", "fallback"]
 
@@ -69,8 +69,9 @@ class FallbackReport:
     vo_penetration: t_2 [m/s] worst first-step VO penetration accepted (0: none);
     polygon_steps, vo_steps, tightened_steps: the prefixes K_1, K_3, K_4 (steps 1…K held; the
     horizon N when all did; K_4 the shorter of the polygons' and the VOs' tightening prefixes,
-    which are searched in that order: polygon_tightened_steps, vo_tightened_steps); checks: feasibility solves made; budget_out: the time budget ended
-    the search before every level was settled (the prefixes are then valid but maybe short).
+    which are searched in that order: polygon_tightened_steps, vo_tightened_steps);
+    checks: feasibility solves made; budget_out: the time budget ended the search before every
+    level was settled (the prefixes are then valid but maybe short).
     """
 
     polygon_penetration: float
@@ -282,7 +283,7 @@ def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, nod
         ``brake``'s later inputs.
     """
     s = _Search(prob, warm, node_limit, deadline, branch_by_step)
-    owner, row_step, row_poly = s.owner, s.row_step, s.row_poly
+    row_step, row_poly = s.row_step, s.row_poly
     first_rows = row_step == 0
     # Levels 1 and 2 at the first step, exactly in the plane of u_0.
     g_first = prob.group_step == 0

@@ -22,12 +22,12 @@ import bnb
 
 from ._errors import StateError
 from ._threads import single_threaded_blas
+from .fallback import FallbackReport, Level, assess, fallback, first_step_rows
+from .guidance import Roadmap
 from .obstacles import pack
 from .params import Params
 from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
-from .guidance import Roadmap
-from .fallback import FallbackReport, Level, assess, fallback, first_step_rows
 from .step_one import feasible_point
 
 __all__ = ["AgentProblem", "Ending", "Plan", "PlanStats", "Planner"]

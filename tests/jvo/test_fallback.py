@@ -104,7 +104,7 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
     cases = _problems(with_block, seed=3, want=3)
     assert len(cases) == 3
     seen_poly = 0
-    for prob, x0 in cases:
+    for prob, _ in cases:
         G = prob.group_step.size
         first_ok = feasible_point(first_step_rows(prob, 2)) is not None
         fb = fallback(prob, 2, N, np.full(G, -1), time.perf_counter() + 600.0, 5000,
@@ -150,7 +150,6 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
 
 
 def test_the_planner_applies_the_fallback_with_the_reason_and_level():
-    prob, x0 = _problems(False, seed=3, want=1)[0]
     scen = jvo.scenarios.antipodal_circle(2, 1.0, 0.2)
     planner = jvo.Planner(jvo.Params(horizon=N), scen)
     states = np.array([[0.0, 0.0, 3.0, 0.0], [0.5, 0.0, -3.0, 0.0]])  # head-on at 6 m/s, 0.1 m gap
@@ -166,7 +165,7 @@ def test_the_planner_applies_the_fallback_with_the_reason_and_level():
 
 
 def test_an_expired_budget_still_gives_the_exact_first_step():
-    prob, x0 = _problems(False, seed=3, want=1)[0]
+    prob, _ = _problems(False, seed=3, want=1)[0]
     fb = fallback(prob, 2, N, np.full(prob.group_step.size, -1), time.perf_counter() - 1.0, 100,
                   brake=np.zeros(2 * N))
     assert fb.report.budget_out and fb.report.checks == 0
