@@ -119,10 +119,9 @@ def first_step_rows(prob, nu: int, lower: np.ndarray | None = None,
     qp, na = prob.qp, prob.n_always
     lower = qp.l[na:] if lower is None else lower
     sel = prob.group_step == 0 if groups is None else groups & (prob.group_step == 0)
-    g = np.flatnonzero(sel)
-    sizes = np.diff(prob.group_ptr)[g]
-    rows = np.concatenate([np.arange(prob.group_ptr[k], prob.group_ptr[k + 1]) for k in g]) if g.size \
-        else np.zeros(0, np.int64)
+    all_sizes = np.diff(prob.group_ptr)
+    sizes = all_sizes[sel]
+    rows = np.flatnonzero(np.repeat(sel, all_sizes))  # the selected groups' rows, in order
     A = qp.A
     always = np.flatnonzero(~np.any(A[:na, nu:], axis=1))
     return PlanarRows(
@@ -205,9 +204,9 @@ class _Search:
         keep = self._keep(K1, K3)
         lower = self._lower(K4p, K4v)
         g = np.flatnonzero(keep)
-        sizes = np.diff(prob.group_ptr)[g]
-        rows = np.concatenate([np.arange(prob.group_ptr[k], prob.group_ptr[k + 1]) for k in g]) \
-            if g.size else np.zeros(0, np.int64)
+        all_sizes = np.diff(prob.group_ptr)
+        sizes = all_sizes[g]
+        rows = np.flatnonzero(np.repeat(keep, all_sizes))  # the kept groups' rows, in order
         qp, na = prob.qp, prob.n_always
         ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         sub = bnb.DisjunctiveQP(
