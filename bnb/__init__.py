@@ -10,6 +10,7 @@
 from importlib import metadata as _metadata
 
 from ._errors import BnBError as BnBError
+from ._errors import InputError as InputError
 from .bigm import BigM as BigM
 from .presolve import PresolveReport as PresolveReport
 from .problem import DisjunctiveQP as DisjunctiveQP
@@ -25,6 +26,6 @@ except _metadata.PackageNotFoundError:  # running from a source tree that is not
     __version__ = "0+unknown"
 
 __all__ = [
-    "BigM", "BnBError", "DisjunctiveQP", "Groups", "PresolveReport", "Solution", "Stats", "Status", "solve",
-    "__version__",
+    "BigM", "BnBError", "DisjunctiveQP", "Groups", "InputError", "PresolveReport", "Solution", "Stats",
+    "Status", "solve", "__version__",
 ]

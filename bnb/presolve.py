@@ -4,7 +4,8 @@ With [amin_r, amax_r] the range of A_r x over lb ≤ x ≤ ub (interval arithmet
 
 * a row *holds everywhere* when l_r ≤ amin_r and amax_r ≤ u_r: its group is always satisfied and is
   dropped;
-* a row *holds nowhere* when amax_r < l_r or amin_r > u_r: it is removed from its group;
+* a row *holds nowhere* when amax_r < l_r or amin_r > u_r, or when l_r = +inf or u_r = -inf (no
+  finite point satisfies it, box or not): it is removed from its group;
 * a group left with one row makes that row always on; a group left with none (or an always-on row
   that holds nowhere) proves the problem infeasible.
 
@@ -61,14 +62,26 @@ class Reduced:
     report: PresolveReport
 
 
+ROUNDOFF = 1e-9  # relative tolerance of "holds nowhere" (see `presolve`)
+
+
+def holds_nowhere(prob: DisjunctiveQP) -> np.ndarray:
+    """(m,) bool: rows no finite point satisfies, ``l = +inf`` or ``u = -inf`` (box or not)."""
+    return (prob.l == np.inf) | (prob.u == -np.inf)
+
+
 def identity(prob: DisjunctiveQP) -> Reduced:
-    """The unreduced structure (presolve switched off)."""
+    """The unreduced structure (presolve switched off); an always-on row that holds nowhere
+    (`holds_nowhere`) still proves the problem infeasible."""
     sizes = np.diff(prob.group_ptr)
+    bad = prob.always_on[holds_nowhere(prob)[prob.always_on]]
+    infeasible = f"always-on row {int(bad[0])} holds nowhere (l = +inf or u = -inf)" if bad.size else None
     return Reduced(
         always_rows=prob.always_on, group_rows=prob.group_rows, group_ptr=prob.group_ptr,
         group_ids=np.arange(prob.n_groups), group_pos=np.arange(prob.group_rows.size)
         - np.repeat(prob.group_ptr[:-1], sizes), fixed_pos=np.full(prob.n_groups, -1),
-        report=PresolveReport(n_groups_before=prob.n_groups, n_groups_after=prob.n_groups),
+        report=PresolveReport(n_groups_before=prob.n_groups, n_groups_after=prob.n_groups,
+                              infeasible=infeasible),
     )
 
 
@@ -76,7 +89,12 @@ def presolve(prob: DisjunctiveQP) -> Reduced:
     """Reduce `prob` on its box (see module docstring)."""
     amin, amax = row_ranges(prob.A, prob.lb, prob.ub)
     everywhere = (prob.l <= amin) & (amax <= prob.u)
-    nowhere = (amax < prob.l) | (amin > prob.u)
+    # A row within round-off of its box's extreme is kept: the QP solver decides it with its own
+    # tolerance (a row tight at the box corner must not be "proved" impossible by 1e-16).
+    with np.errstate(invalid="ignore"):
+        slack_l = ROUNDOFF * (1.0 + np.abs(prob.l))
+        slack_u = ROUNDOFF * (1.0 + np.abs(prob.u))
+        nowhere = (amax < prob.l - slack_l) | (amin > prob.u + slack_u) | holds_nowhere(prob)
     base = identity(prob)
     bad = prob.always_on[nowhere[prob.always_on]]
     if bad.size:

@@ -10,7 +10,9 @@ A row *holds* at x when l[r] ≤ A[r]·x ≤ u[r]. Infinite entries of l, u, lb,
 
 from __future__ import annotations
 
+import math
 import os
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -248,15 +250,25 @@ class DisjunctiveQP:
         return float(0.5 * x @ self.P @ x + self.q @ x + self.const)
 
     def row_violation(self, x: np.ndarray) -> np.ndarray:
-        """(m,) amount by which each row misses its bounds at x: max(l − A x, A x − u, 0)."""
-        a = self.A @ x
-        return np.maximum(np.maximum(self.l - a, a - self.u), 0.0)
+        """(m,) amount by which each row misses its bounds at x: max(l − A x, A x − u, 0).
+
+        A row whose value is NaN (x holds NaN) misses by ``inf``, and so does a row that holds
+        nowhere (``l = +inf`` or ``u = -inf``).
+        """
+        with np.errstate(invalid="ignore"):
+            a = self.A @ x
+            v = np.maximum(np.maximum(self.l - a, a - self.u), 0.0)
+        return np.where(np.isnan(v), np.inf, v)
 
     def violation(self, x: np.ndarray) -> float:
         """Largest violation at x (n,) of the box, the always-on rows and the groups.
 
-        A group's violation is the smallest violation of its rows.
+        A group's violation is the smallest violation of its rows. A point holding NaN has
+        violation ``inf``: it is never feasible, whatever comparison a caller makes.
         """
+        x = np.asarray(x, dtype=np.float64)
+        if np.isnan(x).any():
+            return math.inf
         v = self.row_violation(x)
         parts = [np.maximum(np.maximum(self.lb - x, x - self.ub), 0.0), v[self.always_on]]
         if self.n_groups:
@@ -280,25 +292,51 @@ class DisjunctiveQP:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> DisjunctiveQP:
-        """Read a file written by `save` (or by anyone following its format)."""
-        with np.load(path) as f:
-            missing = {"P", "q", "A", "l", "u", "group_rows", "group_ptr"} - set(f.files)
-            if missing:
-                raise BnBError(f"{path}: missing arrays {sorted(missing)}; it holds {f.files}")
-            rows, ptr = f["group_rows"], f["group_ptr"]
-            if ptr.ndim != 1 or ptr.size < 1 or ptr[0] != 0 or ptr[-1] != rows.size or (
-                np.diff(ptr) < 0
-            ).any():
-                raise BnBError(
-                    f"{path}: group_ptr must rise from 0 to len(group_rows) = {rows.size}, "
-                    f"got {ptr}"
+        """Read a file written by `save` (or by anyone following its format).
+
+        Arrays are read with ``allow_pickle=False``: a file never runs code when loaded.
+
+        Raises:
+            BnBError: the file is missing, not an ``.npz`` (random or truncated bytes), holds
+                pickled objects, or misses arrays of the format.
+        """
+        try:
+            return cls._load(path)
+        except FileNotFoundError:
+            raise BnBError(f"{path}: no such file") from None
+        except BnBError:
+            raise
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+            if "allow_pickle" in str(exc):
+                raise BnBError(f"{path}: holds pickled objects, refused (allow_pickle=False)") from None
+            raise BnBError(f"{path}: not a readable bnb problem file ({type(exc).__name__}: "
+                           f"{exc})") from None
+
+    @classmethod
+    def _load(cls, path) -> DisjunctiveQP:
+        with open(path, "rb") as fh:
+            if not zipfile.is_zipfile(fh):
+                raise BnBError(f"{path}: not an .npz archive (empty, truncated or another format)")
+            fh.seek(0)
+            f = np.load(fh, allow_pickle=False)
+            with f:
+                missing = {"P", "q", "A", "l", "u", "group_rows", "group_ptr"} - set(f.files)
+                if missing:
+                    raise BnBError(f"{path}: missing arrays {sorted(missing)}; it holds {f.files}")
+                rows, ptr = f["group_rows"], f["group_ptr"]
+                if ptr.ndim != 1 or ptr.size < 1 or ptr[0] != 0 or ptr[-1] != rows.size or (
+                    np.diff(ptr) < 0
+                ).any():
+                    raise BnBError(
+                        f"{path}: group_ptr must rise from 0 to len(group_rows) = {rows.size}, "
+                        f"got {ptr}"
+                    )
+                groups = [rows[a:b] for a, b in zip(ptr[:-1], ptr[1:], strict=True)]
+                get = {k: f[k] for k in ("lb", "ub") if k in f.files}
+                return cls(
+                    f["P"], f["q"], f["A"], f["l"], f["u"], groups, get.get("lb"), get.get("ub"),
+                    float(f["const"]) if "const" in f.files else 0.0,
                 )
-            groups = [rows[a:b] for a, b in zip(ptr[:-1], ptr[1:], strict=True)]
-            get = {k: f[k] for k in ("lb", "ub") if k in f.files}
-            return cls(
-                f["P"], f["q"], f["A"], f["l"], f["u"], groups, get.get("lb"), get.get("ub"),
-                float(f["const"]) if "const" in f.files else 0.0,
-            )
 
     def to_big_m(self, M: float = 1e4):
         """The paper's big-M MIQP (see `bnb.BigM`): a binary per grouped row, Σ z ≥ 1 per group."""

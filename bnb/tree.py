@@ -58,8 +58,10 @@ class Tree:
         width = np.where(np.isfinite(amax - amin), amax - amin, 0.0)
         pad = 1.0 + 0.1 * width
         rl, ru = amin - pad, amax + pad  # loose, implied by the box; ±inf only if the box is open
-        self.L = np.where(np.isfinite(prob.l), prob.l, rl)
-        self.U = np.where(np.isfinite(prob.u), prob.u, ru)
+        # "no bound" is l = -inf or u = +inf; l = +inf or u = -inf is a row that holds nowhere:
+        # it keeps its bound (so its violation is inf) and is never fixed (`_order`).
+        self.L = np.where(prob.l == -np.inf, rl, prob.l)
+        self.U = np.where(prob.u == np.inf, ru, prob.u)
         self.base_l, self.base_u = rl.copy(), ru.copy()
         ar = red.always_rows
         self.base_l[ar], self.base_u[ar] = self.L[ar], self.U[ar]
@@ -70,6 +72,7 @@ class Tree:
         self.row_group = np.repeat(np.arange(self.gp.size - 1), np.diff(self.gp))
         self.Ag = np.ascontiguousarray(prob.A[self.gr])
         self.Lg, self.Ug = self.L[self.gr], self.U[self.gr]
+        self.can_hold = (self.Lg < np.inf) & (self.Ug > -np.inf)
         lo_only = np.isfinite(prob.l[self.gr]) & ~np.isfinite(prob.u[self.gr])
         up_only = ~np.isfinite(prob.l[self.gr]) & np.isfinite(prob.u[self.gr])
         self.excludable = lo_only | up_only
@@ -170,6 +173,8 @@ class Tree:
             a = self.Ag @ x
             v = np.maximum(np.maximum(self.Lg - a, a - self.Ug), 0.0)
             fixed = argmin_per_group(v, self.gp)
+            if not self.can_hold[fixed].all():
+                continue
             l, u = self._bounds(fixed)
             res = self._qp(l, u, warm)
             if res.status is QPStatus.SOLVED:
@@ -270,6 +275,7 @@ class Tree:
     def _order(self, g: int, x) -> np.ndarray:
         """Rows (indices into group_rows) of kept group g, warm side first, then least violated."""
         idx = np.arange(self.gp[g], self.gp[g + 1])
+        idx = idx[self.can_hold[idx]]
         if x is None:
             v = np.zeros(idx.size)
         else:
