@@ -15,3 +15,11 @@ class ScenarioError(JvoError, ValueError):
 
 class StateError(JvoError, ValueError):
     """Team states that cannot be planned for (wrong shape, NaN or inf)."""
+
+
+class StudyError(JvoError, RuntimeError):
+    """A study directory that cannot be used as asked: another specification, another writer."""
+
+
+class StudyWarning(UserWarning):
+    """A study directory's problem that a study works around (an unreadable part, quarantined)."""

@@ -4,6 +4,7 @@ Every run is independent and deterministic from (study seed, run id): its noise 
 of the study seed, the scenario, the noise scale, the number of steps and the run index — not
 of the planner or the swept parameters, so every planner and parameter value of a grid meets
 the same noise realisations (common random numbers: differences between them are not noise).
+Run ids derive from the resolved specification (`StudySpec.resolve`, ``jvo.study._spec``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Config", "StudySpec", "Task", "resolve_scenario", "run_seed"]
+__all__ = ["Config", "StudySpec", "Task", "resolve_scenario", "run_seed", "scenario_file"]
 
 _CIRCLE = re.compile(r"^circle(\d+)$")
 
@@ -24,9 +25,19 @@ def _digest(text: str, n: int = 12) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:n]
 
 
+def scenario_file(spec: str) -> Path | None:
+    """The scenario file ``spec`` names (see `resolve_scenario`), or None for a built-in name."""
+    path = Path(spec)
+    candidates = [path] if path.suffix == ".toml" else [
+        Path.cwd() / "scenarios" / f"{spec}.toml",
+        Path(__file__).resolve().parents[2] / "scenarios" / f"{spec}.toml",
+    ]
+    return next((c for c in candidates if c.is_file()), None)
+
+
 def resolve_scenario(spec: str):
     """The `jvo.Scenario` named by ``spec``: a TOML path, a shipped name (``scenarios/NAME.toml``
-    of the source tree or the working directory), or ``circleN`` (the paper's circle task).
+    of the working directory or the source tree), or ``circleN`` (the paper's circle task).
 
     Returns:
         (scenario, has_file_params): has_file_params is True for scenario files (their
@@ -35,17 +46,11 @@ def resolve_scenario(spec: str):
     from .. import scenarios
     from .._errors import ScenarioError
 
-    path = Path(spec)
-    candidates = [path] if path.suffix == ".toml" else [
-        Path.cwd() / "scenarios" / f"{spec}.toml",
-        Path(__file__).resolve().parents[2] / "scenarios" / f"{spec}.toml",
-    ]
-    loader = getattr(scenarios, "load", None)
-    for c in candidates:
-        if c.is_file() and loader is not None:
-            return loader(c), True
-    if path.suffix == ".toml":
-        raise ScenarioError(f"scenario file {spec!r} not found (or jvo.scenarios.load missing).")
+    path = scenario_file(spec)
+    if path is not None:
+        return scenarios.load(path), True
+    if Path(spec).suffix == ".toml":
+        raise ScenarioError(f"scenario file {spec!r} not found.")
     m = _CIRCLE.match(spec)
     if m:
         from ..cli import _circle_defaults
@@ -83,7 +88,9 @@ class Config:
 
     @property
     def id(self) -> str:
-        """12 hex characters of the key's SHA-256."""
+        """12 hex characters of the key's SHA-256: names the cell within a grid. Its runs are
+        named by the resolved configuration id instead (`Cell.id`), which also covers the study
+        seed, the scenario's contents, the resolved `jvo.Params` and the code version."""
         return _digest(self.key)
 
     def build(self):
@@ -115,20 +122,28 @@ def run_seed(study_seed: int, config: Config, run_index: int) -> int:
 
 @dataclasses.dataclass(frozen=True)
 class Task:
-    """A batch of runs of one configuration (advanced in lockstep by one worker)."""
+    """A batch of runs of one configuration (advanced in lockstep by one worker).
+
+    config_id: the resolved configuration id of ``config`` (`Cell.id`); study_config_id: the
+    study configuration id (`ResolvedSpec.id`). Build tasks with `StudySpec.tasks`.
+    """
 
     config: Config
     run_indices: tuple[int, ...]
     seeds: tuple[int, ...]
     study_seed: int
+    config_id: str
+    study_config_id: str
 
     @property
     def run_ids(self) -> tuple[str, ...]:
-        return tuple(f"{self.config.id}-{r:05d}" for r in self.run_indices)
+        """``<config id>-<run index>`` of each run."""
+        return tuple(f"{self.config_id}-{r:05d}" for r in self.run_indices)
 
     @property
     def name(self) -> str:
-        return f"{self.config.id}-{self.run_indices[0]:05d}-{self.run_indices[-1]:05d}"
+        """The task's part name: configuration id, first and last run index."""
+        return f"{self.config_id}-{self.run_indices[0]:05d}-{self.run_indices[-1]:05d}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,24 +193,19 @@ class StudySpec:
             out.append(Config(scen, planner, float(noise), tuple(sorted(params.items())), self.steps))
         return out
 
-    def tasks(self, done: set[str] = frozenset()) -> list[Task]:
-        """Batches of the runs not in ``done`` (run ids), ``batch_size`` runs each.
+    def resolve(self):
+        """The resolved specification (`jvo.study.ResolvedSpec`): scenarios loaded and hashed,
+        parameters built, the code version and the configuration ids fixed."""
+        from ._spec import resolve
 
-        Ordered round-robin over configurations (every configuration's first batch, then every
-        second batch, ...), so a study stopped early has comparable counts in every cell.
-        """
-        per_config = []
-        for config in self.configs():
-            todo = [r for r in range(self.runs) if f"{config.id}-{r:05d}" not in done]
-            per_config.append([
-                Task(config, idx, tuple(run_seed(self.seed, config, r) for r in idx), int(self.seed))
-                for idx in (tuple(todo[a:a + self.batch_size])
-                            for a in range(0, len(todo), self.batch_size))
-            ])
-        depth = max((len(t) for t in per_config), default=0)
-        return [tasks[b] for b in range(depth) for tasks in per_config if b < len(tasks)]
+        return resolve(self)
+
+    def tasks(self, done: set[str] = frozenset()) -> list[Task]:
+        """Batches of the runs not in ``done`` (run ids): `ResolvedSpec.tasks` of `resolve`."""
+        return self.resolve().tasks(done)
 
     def to_dict(self) -> dict:
+        """The spec as JSON data (`from_dict` reads it back)."""
         d = dataclasses.asdict(self)
         d["grid"] = [[k, list(v)] for k, v in self.grid]
         d["fixed"] = [list(p) for p in self.fixed]
@@ -203,6 +213,7 @@ class StudySpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> StudySpec:
+        """The spec of a `to_dict` record."""
         d = dict(d)
         for k in ("scenarios", "planners", "noise"):
             d[k] = tuple(d[k])

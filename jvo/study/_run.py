@@ -11,6 +11,19 @@ batch gives bitwise the rows of separate runs, see `jvo.simulate.simulate_batch`
   package installed). Tasks are retried on errors (``retries``) and rescheduled when a worker
   dies (Dask's ``distributed.scheduler.allowed-failures``).
 
+Dask security: the LocalCluster listens on 127.0.0.1 only, its dashboard too
+(``dashboard_address="127.0.0.1:0"``, a free port; ``":0"`` exposes it on every interface).
+A scheduler given by address must be trusted: Dask pickles tasks and results, so whoever runs
+or can reach the scheduler can run code in this process and on the workers. ``tcp://`` has no
+encryption and no authentication; use ``tls://`` addresses with certificates, either a
+``distributed.security.Security`` (``security=Security(tls_ca_file=..., tls_client_cert=...,
+tls_client_key=..., require_encryption=True)``) or Dask's configuration
+(``distributed.comm.tls.*``, ``distributed.comm.require-encryption``), which `Client` reads.
+
+Resuming: ``out`` records the resolved specification (``jvo.study._spec``); a study resumed
+with another one is refused, unless ``force``, which adds it as a new configuration beside the
+old one. Unreadable parts are moved to ``out/quarantine`` and their runs redone.
+
 Wall-clock solver limits (``Params.time_limit``) are the one source of run-to-run differences:
 rows count the agent-steps stopped by it (``time_limited_steps``).
 """
@@ -21,7 +34,6 @@ import contextlib
 import dataclasses
 import logging
 import os
-import subprocess
 import time
 import uuid
 from pathlib import Path
@@ -30,38 +42,25 @@ from ._grid import StudySpec
 from ._store import ResultStore
 from ._worker import _WORKER_ENV, init_worker, run_task
 
-__all__ = ["EXECUTORS", "StudyResult", "code_version", "run_study"]
+__all__ = ["EXECUTORS", "StudyResult", "run_study"]
 
 log = logging.getLogger(__name__)
 
 EXECUTORS = ("inprocess", "processes", "dask")
 
 
-def code_version() -> str:
-    """``jvo`` version plus the source tree's git commit (``+dirty`` with local changes)."""
-    from .. import __version__
-
-    root = Path(__file__).resolve().parents[2]
-    try:
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-                             capture_output=True, text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", "jvo", "bnb"],
-                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return __version__
-    return f"{__version__}+g{sha}{'.dirty' if dirty else ''}"
-
-
 @dataclasses.dataclass(frozen=True)
 class StudyResult:
-    """out: the study directory; table: every finished run (pyarrow Table, sorted by run id);
-    n_new: runs finished by this call; n_skipped: runs found finished; wall_s: this call's time."""
+    """out: the study directory; table: every finished run of this configuration (pyarrow
+    Table, sorted by run id); n_new: runs finished by this call; n_skipped: runs found finished;
+    wall_s: this call's time; study_config_id: the study configuration id (`ResolvedSpec.id`)."""
 
     out: Path
     table: object
     n_new: int
     n_skipped: int
     wall_s: float
+    study_config_id: str
 
 
 @contextlib.contextmanager
@@ -117,18 +116,21 @@ def _processes(payloads, workers: int, retries: int, **_):
                 raise
 
 
-def _dask(payloads, workers: int | None, scheduler: str | None, retries: int, **_):
+def _dask(payloads, workers: int | None, scheduler: str | None, retries: int,
+          dashboard_address: str, security, **_):
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
     if scheduler:
-        client = Client(scheduler)
+        client = Client(scheduler, security=security)
     else:
         with _worker_env() as env:
-            # dashboard on a free port: a second study (or any cluster on 8787) must not collide
+            # port 0, a free port: a second study (or any cluster on 8787) must not collide
             cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.ERROR, env=env)
-        client = Client(cluster)
+                                   host="127.0.0.1", dashboard_address=dashboard_address,
+                                   silence_logs=logging.ERROR, env=env, security=security)
+        client = Client(cluster, security=security)
+        log.info("Dask dashboard: %s", client.dashboard_link)
     try:
         token = uuid.uuid4().hex[:8]
         futures = [client.submit(run_task, {**p, "configure_jax": True}, pure=False,
@@ -146,23 +148,36 @@ def _dask(payloads, workers: int | None, scheduler: str | None, retries: int, **
 
 def run_study(spec: StudySpec, out, *, executor: str = "inprocess", workers: int | None = None,
               scheduler: str | None = None, trajectories: bool = False, progress: bool = True,
-              retries: int = 2) -> StudyResult:
+              retries: int = 2, force: bool = False, dashboard_address: str = "127.0.0.1:0",
+              security=None) -> StudyResult:
     """Run (or resume) a study into directory ``out``.
 
-    Finished runs (their rows in ``out/parts``) are skipped; the rest run in lockstep batches of
-    ``spec.batch_size`` and each finished batch is written atomically, so an interrupted study
-    (Ctrl-C, kill -9, a lost worker) resumes with the same call and loses no finished run.
+    Finished runs of the same resolved specification (their rows in ``out/parts``) are skipped;
+    the rest run in lockstep batches of ``spec.batch_size`` and each finished batch is written
+    atomically, so an interrupted study (Ctrl-C, kill -9, a lost worker) resumes with the same
+    call and loses no finished run. ``runs`` may grow or shrink between calls; any other change
+    (seed, grid, a scenario file's contents, resolved parameters, code version) is another
+    specification (see the module docstring).
 
     Args:
         spec: the grid (`StudySpec`); out: the study directory.
         executor: one of `EXECUTORS` (see the module docstring); workers: processes (K);
-            scheduler: address of an existing Dask scheduler (implies ``"dask"``).
+            scheduler: address of an existing, trusted Dask scheduler (implies ``"dask"``).
         trajectories: also keep every run's `jvo.Run` under ``out/trajectories``.
         progress: a progress bar over runs (tqdm, with ETA) on stderr.
         retries: task retries (Dask) / pool restarts (processes) after failures.
+        force: if ``out`` holds another specification, add this one as a new configuration
+            beside it instead of refusing.
+        dashboard_address: the LocalCluster's dashboard (``"127.0.0.1:0"``: this machine only,
+            a free port; ``":0"``: every interface).
+        security: a ``distributed.security.Security`` for TLS (None: Dask's configuration).
 
     Returns:
-        A `StudyResult`; ``out/runs.parquet`` holds the merged table.
+        A `StudyResult`; ``out/runs.parquet`` holds the merged table (every configuration).
+
+    Raises:
+        StudyError: ``out`` is in use by another study, or holds another specification and
+            ``force`` is False.
     """
     if scheduler:
         executor = "dask"
@@ -171,23 +186,39 @@ def run_study(spec: StudySpec, out, *, executor: str = "inprocess", workers: int
     if executor == "processes" and not workers:
         raise ValueError("the 'processes' executor needs workers >= 1.")
     t0 = time.perf_counter()
+    resolved = spec.resolve()
     store = ResultStore(out)
-    version = code_version()
-    store.create(spec.to_dict(), version)
-    done = store.done()
-    tasks = spec.tasks(done)
-    n_total = spec.runs * len(spec.configs())
+    with store.lock():
+        store.create(resolved.record, force=force)
+        store.quarantine()
+        done = store.done()
+        tasks = resolved.tasks(done)
+        n_new = _run_tasks(store, resolved, tasks, out, executor, workers=workers,
+                           scheduler=scheduler, trajectories=trajectories, progress=progress,
+                           retries=retries, dashboard_address=dashboard_address, security=security)
+        store.write_merged()
+        table = store.table()
+    import pyarrow.compute as pc
+
+    table = table.filter(pc.equal(table.column("study_config_id"), resolved.id))
+    n_skipped = spec.runs * len(resolved.cells) - sum(len(t.run_indices) for t in tasks)
+    return StudyResult(out=Path(out), table=table, n_new=n_new, n_skipped=n_skipped,
+                       wall_s=time.perf_counter() - t0, study_config_id=resolved.id)
+
+
+def _run_tasks(store, resolved, tasks, out, executor, *, trajectories, progress, **kw) -> int:
+    """Run ``tasks`` on ``executor``, writing each finished one; returns the runs finished."""
+    cells = {cell.id: cell for cell in resolved.cells}
+    n_total = resolved.spec.runs * len(resolved.cells)
     n_todo = sum(len(t.run_indices) for t in tasks)
-    built = {}
+    version = resolved.record["code_version"]
     payloads = []
     for task in tasks:
-        if task.config not in built:
-            built[task.config] = task.config.build()
-        scen, params, steps = built[task.config]
-        payloads.append({"task": task, "scenario": scen, "params": params, "steps": steps,
-                         "code_version": version, "keep_runs": trajectories})
-    log.info("study %s: %d runs, %d finished, %d to run in %d tasks (%s)", out, n_total,
-             n_total - n_todo, n_todo, len(tasks), executor)
+        cell = cells[task.config_id]
+        payloads.append({"task": task, "scenario": cell.scenario, "params": cell.params,
+                         "steps": cell.steps, "code_version": version, "keep_runs": trajectories})
+    log.info("study %s (configuration %s): %d runs, %d finished, %d to run in %d tasks (%s)", out,
+             resolved.id, n_total, n_total - n_todo, n_todo, len(tasks), executor)
     bar = None
     if progress and n_todo:
         from tqdm.auto import tqdm
@@ -196,18 +227,16 @@ def run_study(spec: StudySpec, out, *, executor: str = "inprocess", workers: int
     n_new = 0
     run = {"inprocess": _inprocess, "processes": _processes, "dask": _dask}[executor]
     try:
-        for result in run(payloads, workers=workers, scheduler=scheduler, retries=retries):
+        for result in run(payloads, **kw):
             store.write_part(result["name"], result["rows"], result["runs"])
             n_new += len(result["rows"])
             if bar is not None:
                 bar.update(len(result["rows"]))
     except KeyboardInterrupt:
         log.warning("interrupted: %d of %d runs finished; rerun the same command to resume",
-                    len(done) + n_new, n_total)
+                    n_total - n_todo + n_new, n_total)
         raise
     finally:
         if bar is not None:
             bar.close()
-    store.write_merged()
-    return StudyResult(out=Path(out), table=store.table(), n_new=n_new, n_skipped=n_total - n_todo,
-                       wall_s=time.perf_counter() - t0)
+    return n_new

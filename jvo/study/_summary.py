@@ -19,7 +19,12 @@ def _f(x):
 def summarize_table(table, confidence: float = 0.95) -> list[dict]:
     """One dict per configuration of a study table (pyarrow Table or list of row dicts).
 
-    Keys: scenario, planner, noise, params, runs; success, safe, reached (rates) with Wilson
+    Rows are grouped by their resolved configuration id (``config_id``), so rows of two study
+    configurations (another seed, scenario file, code version, ...: ``jvo.study._spec``) are
+    never pooled, even where scenario, planner, noise and params read the same.
+
+    Keys: config_id, study_config_id, scenario, planner, noise, params, runs; success, safe,
+    reached (rates) with Wilson
     ``*_low``/``*_high`` intervals at ``confidence``; collision_rate (runs with a collision, the
     empirical collision risk per run) with its interval; min_distance_mean and min_distance_min
     over the successful runs (the paper's Table II convention) and min_distance_all (over all
@@ -44,7 +49,8 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
             lo, hi = wilson_interval(k, n, confidence)
             return k / n, float(lo), float(hi)
 
-        s = {"scenario": r0["scenario"], "planner": r0["planner"], "noise": r0["noise"],
+        s = {"config_id": r0["config_id"], "study_config_id": r0.get("study_config_id"),
+             "scenario": r0["scenario"], "planner": r0["planner"], "noise": r0["noise"],
              "params": r0["params"], "runs": n}
         for key in ("success", "safe", "reached"):
             s[key], s[f"{key}_low"], s[f"{key}_high"] = rate(key)
@@ -72,7 +78,8 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
         s["deadlocked_runs"] = int(sum(x > 0 for x in stuck)) if stuck else None
         s["deadlocked_rate"] = s["deadlocked_runs"] / len(stuck) if stuck else None
         out.append(s)
-    out.sort(key=lambda s: (s["scenario"], s["params"], s["noise"], s["planner"]))
+    out.sort(key=lambda s: (s["scenario"], s["params"], s["noise"], s["planner"],
+                            s["study_config_id"] or ""))
     return out
 
 
@@ -81,13 +88,14 @@ def _fmt(x, spec=".3f"):
 
 
 def format_markdown(summary: list[dict]) -> str:
-    """The summary as a Markdown table (rates in %, distances in m, times in ms)."""
+    """The summary as a Markdown table (rates in %, distances in m, times in ms); the last
+    column is the study configuration id (rows of two configurations are two rows)."""
     lines = [
         "| scenario | planner | noise | params | runs | success [%] (95% CI) | safe [%] "
         "| collision rate [%] (95% CI) "
         "| min distance mean / min [m] (successful) | soft steps | max first-step slack "
-        "| solve ms median / p90 / max | deadlocked runs |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| solve ms median / p90 / max | deadlocked runs | configuration |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         params = ", ".join(f"{k}={v}" for k, v in json.loads(s["params"]).items()) or "–"
@@ -100,24 +108,32 @@ def format_markdown(summary: list[dict]) -> str:
             f"{_fmt(s['min_distance_min'])} | {s['soft_steps_mean']:.1f} | "
             f"{_fmt(s.get('first_step_slack_max'), '.3g')} | "
             f"{_fmt(s['solve_ms_median'], '.2f')} / {_fmt(s['solve_ms_p90'], '.2f')} / "
-            f"{_fmt(s['solve_ms_max'], '.0f')} | {_fmt(s.get('deadlocked_runs'), 'd')} |"
+            f"{_fmt(s['solve_ms_max'], '.0f')} | {_fmt(s.get('deadlocked_runs'), 'd')} | "
+            f"{s.get('study_config_id') or '–'} |"
         )
     return "\n".join(lines)
 
 
 def _series(summary):
+    """Lines over the noise scale: one per study configuration, scenario, planner and params."""
     series: dict = {}
     for s in summary:
-        series.setdefault((s["scenario"], s["planner"], s["params"]), []).append(s)
+        key = (s["scenario"], s["planner"], s["params"], s.get("study_config_id"))
+        series.setdefault(key, []).append(s)
     for key in series:
         series[key].sort(key=lambda s: s["noise"])
     return series
 
 
-def _label(key):
-    scenario, planner, params = key
-    extra = ", ".join(f"{k}={v}" for k, v in json.loads(params).items())
-    return f"{planner} ({scenario}{', ' + extra if extra else ''})"
+def _labels(series) -> dict:
+    n_configs = len({key[3] for key in series})
+    labels = {}
+    for key in series:
+        scenario, planner, params, config = key
+        extra = ", ".join(f"{k}={v}" for k, v in json.loads(params).items())
+        tag = f" [{config or 'unrecorded'}]" if n_configs > 1 else ""
+        labels[key] = f"{planner} ({scenario}{', ' + extra if extra else ''}){tag}"
+    return labels
 
 
 def plot_success(summary: list[dict], ax=None):
@@ -125,12 +141,14 @@ def plot_success(summary: list[dict], ax=None):
     import matplotlib.pyplot as plt
 
     ax = ax or plt.gca()
-    for key, ss in _series(summary).items():
+    series = _series(summary)
+    labels = _labels(series)
+    for key, ss in series.items():
         x = np.array([s["noise"] for s in ss])
         y = np.array([100 * s["success"] for s in ss])
         err = np.maximum(0.0, np.array([[100 * (s["success"] - s["success_low"]) for s in ss],
                                         [100 * (s["success_high"] - s["success"]) for s in ss]]))
-        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=_label(key))
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=labels[key])
     ax.set_xscale("log")
     ax.set_xlabel("process noise [× W]")
     ax.set_ylabel("success rate [%] (95% Wilson)")
@@ -145,7 +163,9 @@ def plot_min_distance(summary: list[dict], ax=None, safety: float | None = None)
 
     ax = ax or plt.gca()
     plotted = False
-    for key, ss in _series(summary).items():
+    series = _series(summary)
+    labels = _labels(series)
+    for key, ss in series.items():
         x = np.array([s["noise"] for s in ss])
         if all(s["min_distance_mean"] is None for s in ss):
             continue
@@ -153,8 +173,8 @@ def plot_min_distance(summary: list[dict], ax=None, safety: float | None = None)
         mean = np.array([np.nan if s["min_distance_mean"] is None else s["min_distance_mean"]
                          for s in ss])
         low = np.array([np.nan if s["min_distance_min"] is None else s["min_distance_min"] for s in ss])
-        line, = ax.plot(x, mean, marker="o", label=f"{_label(key)} mean")
-        ax.plot(x, low, marker="v", ls="--", color=line.get_color(), label=f"{_label(key)} min")
+        line, = ax.plot(x, mean, marker="o", label=f"{labels[key]} mean")
+        ax.plot(x, low, marker="v", ls="--", color=line.get_color(), label=f"{labels[key]} min")
     if not plotted:
         ax.text(0.5, 0.5, "no successful runs", transform=ax.transAxes, ha="center")
         return ax

@@ -14,14 +14,15 @@ TIMING_COLUMNS = ("solve_ms_median", "solve_ms_p90", "solve_ms_max", "solve_ms_m
 """Wall-clock measurements: the only columns that differ between repeats of the same run."""
 
 COLUMNS = (
-    "run_id", "config_id", "scenario", "planner", "noise", "params", "steps", "run_index", "seed",
-    "study_seed", "n_agents", "success", "safe", "reached", "collisions", "min_distance",
-    "min_obstacle_clearance", "time_to_goal_max_s", "time_to_goal_mean_s", "settle_error_max_m",
-    "mean_squared_jerk", "total_variation", "path_length_ratio", "soft_steps", "soft_fraction",
-    "max_slack", "max_first_step_slack", "nodes_mean", "nodes_max", "qp_solves_mean", "time_limited_steps",
-    "n_deadlocked", *TIMING_COLUMNS, "code_version",
+    "run_id", "config_id", "study_config_id", "scenario", "planner", "noise", "params", "steps",
+    "run_index", "seed", "study_seed", "n_agents", "success", "safe", "reached", "collisions",
+    "min_distance", "min_obstacle_clearance", "time_to_goal_max_s", "time_to_goal_mean_s",
+    "settle_error_max_m", "mean_squared_jerk", "total_variation", "path_length_ratio", "soft_steps",
+    "soft_fraction", "max_slack", "max_first_step_slack", "nodes_mean", "nodes_max",
+    "qp_solves_mean", "time_limited_steps", "n_deadlocked", *TIMING_COLUMNS, "code_version",
 )
-"""The columns of a study's result table (one row per run)."""
+"""The columns of a study's result table (one row per run). ``config_id`` (the prefix of
+``run_id``) and ``study_config_id`` name the resolved configuration (``jvo.study._spec``)."""
 
 _WORKER_ENV = {
     "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -45,7 +46,8 @@ def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
     ms = 1e3 * np.asarray(run.solve_time, dtype=np.float64).ravel()
     status = np.asarray(run.status).astype(str)
     return {
-        "run_id": task.run_ids[b], "config_id": config.id, "scenario": config.scenario,
+        "run_id": task.run_ids[b], "config_id": task.config_id,
+        "study_config_id": task.study_config_id, "scenario": config.scenario,
         "planner": config.planner, "noise": float(config.noise),
         "params": json.dumps(dict(config.params), sort_keys=True), "steps": int(run.n_steps),
         "run_index": int(task.run_indices[b]), "seed": int(task.seeds[b]),

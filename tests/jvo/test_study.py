@@ -92,7 +92,8 @@ SCRIPT = textwrap.dedent("""
     jax.config.update("jax_enable_x64", True)
     from jvo import study
     spec = study.StudySpec(scenarios=("circle2",), planners=("ours",), noise=(1.0,), runs=int(sys.argv[2]),
-                           steps=40, fixed=(("horizon", 6),), seed=3, batch_size=1)
+                           steps=40, fixed=(("horizon", 6), ("time_budget", 60.0)), seed=3,
+                           batch_size=1)
     study.run_study(spec, sys.argv[1], progress=False)
 """)
 
@@ -113,12 +114,15 @@ def test_resume_after_kill_gives_the_rows_of_an_uninterrupted_study(tmp_path):
     proc.wait()
     n_parts = len(list(parts.glob("*.parquet")))
     assert 2 <= n_parts < runs, f"the study was not interrupted mid-way ({n_parts} parts)"
-    (parts / ".torn.parquet.123.tmp").write_bytes(b"PAR1 half a write")  # a write cut by the kill
+    torn = parts / ".torn.parquet.123-0a1b2c.tmp"  # a write cut by a kill over an hour ago
+    torn.write_bytes(b"PAR1 half a write")
+    os.utime(torn, (time.time() - 7200, time.time() - 7200))
     spec = study.StudySpec(scenarios=("circle2",), planners=("ours",), noise=(1.0,), runs=runs,
-                           steps=40, fixed=(("horizon", 6),), seed=3, batch_size=1)
+                           steps=40, fixed=(("horizon", 6), ("time_budget", 60.0)), seed=3,
+                           batch_size=1)
     resumed = study.run_study(spec, out, progress=False)
     assert resumed.n_skipped == n_parts and resumed.n_new == runs - n_parts
-    assert not list(parts.glob(".*.tmp"))
+    assert not torn.exists()  # stale temporary files go; recent ones may be another writer's
     reference = study.run_study(spec, tmp_path / "whole", progress=False)
     assert comparable(resumed.table) == comparable(reference.table)
 

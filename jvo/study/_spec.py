@@ -1,0 +1,232 @@
+"""The full specification of a study: what its rows depend on, recorded in ``DIR/study.json``.
+
+A `StudySpec` names scenarios and parameters; resolving it (`StudySpec.resolve`) fixes what the
+names meant when the runs were made:
+
+- the study seed and the grid (scenarios, planners, noise scales, swept and fixed parameters,
+  steps);
+- each scenario's SHA-256: of the file's bytes for a scenario file, of its resolved definition
+  (starts, goals, radii, obstacles, ...) for a built-in name like ``circle6``;
+- each configuration's resolved `jvo.Params` (defaults included, W scaled by the noise) and
+  number of steps;
+- the code version (`code_version`: ``jvo.__version__`` and a hash of the ``jvo`` and ``bnb``
+  source files, so two commits of one release differ).
+
+The SHA-256 of that record is the study configuration id (``runs`` and ``batch_size`` are left
+out: more runs or other batches give the same rows). Every run id derives from it, so rows of two
+configurations can never be taken for each other: a resumed study skips only runs of its own
+configuration, and the summary groups by configuration.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ._grid import Config, StudySpec, Task, run_seed, scenario_file
+
+__all__ = ["Cell", "ResolvedSpec", "code_version", "differences", "resolve"]
+
+_RESULT_FREE = ("runs", "batch_size")
+"""Spec fields that do not change any row (left out of the configuration id)."""
+
+_SPEC_LABELS = {
+    "seed": "study seed", "scenarios": "scenarios", "planners": "planners", "noise": "noise scales",
+    "grid": "swept parameters (--param)", "fixed": "fixed parameters (--set, --horizon)",
+    "steps": "steps",
+}
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _source_hash() -> str:
+    """SHA-256 of every ``.py`` file of the ``jvo`` and ``bnb`` packages (paths and bytes)."""
+    import bnb
+    import jvo
+
+    h = hashlib.sha256()
+    for package in (jvo, bnb):
+        root = Path(package.__file__).resolve().parent
+        for path in sorted(root.rglob("*.py")):
+            h.update(f"{package.__name__}/{path.relative_to(root).as_posix()}\0".encode())
+            h.update(path.read_bytes())
+            h.update(b"\0")
+    return h.hexdigest()
+
+
+def code_version() -> str:
+    """``jvo.__version__`` plus 12 hex characters of the source hash: ``0.1.0+src.1a2b3c4d5e6f``.
+
+    The hash covers every ``.py`` file of ``jvo`` and ``bnb``, so it changes with any edit of the
+    code (a version string alone stays the same between commits), installed or not.
+    """
+    from .. import __version__
+
+    return f"{__version__}+src.{_source_hash()[:12]}"
+
+
+def _jsonable(x):
+    """``x`` as plain JSON data: arrays as nested lists, dataclasses as dicts, enums as values."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, enum.Enum):
+        return _jsonable(x.value)
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return x
+    return repr(x)
+
+
+def _canonical(x) -> str:
+    return json.dumps(x, sort_keys=True, separators=(",", ":"))
+
+
+def _scenario_record(name: str, scenario) -> dict:
+    path = scenario_file(name)
+    if path is None:
+        return {"source": "built-in", "sha256": _sha256(_canonical(_jsonable(scenario)).encode())}
+    return {"source": str(path.resolve()), "sha256": _sha256(path.read_bytes())}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Cell:
+    """One configuration of a resolved study.
+
+    config: the grid cell (`Config`); id: its configuration id, 12 hex characters of the SHA-256
+    of the study configuration id and the cell's key (the prefix of its run ids); scenario,
+    params, steps: the `jvo.Scenario`, `jvo.Params` and control steps its runs use.
+    """
+
+    config: Config
+    id: str
+    scenario: object
+    params: object
+    steps: int
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ResolvedSpec:
+    """A `StudySpec` with everything its rows depend on fixed (see the module docstring).
+
+    spec: the grid; record: the JSON record kept in ``study.json`` (``id``, ``spec``,
+    ``code_version``, ``scenarios``, ``cells``); cells: one `Cell` per configuration, in grid order.
+    """
+
+    spec: StudySpec
+    record: dict
+    cells: tuple[Cell, ...]
+
+    @property
+    def id(self) -> str:
+        """The study configuration id (12 hex characters)."""
+        return self.record["id"]
+
+    def tasks(self, done: set[str] = frozenset()) -> list[Task]:
+        """Batches of the runs not in ``done`` (run ids), ``spec.batch_size`` runs each.
+
+        Ordered round-robin over configurations (every configuration's first batch, then every
+        second batch, ...), so a study stopped early has comparable counts in every cell.
+        """
+        spec = self.spec
+        per_cell = []
+        for cell in self.cells:
+            todo = [r for r in range(spec.runs) if f"{cell.id}-{r:05d}" not in done]
+            per_cell.append([
+                Task(cell.config, idx, tuple(run_seed(spec.seed, cell.config, r) for r in idx),
+                     int(spec.seed), cell.id, self.id)
+                for idx in (tuple(todo[a:a + spec.batch_size])
+                            for a in range(0, len(todo), spec.batch_size))
+            ])
+        depth = max((len(t) for t in per_cell), default=0)
+        return [tasks[b] for b in range(depth) for tasks in per_cell if b < len(tasks)]
+
+
+def resolve(spec: StudySpec) -> ResolvedSpec:
+    """Resolve ``spec``: load its scenarios, build every configuration's parameters, hash them.
+
+    Raises:
+        ScenarioError, ParamsError: a scenario or a parameter value of the grid is invalid.
+    """
+    built = [(config, *config.build()) for config in spec.configs()]
+    scenarios = {}
+    for config, scenario, _, _ in built:
+        if config.scenario not in scenarios:
+            scenarios[config.scenario] = _scenario_record(config.scenario, scenario)
+    cells = [{"scenario": c.scenario, "planner": c.planner, "noise": float(c.noise),
+              "params": dict(c.params), "steps": c.steps, "resolved_steps": int(steps),
+              "resolved_params": _jsonable(params)} for c, _, params, steps in built]
+    spec_dict = spec.to_dict()
+    body = json.loads(json.dumps({
+        "spec": {k: v for k, v in spec_dict.items() if k not in _RESULT_FREE},
+        "code_version": code_version(), "scenarios": scenarios, "cells": cells,
+    }))
+    config_id = _sha256(_canonical({**body, "scenarios": {
+        k: v["sha256"] for k, v in body["scenarios"].items()}}).encode())[:12]
+    record = {"id": config_id, **body, "spec": json.loads(json.dumps(spec_dict))}
+    resolved = tuple(
+        Cell(config, _sha256(f"{config_id}\0{config.key}".encode())[:12], scenario, params, steps)
+        for config, scenario, params, steps in built)
+    return ResolvedSpec(spec=spec, record=record, cells=resolved)
+
+
+def _show(value) -> str:
+    return "none" if value is None else json.dumps(value)
+
+
+def _cell_key(cell: dict) -> str:
+    return _canonical([cell[k] for k in ("scenario", "planner", "noise", "params", "steps")])
+
+
+def differences(old: dict, new: dict, where: str) -> list[str]:
+    """What differs between two study records, one ``"what: A in WHERE, B requested"`` each.
+
+    ``runs`` and ``batch_size`` are not compared (they change no row).
+    """
+    out = []
+
+    def diff(label, a, b):
+        if a != b:
+            out.append(f"{label}: {_show(a)} in {where}, {_show(b)} requested")
+
+    old_spec, new_spec = old.get("spec", {}), new["spec"]
+    for key, label in _SPEC_LABELS.items():
+        diff(label, old_spec.get(key), new_spec.get(key))
+    diff("code version", old.get("code_version"), new["code_version"])
+    if "scenarios" not in old:
+        out.append(f"{where} records no scenario hashes or resolved parameters (an older jvo wrote it)")
+    else:
+        for name, s in new["scenarios"].items():
+            o = old["scenarios"].get(name)
+            if o is not None:
+                what = "its file" if s["source"] != "built-in" else "its definition"
+                diff(f"scenario {name} (sha256 of {what})", o["sha256"][:16], s["sha256"][:16])
+        old_cells = {_cell_key(c): c for c in old.get("cells", ())}
+        seen = set()
+        for c in new["cells"]:
+            o = old_cells.get(_cell_key(c))
+            if o is None:
+                continue
+            if o["resolved_steps"] != c["resolved_steps"]:
+                seen.add(("steps of each run", _show(o["resolved_steps"]), _show(c["resolved_steps"])))
+            for field in sorted(set(o["resolved_params"]) | set(c["resolved_params"])):
+                a, b = o["resolved_params"].get(field), c["resolved_params"].get(field)
+                if a != b:
+                    seen.add((f"jvo.Params.{field}", _show(a), _show(b)))
+        out.extend(f"{label}: {a} in {where}, {b} requested" for label, a, b in sorted(seen, key=str))
+    if not out:
+        out.append(f"configuration id: {old.get('id')} in {where}, {new['id']} requested")
+    return out
