@@ -60,7 +60,19 @@ def register(subparsers) -> None:
     noise.add_argument("--out", type=Path, required=True, help="study directory")
     where = noise.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="K worker processes (a Dask LocalCluster by default)")
-    where.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    where.add_argument(
+        "--scheduler", help="address of an existing Dask scheduler, e.g. tls://host:8786. It must "
+        "be trusted: Dask unpickles tasks and results, so it can run code here and on the workers. "
+        "tcp:// has no encryption or authentication; for tls:// set Dask's configuration "
+        "(distributed.comm.tls.ca-file, .client.cert, .client.key, distributed.comm.require-"
+        "encryption; or jvo.study.run_study(security=distributed.security.Security(...)))")
+    noise.add_argument("--dashboard-address", default="127.0.0.1:0", metavar="HOST:PORT",
+                       help="the local Dask cluster's dashboard (default 127.0.0.1:0: this machine "
+                       "only, a free port; :0 or 0.0.0.0:PORT exposes it on every interface)")
+    noise.add_argument("--force", action="store_true",
+                       help="OUT holds another specification (seed, grid, scenario contents, "
+                       "parameters, code version): add this one as a new configuration beside it "
+                       "instead of refusing (rows of the two are never pooled)")
     noise.add_argument("--executor", choices=("inprocess", "processes", "dask"),
                        help="default: dask with --workers/--scheduler, else inprocess")
     noise.add_argument("--batch-size", type=int, default=4, help="runs per lockstep batch (task)")
@@ -93,6 +105,7 @@ def cmd_noise(args) -> int:
         result = study.run_study(
             spec, args.out, executor=executor, workers=args.workers, scheduler=args.scheduler,
             trajectories=args.trajectories, progress=not args.no_progress, retries=args.retries,
+            force=args.force, dashboard_address=args.dashboard_address,
         )
     except KeyboardInterrupt:
         print(f"\ninterrupted; finished runs are saved in {args.out}/: rerun the same command to "

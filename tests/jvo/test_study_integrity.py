@@ -194,7 +194,7 @@ def test_writes_are_renamed_into_place_and_the_directory_fsynced(tmp_path, monke
     assert store.done() == {"abc-00000"}
 
 
-def test_the_dask_dashboard_binds_to_localhost_unless_exposed(tmp_path, monkeypatch):
+def test_the_dask_dashboard_binds_to_localhost_unless_exposed(tmp_path, monkeypatch, capsys):
     distributed = pytest.importorskip("distributed")
     seen = []
 
@@ -210,3 +210,28 @@ def test_the_dask_dashboard_binds_to_localhost_unless_exposed(tmp_path, monkeypa
         study.run_study(study.StudySpec(**TINY), tmp_path / "a", executor="dask", workers=1,
                         progress=False)
     assert seen[-1]["dashboard_address"] == "127.0.0.1:0" and seen[-1]["host"] == "127.0.0.1"
+    with pytest.raises(Stop):
+        main(["study", "noise", "--scenario", "circle2", "--noise", "1", "--runs", "1", "--steps",
+              "4", "--horizon", "4", "--workers", "1", "--dashboard-address", ":0", "--out",
+              str(tmp_path / "b"), "--no-progress"])
+    assert seen[-1]["dashboard_address"] == ":0"
+    with pytest.raises(SystemExit):
+        main(["study", "noise", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "tls://" in text and "must be trusted" in text and "--force" in text
+
+
+def test_cli_refuses_another_seed_in_one_line_and_force_adds_a_configuration(tmp_path, capsys):
+    out = tmp_path / "s"
+    args = ["study", "noise", "--scenario", "circle2", "--noise", "1", "--runs", "1", "--steps", "4",
+            "--horizon", "4", "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main([*args, "--seed", "1"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert f"study seed: 0 in {out}/study.json, 1 requested" in err and "--force" in err
+    assert main([*args, "--seed", "1", "--force"]) == 0
+    text = capsys.readouterr().out
+    rows = [line for line in text.splitlines() if line.startswith("| circle2 |")]
+    assert len(rows) == 2 and rows[0].split("|")[-2] != rows[1].split("|")[-2]
