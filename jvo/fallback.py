@@ -3,7 +3,10 @@
 Strict priorities, each level solved exactly and never traded for a lower one:
 
 1. the polygons' inflated geometry (rows without the chance tightening), at every step where
-   some plan satisfies it;
+   some plan satisfies it; at the first step the rows keep their tightening (the applied step's
+   chance constraint: with geometry alone, the noise pushes an agent pinned against a wall into
+   it about every other step) and include the stop points (`jvo.problem.stop_gain`), relaxed only
+   after the positions;
 2. the first predicted step's inflated velocity obstacles;
 3. the later steps' velocity-obstacle geometry, earliest step first;
 4. the risk tightening, earliest step first;
@@ -38,7 +41,8 @@ import bnb
 
 from .step_one import PlanarRows, least_penetration
 
-__all__ = ["FallbackReport", "FallbackPlan", "Level", "assess", "first_step_rows", "fallback"]
+__all__ = ["FallbackReport", "FallbackPlan", "Level", "assess", "first_step_rows", "fallback",
+           "level_one_lower"]
 
 
 class Level:
@@ -83,6 +87,7 @@ class FallbackReport:
     budget_out: bool
     polygon_tightened_steps: int = 0
     vo_tightened_steps: int = 0
+    stop_penetration: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -103,6 +108,14 @@ def _row_info(prob):
     sizes = np.diff(prob.group_ptr)
     owner = np.repeat(np.arange(sizes.size), sizes)
     return owner, prob.group_step[owner], prob.group_obstacle[owner] >= 0
+
+
+def level_one_lower(prob) -> np.ndarray:
+    """(R,) the geometry bounds of the grouped rows: tightened bounds less the back-off, except
+    the first step's polygon rows, which keep their tightening (see the module docstring)."""
+    _, step, poly = _row_info(prob)
+    tight = prob.qp.l[prob.n_always:]
+    return np.where(poly & (step == 0), tight, tight - prob.backoff)
 
 
 def first_step_rows(prob, nu: int, lower: np.ndarray | None = None,
@@ -176,7 +189,7 @@ class _Search:
         self.priorities = priorities
         self.owner, self.row_step, self.row_poly = _row_info(prob)
         self.tight = prob.qp.l[prob.n_always:]
-        self.geom = self.tight - prob.backoff
+        self.geom = level_one_lower(prob)
         self.shift = np.zeros_like(self.tight)  # first-step relaxation t_1 / t_2 per row
         self.group_poly = prob.group_obstacle >= 0
         self.sides = np.asarray(warm, dtype=np.int64).copy()
@@ -289,11 +302,20 @@ def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, nod
     planar = first_step_rows(prob, nu, lower=s.geom, groups=g_first)
     row_ids = np.flatnonzero(first_rows)  # same order as planar's rows (groups are contiguous)
     poly_p = row_poly[row_ids]
-    only_poly = first_step_rows(prob, nu, lower=s.geom, groups=g_first & s.group_poly)
-    t1 = least_penetration(only_poly)[0] if only_poly.ptr.size > 1 else 0.0
+    stop_g = np.zeros_like(g_first) if prob.group_stop is None else prob.group_stop
+    stop_r = stop_g[s.owner[row_ids]]
+    positions = first_step_rows(prob, nu, lower=s.geom, groups=g_first & s.group_poly & ~stop_g)
+    t1 = least_penetration(positions)[0] if positions.ptr.size > 1 else 0.0
+    t1s = 0.0
+    if stop_g.any():  # the stop points, with the positions held at t1
+        polys = first_step_rows(prob, nu, lower=s.geom, groups=g_first & s.group_poly)
+        is_stop = stop_r[poly_p]
+        t1s = least_penetration(polys, weights=np.where(is_stop, 1.0, 0.0),
+                                base_shift=np.where(is_stop, 0.0, t1))[0]
+    poly_shift = np.where(stop_r, t1s, t1)
     t2, u0 = least_penetration(planar, weights=np.where(poly_p, 0.0, 1.0),
-                               base_shift=np.where(poly_p, t1, 0.0))
-    s.shift[row_ids] = np.where(poly_p, t1, t2)
+                               base_shift=np.where(poly_p, poly_shift, 0.0))
+    s.shift[row_ids] = np.where(poly_p, poly_shift, t2)
     N = horizon
     has_poly, has_vo = s.group_poly.any(), (~s.group_poly).any()
     # Levels 1–3 at once when every step's geometry can hold (the common case: the hard problem
@@ -347,6 +369,6 @@ def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, nod
         vo_penetration=float(t2) if K3 >= 1 or not has_vo else float("inf"),
         polygon_steps=int(K1), vo_steps=int(K3), tightened_steps=int(K4),
         checks=s.checks, budget_out=s.budget_out, polygon_tightened_steps=int(K4p),
-        vo_tightened_steps=int(K4v),
+        vo_tightened_steps=int(K4v), stop_penetration=float(t1s),
     )
     return FallbackPlan(U=U, sides=sides, report=report, nodes=s.nodes, qp_solves=s.qp_solves)

@@ -95,6 +95,9 @@ class Params:
             stall against a wall between them and their goal. False: the goal (the paper).
         guide_lookahead: distance [m] along the path of the reference point (the goal itself
             once it is closer or in sight).
+        stop_point: add the first step's stop-point rows per polygon (`jvo.problem.stop_gain`):
+            the braking path from x_1 must clear the polygon too, so the first step's polygon
+            rows stay satisfiable at the next step. False: positions only (the paper).
         soft_node_limit, soft_weight: node limit and slack weight [cost per m/s] of the pure-VO
             baseline's soft problem (`jvo.baselines.VOPlanner`); not used by `jvo.Planner`.
     """
@@ -130,6 +133,7 @@ class Params:
     time_budget: float = 0.02
     guide: bool = True
     guide_lookahead: float = 3.0
+    stop_point: bool = True
     fallback_node_limit: int = 200
     model: LinearModel | None = None
 

@@ -111,7 +111,8 @@ class AgentProblem:
     qp: the `bnb.DisjunctiveQP` (decision U (2N,)). Its first ``n_always`` rows are the velocity
     bounds; then come the grouped rows, group g being rows ``n_always + group_ptr[g] …
     n_always + group_ptr[g+1] − 1``: first the VO groups (neighbour, step; M rows each), then the
-    polygon groups (obstacle, step; one row per edge).
+    polygon groups (obstacle, step; one row per edge), then the first step's stop-point groups
+    (obstacle; `jvo.problem.stop_gain`), which count as polygon groups of step 0.
 
     group_neighbour: (G,) neighbour j of a VO group, −1 for a polygon group;
     group_obstacle: (G,) polygon o of a polygon group, −1 for a VO group;
@@ -122,7 +123,8 @@ class AgentProblem:
     row_side: (R,) what each grouped row is within its disjunction: the VO side m, or the polygon
     row e (edge or corner, `jvo.obstacles.pack` order); a group may hold a subset of its
     polygon's rows (the first step's chord rule), so warm starts go by this id, not by position;
-    overlaps: predicted-overlap pairs handled by the SPEC §3 fallback.
+    overlaps: predicted-overlap pairs handled by the SPEC §3 fallback;
+    group_stop: (G,) bool, True for a stop-point group (None: there is none).
     """
 
     qp: bnb.DisjunctiveQP
@@ -135,6 +137,7 @@ class AgentProblem:
     n_always: int
     overlaps: int
     row_side: np.ndarray | None = None
+    group_stop: np.ndarray | None = None
 
     def group_max(self, values: np.ndarray) -> np.ndarray:
         """(G,) maximum of per-grouped-row ``values`` (R,) within each group."""
@@ -152,6 +155,13 @@ class AgentProblem:
         pad = np.full((G, int(sizes.max())), -np.inf)
         pad[owner, np.arange(values.size) - self.group_ptr[owner]] = values
         return np.argmax(pad, axis=1)
+
+
+def _stop_groups(prob: AgentProblem) -> np.ndarray:
+    """(G,) bool: the stop-point groups of ``prob``."""
+    if prob.group_stop is None:
+        return np.zeros(prob.group_step.size, dtype=bool)
+    return prob.group_stop
 
 
 def _to_numpy(tree: TeamProblems) -> TeamProblems:
@@ -214,6 +224,7 @@ class Planner:
         n, N = self.scenario.n_agents, self.params.horizon
         self._prev_sides = np.full((n, n, N), -1, dtype=np.int64)
         self._prev_obs_sides = np.full((n, len(self.scenario.obstacles), N), -1, dtype=np.int64)
+        self._prev_stop_sides = np.full((n, len(self.scenario.obstacles)), -1, dtype=np.int64)
         self._prev_U: list[np.ndarray | None] = [None] * n
         self._step = 0
 
@@ -270,30 +281,37 @@ class Planner:
         kr, orow = ks[gi], os[gi]
         obs_rows = np.einsum("rd,rdu->ru", team.obs_normals[orow, es], self._LpSu[kr]).reshape(
             es.size, self._H.shape[0])
-        sizes = np.concatenate([np.full(G_vo, M), sel.sum(axis=1)]).astype(np.int64)
+        # Stop-point groups: rows on s_1 = p_1 + c v_1, the first step's usable rows.
+        ss = np.flatnonzero(team.obs_stop_active[i])  # shape: (G_s,)
+        sel_s = team.obs_stop_usable[i, ss]  # shape: (G_s, E)
+        gs, es_s = np.nonzero(sel_s)
+        LsSu = self._LpSu[0] + team.stop_gain[i] * self._LvSu[0]  # shape: (2, nU)
+        stop_rows = team.obs_normals[ss[gs], es_s] @ LsSu  # shape: (R_s, nU)
+        sizes = np.concatenate([np.full(G_vo, M), sel.sum(axis=1), sel_s.sum(axis=1)]).astype(np.int64)
         group_ptr = np.concatenate([[0], np.cumsum(sizes)])
         n_always = self._vel_rows.shape[0]
-        A = np.concatenate([self._vel_rows, vo_rows, obs_rows])
+        A = np.concatenate([self._vel_rows, vo_rows, obs_rows, stop_rows])
         l = np.concatenate([team.vel_lower[i], team.vo_lower[i, js].reshape(G_vo * M),
-                            team.obs_lower[i, kr, orow, es]])
+                            team.obs_lower[i, kr, orow, es], team.obs_stop_lower[i, ss[gs], es_s]])
         u = np.concatenate([team.vel_upper[i], np.full(A.shape[0] - n_always, np.inf)])
         groups = bnb.Groups(n_always + np.arange(group_ptr[-1]), group_ptr)
         qp = bnb.DisjunctiveQP(
             self._H, team.q[i], A, l, u, groups, lb=self._lb[i], ub=self._ub[i],
             const=float(team.const[i]),
         )
-        G_o = ks.size
+        G_o, G_s = ks.size, ss.size
         return AgentProblem(
             qp=qp,
-            group_neighbour=np.concatenate([np.repeat(js, N), np.full(G_o, -1)]),
-            group_obstacle=np.concatenate([np.full(G_vo, -1), os]),
-            group_step=np.concatenate([np.tile(np.arange(N), js.size), ks]),
+            group_neighbour=np.concatenate([np.repeat(js, N), np.full(G_o + G_s, -1)]),
+            group_obstacle=np.concatenate([np.full(G_vo, -1), os, ss]),
+            group_step=np.concatenate([np.tile(np.arange(N), js.size), ks, np.zeros(G_s, np.int64)]),
             group_ptr=group_ptr,
             backoff=np.concatenate([team.vo_backoff[i, js].reshape(G_vo * M),
-                                    team.obs_backoff[i, kr, orow, es]]),
-            ttc=np.concatenate([np.repeat(team.ttc[i, js], N), np.zeros(G_o)]),
-            row_side=np.concatenate([np.tile(np.arange(M), G_vo), es]).astype(np.int64),
+                                    team.obs_backoff[i, kr, orow, es], np.zeros(es_s.size)]),
+            ttc=np.concatenate([np.repeat(team.ttc[i, js], N), np.zeros(G_o + G_s)]),
+            row_side=np.concatenate([np.tile(np.arange(M), G_vo), es, es_s]).astype(np.int64),
             n_always=n_always, overlaps=int(team.overlap[i, js].sum()),
+            group_stop=np.concatenate([np.zeros(G_vo + G_o, bool), np.ones(G_s, bool)]),
         )
 
     # ----------------------------------------------------------------- solving
@@ -304,9 +322,12 @@ class Planner:
         G = prob.group_step.size
         shifted = np.minimum(prob.group_step + 1, N - 1)
         vo = prob.group_neighbour >= 0
+        stop = _stop_groups(prob)
+        poly = ~vo & ~stop
         want = np.empty(G, dtype=np.int64)  # remembered row ids
         want[vo] = self._prev_sides[agent, prob.group_neighbour[vo], shifted[vo]]
-        want[~vo] = self._prev_obs_sides[agent, prob.group_obstacle[~vo], shifted[~vo]]
+        want[poly] = self._prev_obs_sides[agent, prob.group_obstacle[poly], shifted[poly]]
+        want[stop] = self._prev_stop_sides[agent, prob.group_obstacle[stop]]
         warm = np.full(G, -1, dtype=np.int64)
         if G:
             owner = np.repeat(np.arange(G), np.diff(prob.group_ptr))
@@ -317,12 +338,16 @@ class Planner:
     def _remember(self, agent: int, prob: AgentProblem, sides: np.ndarray | None) -> None:
         self._prev_sides[agent].fill(-1)
         self._prev_obs_sides[agent].fill(-1)
+        self._prev_stop_sides[agent].fill(-1)
         if sides is None or not sides.size:
             return
         ids = prob.row_side[prob.group_ptr[:-1] + sides]  # shape: (G,) row ids of the chosen sides
         vo = prob.group_neighbour >= 0
+        stop = _stop_groups(prob)
+        poly = ~vo & ~stop
         self._prev_sides[agent, prob.group_neighbour[vo], prob.group_step[vo]] = ids[vo]
-        self._prev_obs_sides[agent, prob.group_obstacle[~vo], prob.group_step[~vo]] = ids[~vo]
+        self._prev_obs_sides[agent, prob.group_obstacle[poly], prob.group_step[poly]] = ids[poly]
+        self._prev_stop_sides[agent, prob.group_obstacle[stop]] = ids[stop]
 
     def _shifted(self, agent: int) -> np.ndarray | None:
         """The previous plan shifted by one step (its last input repeated), or None."""

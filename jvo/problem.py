@@ -12,7 +12,13 @@ Per agent ``i`` (decision ``U = [u_0; …; u_{N-1}]``, ``2N`` entries):
   (edge half-planes inflated by the agent radius, `jvo.obstacles`), tightened with the position
   covariance, ``g_n = Φ⁻¹(1 − ε_on) sqrt(a_nᵀ Σp_k a_n)``, ``ε_on = ε_i / (m_o · |obstacles|)``
   (SPEC §4: per step, Boole over the obstacles, and over the edges of each as the SPEC's
-  allocation). Groups that hold for every input in the box ``|u| ≤ u_max`` are marked inactive.
+  allocation). Groups that hold for every input in the box ``|u| ≤ u_max`` are marked inactive;
+- one *stop-point* group per polygon at the first step, on ``s_1 = p_1 + c v_1`` with
+  ``c = |v_0|_∞ / u_max + 3τ/2`` [s]: a point beyond where the agent comes to rest when it brakes
+  from x_1 along its velocity (see `stop_gain`). It keeps the braking manoeuvre out of the polygon, so
+  an agent never reaches a speed at which no input can keep it out of a wall. The rows are the
+  polygon's inflated geometry (no chance tightening: the stop point is a certificate of
+  recursive feasibility, not a predicted position) and obey the same chord rule as step one.
 
 `team_problems` returns these as arrays for the whole team (and any leading batch axes of runs);
 `jvo.planner` does the one numpy hand-off and builds `bnb.DisjunctiveQP` objects from them.
@@ -30,7 +36,7 @@ from . import geometry, risk
 from .params import Params
 from .prediction import covariances, prediction_matrices
 
-__all__ = ["QPMatrices", "TeamProblems", "qp_matrices", "team_problems"]
+__all__ = ["QPMatrices", "TeamProblems", "qp_matrices", "stop_gain", "team_problems"]
 
 
 class QPMatrices(NamedTuple):
@@ -75,6 +81,12 @@ class TeamProblems(NamedTuple):
     obs_risk: (..., n, O) ε_on of each agent's rows on polygon o;
     obs_usable: (..., n, N, O, E) rows the group may choose: the valid ones, and at the first step
     only those the current position already satisfies when it satisfies any (the chord rule).
+
+    Stop-point rows (`stop_gain`): stop_gain: (..., n) [s] the gain c of ``s_1 = p_1 + c v_1``;
+    obs_stop_lower: (..., n, O, E) [m] lower bounds of the rows ``(a_n · (LpSu_0 + c LvSu_0)) U``;
+    obs_stop_active: (..., n, O) the group can be violated by some input in the box (all False
+    when ``Params.stop_point`` is off); obs_stop_usable: (..., n, O, E) its rows: the first
+    step's usable rows and their angular neighbours (so the stop point may round a corner).
     """
 
     q: jax.Array
@@ -95,6 +107,32 @@ class TeamProblems(NamedTuple):
     obs_active: jax.Array
     obs_risk: jax.Array
     obs_usable: jax.Array
+    stop_gain: jax.Array
+    obs_stop_lower: jax.Array
+    obs_stop_active: jax.Array
+    obs_stop_usable: jax.Array
+
+
+def stop_gain(speed_inf, u_max, tau):
+    """The stop-point gain ``c = |v_0|_∞ / u_max + 3τ/2`` [s] (any array shapes broadcast).
+
+    The first step's stop point is ``s_1 = p_1 + c v_1``. Recursive feasibility, for the double
+    integrator without noise: let p_1 and s_1 lie on the free side of one edge, H. Next step the
+    gain is ``c' = |v_1|_∞ / u_max + 3τ/2``, and ``c' ≤ c`` because ``|v_1|_∞ ≤ |v_0|_∞ + τ u_max``.
+    The input ``u = −v_1 / (c' + τ/2)`` is in the box (``|v_1|_∞ ≤ u_max (c' + τ/2)``) and gives
+
+        p_2 + c' v_2 = p_1 + c' v_1 + τ (v_1 + (c' + τ/2) u) = p_1 + c' v_1,
+
+    a point of the segment [p_1, s_1] ⊂ H. The position p_2 and the continuous path to it run
+    straight along v_1 and stop short of that point, because c' ≥ τ/2. So both conditions can be
+    met again, at every later step, and the braking path never crosses the edge: an agent that
+    meets its first-step polygon rows (positions and stop points) never reaches a speed at which
+    no input keeps it out of the polygon.
+
+    Args:
+        speed_inf: ``|v_0|_∞`` [m/s] observed; u_max: [m/s²] per axis; tau: sampling time [s].
+    """
+    return speed_inf / u_max + 1.5 * tau
 
 
 def qp_matrices(params: Params) -> QPMatrices:
@@ -142,6 +180,7 @@ class _Static(NamedTuple):
     vo_horizon: float | None
     risk_allocation: str
     filter_window: float
+    stop_point: bool
 
     @classmethod
     def of(cls, p: Params) -> _Static:
@@ -149,7 +188,7 @@ class _Static(NamedTuple):
             p.horizon, float(p.tau), float(p.v_max), float(p.u_max), p.neighbours, float(p.sensing_radius),
             int(p.k_nearest), float(p.ttc_margin), float(p.near_radius), float(p.vo_inflation),
             None if p.vo_horizon is None else float(p.vo_horizon), p.risk_allocation,
-            float(p.filter_window),
+            float(p.filter_window), bool(p.stop_point),
         )
 
 
@@ -180,7 +219,31 @@ def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats
     always = jnp.any(usable & (row_min >= lower), axis=-1)  # shape: (n, N, O)
     lower = jnp.where(valid[None, None], lower, 0.0)
     backoff = jnp.where(valid[None, None], backoff, 0.0)
-    return lower, backoff, ~always, obs_risk, usable
+    # Stop-point rows of the first step: s_1 = (LpSx_0 + c LvSx_0) x̂_0 + (LpSu_0 + c LvSu_0) U.
+    gain = stop_gain(jnp.max(jnp.abs(states[:, 2:4]), axis=-1), u_max, s.tau)  # shape: (n,)
+    s_free = p_free[:, 0] + gain[:, None] * jnp.einsum("ax,ix->ia", mats.LvSx[0], states)  # (n, 2)
+    stop_lower = offsets[None] + radii[:, None, None] - jnp.einsum("oed,id->ioe", normals, s_free)
+    LsSu = mats.LpSu[0][None] + gain[:, None, None] * mats.LvSu[0][None]  # shape: (n, 2, nU)
+    stop_spread = jnp.sum(jnp.abs(jnp.einsum("oed,idu->ioeu", normals, LsSu)), axis=-1)
+    stop_min = -u_max[:, None, None] * stop_spread  # shape: (n, O, E)
+    stop_usable = first | _angular_neighbours(normals, valid, first)  # shape: (n, O, E)
+    stop_always = jnp.any(stop_usable & (stop_min >= stop_lower), axis=-1)  # shape: (n, O)
+    stop_active = ~stop_always & s.stop_point
+    stop_lower = jnp.where(valid[None], stop_lower, 0.0)
+    return lower, backoff, ~always, obs_risk, usable, gain, stop_lower, stop_active, stop_usable
+
+
+def _angular_neighbours(normals, valid, rows):
+    """(n, O, E) the valid rows next (by the angle of the normal) to a row of ``rows`` (n, O, E):
+    the chamfer rows beside an edge, the edges beside a chamfer."""
+    ang = jnp.arctan2(normals[..., 1], normals[..., 0])  # shape: (O, E)
+    diff = jnp.mod(ang[:, None, :] - ang[:, :, None], 2 * jnp.pi)  # (O, E, E): from row e to f
+    pair = valid[:, :, None] & valid[:, None, :] & ~jnp.eye(valid.shape[1], dtype=bool)[None]
+    nxt = jnp.argmin(jnp.where(pair, diff, jnp.inf), axis=-1)  # shape: (O, E)
+    prv = jnp.argmin(jnp.where(pair, 2 * jnp.pi - diff, jnp.inf), axis=-1)
+    hit_next = jnp.take_along_axis(rows, jnp.broadcast_to(prv[None], rows.shape), axis=-1)
+    hit_prev = jnp.take_along_axis(rows, jnp.broadcast_to(nxt[None], rows.shape), axis=-1)
+    return valid[None] & (hit_next | hit_prev)
 
 
 def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid,
@@ -231,7 +294,8 @@ def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_
         )
         vo_lower = offsets + backoff - jnp.einsum("ijkmd,ikd->ijkm", normals, v_free)
     with jax.named_scope("obstacles"):
-        obs_lower, obs_backoff, obs_active, obs_risk, obs_usable = _obstacle_rows(
+        (obs_lower, obs_backoff, obs_active, obs_risk, obs_usable, gain, stop_lower,
+         stop_active, stop_usable) = _obstacle_rows(
             states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s
         )
     return TeamProblems(
@@ -239,7 +303,8 @@ def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_
         vo_lower=vo_lower, vo_backoff=backoff, mask=mask, overlap=overlap & mask[:, :, None],
         ttc=ttc, row_risk=row_risk, obs_normals=obs_normals, obs_valid=obs_valid,
         obs_lower=obs_lower, obs_backoff=obs_backoff, obs_active=obs_active, obs_risk=obs_risk,
-        obs_usable=obs_usable,
+        obs_usable=obs_usable, stop_gain=gain, obs_stop_lower=stop_lower,
+        obs_stop_active=stop_active, obs_stop_usable=stop_usable,
     )
 
 

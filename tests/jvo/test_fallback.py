@@ -65,7 +65,7 @@ def _prefix_qp(prob, K1, K3, K4p, K4v, shift):
     qp, na = prob.qp, prob.n_always
     owner, step, poly = _rows(prob)
     tight = qp.l[na:]
-    geom = tight - prob.backoff
+    geom = np.where(poly & (step == 0), tight, tight - prob.backoff)  # level 1 keeps step one's
     lower = np.where((step < np.where(poly, K4p, K4v)) & (shift == 0), tight, geom - shift)
     keep_group = np.where(prob.group_obstacle >= 0, prob.group_step < K1, prob.group_step < K3)
     rows = np.flatnonzero(keep_group[owner])
@@ -82,9 +82,9 @@ def _feasible(qp) -> bool:
     return ref.status == "optimal"
 
 
-def _grid_penetration(prob, lower, groups_mask, base=None, h=0.02):
+def _grid_penetration(prob, lower, groups_mask, held=None, base=0.0, h=0.02):
     """Brute force over a grid of u_0: the least worst penetration of the first step's rows of
-    the masked groups (others shifted by ``base`` must hold)."""
+    the masked groups, with the ``held`` groups' rows relaxed by ``base`` [m] holding."""
     grid = np.arange(-10.0, 10.0 + 1e-9, h)
     pts = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)
     rows = first_step_rows(prob, 2, lower=lower)
@@ -92,9 +92,9 @@ def _grid_penetration(prob, lower, groups_mask, base=None, h=0.02):
     first = np.flatnonzero(prob.group_step == 0)
     margins = rows.group_margin(pts)  # (P, G_first)
     mine = groups_mask[first]
-    if base is not None:
-        others = rows.group_margin(pts, base)[:, ~mine]
-        ok &= np.all(others >= -h * 10, axis=1)  # the grid's tolerance on the held rows
+    if held is not None:
+        keep = rows.group_margin(pts, base)[:, held[first]]
+        ok &= np.all(keep >= -h * 10, axis=1)  # the grid's tolerance on the held rows
     pen = np.maximum(-margins[:, mine].min(axis=1, initial=np.inf), 0.0)
     return float(pen[ok].min()), h * 10 * np.sqrt(2) / 2
 
@@ -103,7 +103,7 @@ def _grid_penetration(prob, lower, groups_mask, base=None, h=0.02):
 def test_each_level_is_the_best_given_the_levels_above(with_block):
     cases = _problems(with_block, seed=3, want=3)
     assert len(cases) == 3
-    seen_poly = 0
+    seen_poly = seen_stop = 0
     for prob, _ in cases:
         G = prob.group_step.size
         first_ok = feasible_point(first_step_rows(prob, 2)) is not None
@@ -113,15 +113,25 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
         assert not rep.budget_out
         seen_poly += bool((prob.group_obstacle >= 0).any())
         owner, step, poly = _rows(prob)
-        geom = prob.qp.l[prob.n_always:] - prob.backoff
+        geom = np.where(poly & (step == 0), 0.0, -prob.backoff) + prob.qp.l[prob.n_always:]
         group_poly = prob.group_obstacle >= 0
         # Levels 1-2 at the first step: the least penetrations, against a grid (the grid's
         # resolution bounds the difference).
+        stop = prob.group_stop if prob.group_stop is not None else np.zeros(G, bool)
+        first_pos = group_poly & ~stop & (prob.group_step == 0)
         if group_poly.any():
-            t1_grid, res = _grid_penetration(prob, geom, group_poly & (prob.group_step == 0))
+            t1_grid, res = _grid_penetration(prob, geom, first_pos)
             assert rep.polygon_penetration <= t1_grid + 1e-6
             assert t1_grid <= rep.polygon_penetration + res
-        shift = np.where(step == 0, np.where(poly, rep.polygon_penetration, rep.vo_penetration), 0.0)
+        if stop.any():  # the stop points' least penetration, the positions held at t1
+            ts_grid, res = _grid_penetration(prob, geom, stop, held=first_pos,
+                                             base=rep.polygon_penetration)
+            assert rep.stop_penetration <= ts_grid + 1e-6
+            assert ts_grid <= rep.stop_penetration + res
+            seen_stop += 1
+        shift = np.where(step == 0, np.where(poly, np.where(stop[owner], rep.stop_penetration,
+                                                            rep.polygon_penetration),
+                                             rep.vo_penetration), 0.0)
         # Each prefix holds, and one step more does not (the levels above unchanged).
         K1, K3 = rep.polygon_steps, rep.vo_steps
         K4p, K4v = rep.polygon_tightened_steps, rep.vo_tightened_steps
@@ -141,12 +151,13 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
         assert sub.objective(fb.U) == pytest.approx(ref.objective, rel=1e-5, abs=1e-6)
         # The recorded level agrees with the rows the plan meets.
         level = assess(prob, fb.U)[0]
-        if rep.polygon_penetration > 1e-6:
+        if max(rep.polygon_penetration, rep.stop_penetration) > 1e-6:
             assert level == Level.PENETRATION
         elif rep.vo_penetration > 1e-6:
             assert level == Level.POLYGONS
         assert level <= Level.GEOMETRY  # the hard problem is infeasible
     assert seen_poly == (3 if with_block else 0)
+    assert seen_stop == (3 if with_block else 0)
 
 
 def test_the_planner_applies_the_fallback_with_the_reason_and_level():

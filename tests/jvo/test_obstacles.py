@@ -358,10 +358,11 @@ def test_corridor_plan_meets_each_allocated_edge_risk_by_monte_carlo():
 def test_fallback_keeps_polygon_geometry_and_only_drops_its_tightening():
     """An agent at 5.5 m/s 1.6 m below a wall cannot keep the wall's tightened margins: the
     fallback keeps the inflated geometry at every step (level 1 before everything else) and
-    gives up only tightening, whose shortfall it reports in metres."""
+    gives up only tightening, whose shortfall it reports in metres. (Positions only: with the
+    stop-point rows that speed is already a level-1 failure, see the next test.)"""
     wall = np.array([[-30.0, 4.0], [30.0, 4.0], [30.0, 6.0], [-30.0, 6.0]])
     scen = jvo.Scenario(starts=[[0.0, 0.0]], goals=[[0.0, 3.0]], radii=[0.2], obstacles=(wall,))
-    params = jvo.Params(horizon=20, epsilon=0.01)
+    params = jvo.Params(horizon=20, epsilon=0.01, stop_point=False, time_budget=60.0)
     planner = jvo.Planner(params, scen)
     x0 = np.array([[0.0, 2.23, 0.0, 5.5]])
     prob = planner.agent_problem(planner.team(x0), 0)
@@ -384,3 +385,39 @@ def test_fallback_keeps_polygon_geometry_and_only_drops_its_tightening():
     hard = planner.plan(np.array([[0.0, 0.0, 0.0, 0.0]]), 0)
     assert not hard.stats.soft and hard.stats.first_slack == 0.0 == hard.stats.max_slack
     assert hard.stats.level == jvo.fallback.Level.OPTIMAL
+
+
+@pytest.mark.parametrize("y, speed", [(3.35, 2.0), (2.23, 5.5)])
+def test_stop_point_rows_brake_before_the_wall_is_unavoidable(y, speed):
+    """Heading for a wall faster than the stop-point certificate allows (`jvo.problem.stop_gain`):
+    the fallback keeps every predicted position clear, accepts the least stop-point penetration,
+    and brakes at full authority; closed loop without noise, the agent never touches the wall."""
+    wall = np.array([[-30.0, 4.0], [30.0, 4.0], [30.0, 6.0], [-30.0, 6.0]])
+    scen = jvo.Scenario(starts=[[0.0, y]], goals=[[0.0, 3.0]], radii=[0.2], obstacles=(wall,))
+    params = jvo.Params(horizon=20, epsilon=0.01, time_budget=60.0)
+    planner = jvo.Planner(params, scen)
+    x0 = np.array([[0.0, y, 0.0, speed]])
+    plan = planner.plan(x0, 0)
+    s = plan.stats
+    assert s.soft and s.level == jvo.fallback.Level.PENETRATION
+    assert s.fallback.polygon_penetration == 0.0 and s.fallback.polygon_steps == params.horizon
+    assert s.fallback.stop_penetration > 0.0
+    assert plan.u[0, 1] == pytest.approx(-params.u_max)  # full braking away from the wall
+    # The stop-point penetration is the least: no input in the box does better (grid search).
+    team = planner.team(x0)
+    c = float(team.stop_gain[0])
+    grid = np.linspace(-10, 10, 401)
+    u = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)
+    v1 = x0[0, 2:] + params.tau * u
+    p1 = x0[0, :2] + params.tau * x0[0, 2:] + 0.5 * params.tau**2 * u
+    stop_y = p1[:, 1] + c * v1[:, 1]
+    assert s.fallback.stop_penetration <= np.min(np.maximum(stop_y - 3.8, 0.0)) + 1e-6
+    # Closed loop from that state, without noise: no penetration.
+    x = x0.copy()
+    A, B = params.model.A, params.model.B
+    ys = []
+    planner.reset()
+    for _ in range(30):
+        x = (A @ x[0] + B @ planner.plan(x, 0).u[0])[None]
+        ys.append(x[0, 1])
+    assert max(ys) <= 3.8 + 1e-9
