@@ -15,10 +15,11 @@ Per agent ``i`` (decision ``U = [u_0; …; u_{N-1}]``, ``2N`` entries):
   allocation). Groups that hold for every input in the box ``|u| ≤ u_max`` are marked inactive;
 - one *stop-point* group per polygon at the first step, on ``s_1 = p_1 + c v_1`` with
   ``c = |v_0|_∞ / u_max + 3τ/2`` [s]: a point beyond where the agent comes to rest when it brakes
-  from x_1 along its velocity (see `stop_gain`). It keeps the braking manoeuvre out of the polygon, so
-  an agent never reaches a speed at which no input can keep it out of a wall. The rows are the
-  polygon's inflated geometry (no chance tightening: the stop point is a certificate of
-  recursive feasibility, not a predicted position) and obey the same chord rule as step one.
+  from x_1 along its velocity (see `stop_gain`). It keeps that braking manoeuvre out of the
+  polygon, so an agent does not reach a speed at which no input can keep it out of a wall. The
+  rows are the polygon's inflated geometry (no chance tightening: the stop point certifies a
+  manoeuvre, it is not a predicted position); they may be the first step's usable rows or their
+  neighbours by angle, so that a stop point may round a corner.
 
 `team_problems` returns these as arrays for the whole team (and any leading batch axes of runs);
 `jvo.planner` does the one numpy hand-off and builds `bnb.DisjunctiveQP` objects from them.
@@ -116,18 +117,21 @@ class TeamProblems(NamedTuple):
 def stop_gain(speed_inf, u_max, tau):
     """The stop-point gain ``c = |v_0|_∞ / u_max + 3τ/2`` [s] (any array shapes broadcast).
 
-    The first step's stop point is ``s_1 = p_1 + c v_1``. Recursive feasibility, for the double
-    integrator without noise: let p_1 and s_1 lie on the free side of one edge, H. Next step the
-    gain is ``c' = |v_1|_∞ / u_max + 3τ/2``, and ``c' ≤ c`` because ``|v_1|_∞ ≤ |v_0|_∞ + τ u_max``.
-    The input ``u = −v_1 / (c' + τ/2)`` is in the box (``|v_1|_∞ ≤ u_max (c' + τ/2)``) and gives
+    The first step's stop point is ``s_1 = p_1 + c v_1``. What it certifies, for the double
+    integrator without noise: let p_1 and s_1 lie on the free side of one edge, H. With
+    ``c̃ = |v_1|_∞ / u_max + τ/2 ≤ c`` (because ``|v_1|_∞ ≤ |v_0|_∞ + τ u_max``), the constant
+    braking law ``u = −v / (c̃ + τ/2)`` is in the box at every later step (the speed only falls) and
+    keeps ``p + c̃ v`` fixed:
 
-        p_2 + c' v_2 = p_1 + c' v_1 + τ (v_1 + (c' + τ/2) u) = p_1 + c' v_1,
+        p_2 + c̃ v_2 = p_1 + c̃ v_1 + τ (v_1 + (c̃ + τ/2) u) = p_1 + c̃ v_1 ∈ [p_1, s_1] ⊂ H,
 
-    a point of the segment [p_1, s_1] ⊂ H. The position p_2 and the continuous path to it run
-    straight along v_1 and stop short of that point, because c' ≥ τ/2. So both conditions can be
-    met again, at every later step, and the braking path never crosses the edge: an agent that
-    meets its first-step polygon rows (positions and stop points) never reaches a speed at which
-    no input keeps it out of the polygon.
+    while the path runs straight along v_1 and stops short of that point (c̃ ≥ τ/2). So from x_1
+    a manoeuvre exists whose every position, sampled or continuous, clears the edge: the next
+    step's polygon position rows are feasible at every prediction step. The next step's own stop
+    rows use the gain of v_1, which exceeds c̃ by τ, so after a step that sped up toward the edge
+    they can miss by up to about ``τ |v_1|``; `jvo.fallback` then holds the positions and relaxes
+    the stop rows by the least amount, i.e. brakes. (The gain ``v_max/u_max + τ/2`` would make the
+    rows themselves invariant, at the price of a stop point a full second ahead at any speed.)
 
     Args:
         speed_inf: ``|v_0|_∞`` [m/s] observed; u_max: [m/s²] per axis; tau: sampling time [s].

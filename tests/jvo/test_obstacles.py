@@ -11,6 +11,7 @@ from scipy.stats import norm
 import bnb
 import jvo
 from jvo import obstacles as obs
+from jvo.problem import stop_gain
 
 SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
@@ -421,3 +422,30 @@ def test_stop_point_rows_brake_before_the_wall_is_unavoidable(y, speed):
         x = (A @ x[0] + B @ planner.plan(x, 0).u[0])[None]
         ys.append(x[0, 1])
     assert max(ys) <= 3.8 + 1e-9
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-10, 10), st.floats(-10, 10), st.floats(-10, 10), st.floats(-10, 10),
+       st.floats(0, 2 * np.pi), st.floats(0.0, 3.0), st.floats(0.5, 20.0))
+def test_stop_point_certifies_a_braking_manoeuvre(vx, vy, ux, uy, angle, offset, u_max):
+    """`jvo.problem.stop_gain`'s claim, checked on the double integrator in closed form: if p_1
+    and s_1 = p_1 + c v_1 clear a half-plane H, the braking law u = −v/(c̃ + τ/2),
+    c̃ = |v_1|_∞/u_max + τ/2, stays in the box and keeps every later position, sampled and
+    between samples, in H while the speed falls geometrically along v_1."""
+    tau = 0.05
+    a = np.array([np.cos(angle), np.sin(angle)])
+    x = np.array([0.0, 0.0, vx, vy])
+    c = float(stop_gain(np.max(np.abs(x[2:])), u_max, tau))
+    u = np.clip([ux, uy], -u_max, u_max)
+    p, v = x[:2] + tau * x[2:] + 0.5 * tau**2 * u, x[2:] + tau * u  # x_1
+    b = min(a @ p, a @ (p + c * v)) - offset  # H = {a·p ≥ b} holds at p_1 and s_1
+    c_tilde = np.max(np.abs(v)) / u_max + 0.5 * tau
+    assert c_tilde <= c + 1e-12
+    for _ in range(400):
+        brake = -v / (c_tilde + 0.5 * tau)
+        assert np.all(np.abs(brake) <= u_max * (1 + 1e-12))
+        for s in np.linspace(0.0, tau, 5)[1:]:  # the path inside the step
+            assert a @ (p + s * v + 0.5 * s**2 * brake) >= b - 1e-9
+        p, v_next = p + tau * v + 0.5 * tau**2 * brake, v + tau * brake
+        assert v_next @ v >= 0.0 and np.linalg.norm(v_next) <= np.linalg.norm(v)
+        v = v_next
