@@ -9,6 +9,7 @@ from importlib import metadata as _metadata
 
 from . import fallback as fallback
 from . import geometry as geometry
+from . import limits as limits
 from . import metrics as metrics
 from . import models as models
 from . import prediction as prediction
@@ -17,9 +18,12 @@ from . import registry as registry
 from . import risk as risk
 from . import scenarios as scenarios
 from . import step_one as step_one
+from ._errors import DataFileError as DataFileError
 from ._errors import JvoError as JvoError
 from ._errors import ParamsError as ParamsError
+from ._errors import ResourceError as ResourceError
 from ._errors import ScenarioError as ScenarioError
+from ._errors import SimulationError as SimulationError
 from ._errors import StateError as StateError
 from .params import Params as Params
 from .planner import Plan as Plan
@@ -34,9 +38,10 @@ except _metadata.PackageNotFoundError:  # pragma: no cover - running from a sour
     __version__ = "0+unknown"
 
 __all__ = [
-    "JvoError", "Params", "ParamsError", "Plan", "Planner", "Run", "Scenario", "ScenarioError",
-    "StateError", "fallback", "geometry", "metrics", "models", "plot", "prediction", "problem",
-    "registry", "risk", "scenarios", "simulate", "step_one",
+    "DataFileError", "JvoError", "Params", "ParamsError", "Plan", "Planner", "ResourceError", "Run",
+    "Scenario", "ScenarioError", "SimulationError", "StateError", "fallback", "geometry", "limits",
+    "metrics", "models", "plot", "prediction", "problem", "registry", "risk", "scenarios", "simulate",
+    "step_one",
 ]
 
 

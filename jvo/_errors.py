@@ -1,7 +1,14 @@
-"""The package's exception classes."""
+"""The package's exception classes.
+
+`JvoError` derives from `bnb.InputError`, the base `bnb.BnBError` shares (jvo builds on bnb, and
+bnb imports nothing of jvo): ``except bnb.InputError`` catches every error either package raises
+on purpose, which is what the command line reports in one line.
+"""
+
+from bnb import InputError
 
 
-class JvoError(Exception):
+class JvoError(InputError):
     """Base class of every error jvo raises on purpose."""
 
 
@@ -15,6 +22,18 @@ class ScenarioError(JvoError, ValueError):
 
 class StateError(JvoError, ValueError):
     """Team states that cannot be planned for (wrong shape, NaN or inf)."""
+
+
+class ResourceError(JvoError, ValueError):
+    """A run too large to attempt: its memory estimate exceeds the limit (see `jvo.limits`)."""
+
+
+class DataFileError(JvoError, ValueError):
+    """A saved file (a `jvo.Run`'s ``.npz``) that is missing, truncated or not in jvo's format."""
+
+
+class SimulationError(JvoError, RuntimeError):
+    """The closed loop cannot go on: a planner returned non-finite inputs for an agent."""
 
 
 class StudyError(JvoError, RuntimeError):

@@ -8,6 +8,10 @@ See the README ("Making the 20-agent swap safe") for why the defaults differ and
 from __future__ import annotations
 
 import dataclasses
+import functools
+import json
+import numbers
+import typing
 
 import numpy as np
 
@@ -19,8 +23,108 @@ __all__ = ["Params"]
 NEIGHBOUR_RULES = ("all", "radius", "knn", "ttc")
 
 
+def _positive(v) -> bool:
+    return bool(np.isfinite(v) and v > 0)
+
+
+# The accepted range of every scalar field: (words for messages, test of a value of the field's type).
+_RULES = {
+    "horizon": ("an integer >= 1", lambda v: v >= 1),
+    "tau": ("a positive finite number of seconds", _positive),
+    "v_max": ("a positive finite number [m/s]", _positive),
+    "u_max": ("a positive finite number [m/s²]", _positive),
+    "delta": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
+    "epsilon": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
+    "risk_allocation": ("'paper' or 'neighbour'", lambda v: v in ("paper", "neighbour")),
+    "tightening_steps": ("an integer >= 1", lambda v: v >= 1),
+    "neighbours": (f"one of {', '.join(map(repr, NEIGHBOUR_RULES))}", lambda v: v in NEIGHBOUR_RULES),
+    "sensing_radius": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
+    "k_nearest": ("an integer >= 1", lambda v: v >= 1),
+    "ttc_margin": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
+    "near_radius": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
+    "ttc_window": ("a positive finite number of seconds", _positive),
+    "vo_inflation": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
+    "vo_horizon": ("a positive finite number of seconds", _positive),
+    "big_m": ("a positive finite number", _positive),
+    "node_limit": ("an integer >= 1", lambda v: v >= 1),
+    "feasibility_node_limit": ("an integer >= 1", lambda v: v >= 1),
+    "soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
+    "time_limit": ("a positive finite number of seconds", _positive),
+    "soft_weight": ("a positive finite number", _positive),
+    "time_budget": ("a positive finite number of seconds", _positive),
+    "guide_lookahead": ("a positive finite number of metres", _positive),
+    "fallback_node_limit": ("an integer >= 1", lambda v: v >= 1),
+}
+_KIND_WORDS = {int: "an integer", float: "a number", bool: "True or False", str: "a string"}
+
+
+@functools.cache
+def _scalar_fields() -> dict[str, tuple[type, bool]]:
+    """{name: (kind, optional)} of the fields typed int, float, bool or str (or ``X | None``)."""
+    hints = typing.get_type_hints(Params)
+    out = {}
+    for f in dataclasses.fields(Params):
+        args = typing.get_args(hints[f.name]) or (hints[f.name],)
+        kinds = [a for a in args if a is not type(None)]
+        if len(kinds) == 1 and kinds[0] in _KIND_WORDS:
+            out[f.name] = (kinds[0], len(kinds) < len(args))
+    return out
+
+
+def _scalar(name: str, value, kind: type, optional: bool):
+    """``value`` of scalar field ``name`` as a ``kind`` (int, float, bool, str), or ParamsError.
+
+    Booleans are not numbers here (``horizon = true`` is refused), integers given as floats must
+    be whole (``20.0``), and strings are never converted.
+    """
+    if value is None and optional:
+        return None
+    words, test = _RULES.get(name, (_KIND_WORDS[kind], lambda v: True))
+    is_bool = isinstance(value, bool | np.bool_)
+    if kind is bool:
+        ok = is_bool
+        value = bool(value) if ok else value
+    elif kind is str:
+        ok = isinstance(value, str) and test(value)
+    else:
+        ok = isinstance(value, numbers.Real) and not is_bool
+        if ok and kind is int:
+            ok = isinstance(value, numbers.Integral) or bool(np.isfinite(value) and float(value).is_integer())
+            value = int(value) if ok else value
+        elif ok:
+            value = float(value)
+        ok = ok and bool(test(value))
+    if not ok:
+        raise ParamsError(f"{name} must be {'None or ' if optional else ''}{words}, got {value!r}.")
+    return value
+
+
+def _parse_text(name: str, text: str, kind, optional: bool):
+    """A command-line string as a value of field ``name`` (see `Params.parse_field`)."""
+    t = text.strip()
+    if optional and t.lower() in ("none", "null"):
+        return None
+    if kind is bool:
+        words = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+        if t.lower() not in words:
+            raise ParamsError(f"{name} must be true or false, got {text!r}.")
+        return words[t.lower()]
+    if kind is str:
+        return t
+    try:
+        number = int(t) if kind is int else float(t)
+    except ValueError:
+        words = _RULES.get(name, (_KIND_WORDS[kind],))[0]
+        raise ParamsError(f"{name} must be {'None or ' if optional else ''}{words}, got {text!r}.") from None
+    return _scalar(name, number, kind, optional)
+
+
 def _matrix(name, value, n):
-    m = np.array(value, dtype=np.float64)
+    try:
+        m = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ParamsError(f"{name} must be a ({n}, {n}) matrix or a diagonal of {n} numbers, "
+                          f"got {value!r}.") from None
     if m.ndim == 1:
         m = np.diag(m)
     if m.shape != (n, n):
@@ -138,17 +242,8 @@ class Params:
     model: LinearModel | None = None
 
     def __post_init__(self):
-        if int(self.horizon) != self.horizon or self.horizon < 1:
-            raise ParamsError(f"horizon must be an integer >= 1, got {self.horizon!r}.")
-        object.__setattr__(self, "horizon", int(self.horizon))
-        for name in ("tau", "v_max", "u_max", "big_m", "time_limit", "soft_weight", "time_budget"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ParamsError(f"{name} must be a positive finite number, got {value!r}.")
-        for name in ("delta", "epsilon"):
-            value = getattr(self, name)
-            if not 0.0 < value < 0.5:
-                raise ParamsError(f"{name} must lie in (0, 0.5), got {value!r}.")
+        for name, (kind, optional) in _scalar_fields().items():
+            object.__setattr__(self, name, _scalar(name, getattr(self, name), kind, optional))
         model = self.model if self.model is not None else double_integrator(self.tau)
         if not isinstance(model, LinearModel):
             raise ParamsError(f"model must be a jvo.models.LinearModel, got {type(model).__name__}.")
@@ -158,46 +253,6 @@ class Params:
             object.__setattr__(self, name, _matrix(name, getattr(self, name), n))
         if np.linalg.eigvalsh(self.R).min() <= 0:
             raise ParamsError(f"R must be positive definite (the QP needs it), got {self.R}.")
-        if self.neighbours not in NEIGHBOUR_RULES:
-            raise ParamsError(f"neighbours must be one of {NEIGHBOUR_RULES}, got {self.neighbours!r}.")
-        if self.risk_allocation not in ("paper", "neighbour"):
-            raise ParamsError(
-                f"risk_allocation must be 'paper' or 'neighbour', got {self.risk_allocation!r}."
-            )
-        for name in ("sensing_radius", "ttc_margin", "near_radius", "vo_inflation"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ParamsError(f"{name} must be a finite number >= 0 m, got {value!r}.")
-        if int(self.k_nearest) != self.k_nearest or self.k_nearest < 1:
-            raise ParamsError(f"k_nearest must be an integer >= 1, got {self.k_nearest!r}.")
-        if self.ttc_window is not None and not (np.isfinite(self.ttc_window) and self.ttc_window > 0):
-            raise ParamsError(f"ttc_window must be None or > 0 s, got {self.ttc_window!r}.")
-        if self.vo_horizon is not None and not (np.isfinite(self.vo_horizon) and self.vo_horizon > 0):
-            raise ParamsError(f"vo_horizon must be None or > 0 s, got {self.vo_horizon!r}.")
-        if self.tightening_steps is not None and not (
-            int(self.tightening_steps) == self.tightening_steps and self.tightening_steps >= 1
-        ):
-            raise ParamsError(
-                f"tightening_steps must be None or an integer >= 1, got {self.tightening_steps!r}."
-            )
-        if self.feasibility_node_limit is not None and (
-            int(self.feasibility_node_limit) != self.feasibility_node_limit
-            or self.feasibility_node_limit < 1
-        ):
-            raise ParamsError("feasibility_node_limit must be None or an integer >= 1, got "
-                              f"{self.feasibility_node_limit!r}.")
-        if not isinstance(self.guide, bool | np.bool_):
-            raise ParamsError(f"guide must be True or False, got {self.guide!r}.")
-        if not (np.isfinite(self.guide_lookahead) and self.guide_lookahead > 0):
-            raise ParamsError(f"guide_lookahead must be a positive number of metres, got "
-                              f"{self.guide_lookahead!r}.")
-        if not isinstance(self.branch_by_step, bool | np.bool_):
-            raise ParamsError(f"branch_by_step must be True or False, got {self.branch_by_step!r}.")
-        for name in ("node_limit", "soft_node_limit", "fallback_node_limit"):
-            value = getattr(self, name)
-            if int(value) != value or value < 1:
-                raise ParamsError(f"{name} must be an integer >= 1, got {value!r}.")
-            object.__setattr__(self, name, int(value))
 
     @classmethod
     def paper(cls, **overrides) -> Params:
@@ -208,6 +263,40 @@ class Params:
         )
         literal.update(overrides)
         return cls(**literal)
+
+    @classmethod
+    def parse_field(cls, name: str, text: str):
+        """The value of field ``name`` written as ``text`` on a command line (``--set NAME=TEXT``).
+
+        Parsed with the field's type: integers (``20``; ``true`` and ``2.5`` are refused), numbers
+        (``0.1``, ``1e-3``), booleans (``true``/``false``, ``1``/``0``), strings as given,
+        ``none`` for optional fields, and matrices as a JSON list (``[10,10,0.1,0.1]`` for a
+        diagonal, ``[[…], […]]`` in full), returned as nested tuples so that the value is
+        hashable. Scalars are checked against the field's range; matrices against its shape
+        when a `Params` is built.
+
+        Raises:
+            ParamsError: an unknown field, or a value that is not of its type or range; the
+                message names the field and what it accepts.
+        """
+        names = [f.name for f in dataclasses.fields(cls) if f.name != "model"]
+        if name not in names:
+            raise ParamsError(f"unknown Params field {name!r}; the fields are: {', '.join(names)}.")
+        scalar = _scalar_fields().get(name)
+        if scalar is not None:
+            return _parse_text(name, text, *scalar)
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = None
+        if not isinstance(value, list) or not value:
+            raise ParamsError(f"{name} must be a JSON list: a diagonal [a, b, ...] or a matrix "
+                              f"[[...], ...], got {text!r}.")
+        value = tuple(tuple(row) if isinstance(row, list) else row for row in value)
+        flat = [x for row in value for x in (row if isinstance(row, tuple) else (row,))]
+        if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in flat):
+            raise ParamsError(f"{name} must hold numbers only, got {text!r}.")
+        return value
 
     def replace(self, **changes) -> Params:
         """A copy with some fields changed (validated again)."""

@@ -7,24 +7,44 @@ A scenario holds *what* the team must do; how it plans (horizon, risk bounds, ..
 from __future__ import annotations
 
 import dataclasses
+import numbers
+import os
+import uuid
 from pathlib import Path
 
 import numpy as np
 
 from ._errors import ParamsError, ScenarioError
+from .limits import check_run
 from .obstacles import band_limit, check_polygon, row_clearance, signed_distance
 
 __all__ = ["Scenario", "antipodal_circle", "corridor", "load", "random_team", "save"]
 
 
+MAX_COORDINATE = 1e6
+"""[m] bound on every start, goal, radius and obstacle vertex: the quadratic cost of a farther
+goal overflows float64 (near 1e154 m) and its round-off beats the solvers' tolerances long before."""
+
+
 def _as_array(name: str, value, shape: tuple) -> np.ndarray:
-    arr = np.array(value, dtype=np.float64)
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{name} must be numbers of shape {shape}, got {value!r}.") from None
     if arr.shape != shape:
         raise ScenarioError(f"{name} must have shape {shape}, got {arr.shape}.")
     if not np.all(np.isfinite(arr)):
         raise ScenarioError(f"{name} contains NaN or inf: {arr}.")
+    _check_magnitude(name, arr)
     arr.setflags(write=False)
     return arr
+
+
+def _check_magnitude(name: str, arr: np.ndarray) -> None:
+    if arr.size and np.abs(arr).max() > MAX_COORDINATE:
+        i = np.unravel_index(int(np.argmax(np.abs(arr))), arr.shape)
+        raise ScenarioError(f"{name}{list(map(int, i))} = {arr[i]:.6g} m is out of range: coordinates "
+                            f"and radii must lie within ±{MAX_COORDINATE:g} m.")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -81,11 +101,14 @@ class Scenario:
         object.__setattr__(self, "radii", _as_array("radii", radii, (n,)))
         if np.any(self.radii <= 0):
             raise ScenarioError(f"agent radii must be > 0 m, got {self.radii}.")
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise ScenarioError(f"duration must be a positive number of seconds, got {self.duration}.")
+        if isinstance(self.duration, bool) or not isinstance(self.duration, numbers.Real) or not (
+                np.isfinite(self.duration) and self.duration > 0):
+            raise ScenarioError(f"duration must be a positive number of seconds, got {self.duration!r}.")
         obstacles = tuple(
             check_polygon(poly, f"obstacles[{o}]") for o, poly in enumerate(self.obstacles)
         )
+        for o, poly in enumerate(obstacles):
+            _check_magnitude(f"obstacles[{o}]", np.asarray(poly))
         object.__setattr__(self, "obstacles", obstacles)
         for name in ("deltas", "epsilons"):
             value = getattr(self, name)
@@ -102,8 +125,9 @@ class Scenario:
                     raise ScenarioError(f"{name} must be > 0 for every agent, got {arr.tolist()}.")
                 object.__setattr__(self, name, arr)
         object.__setattr__(self, "planner", dict(self.planner))
-        if not (np.isfinite(self.noise) and self.noise > 0):
-            raise ScenarioError(f"noise (the scale of W) must be > 0, got {self.noise}.")
+        if isinstance(self.noise, bool) or not isinstance(self.noise, numbers.Real) or not (
+                np.isfinite(self.noise) and self.noise > 0):
+            raise ScenarioError(f"noise (the scale of W) must be a finite number > 0, got {self.noise!r}.")
         for o, poly in enumerate(obstacles):
             for what, points in (("starts", self.starts), ("goals", self.goals)):
                 clear = signed_distance(points, poly) - self.radii
@@ -125,6 +149,7 @@ class Scenario:
                         "planner could never accept it; move it away from the corner (a distance "
                         f"of {band_limit(poly, self.radii[i]).max():.3f} m from it always suffices)."
                     )
+        check_run(n, 1)  # the pairwise arrays below, and any planner, are quadratic in n
         d = np.linalg.norm(self.starts[:, None] - self.starts[None], axis=-1)
         gap = d - (self.radii[:, None] + self.radii[None])
         np.fill_diagonal(gap, np.inf)
@@ -307,7 +332,8 @@ class _Reader:
             self.fail(f"{where}.{unknown[0]}" if where else unknown[0],
                       f"unknown key (allowed: {', '.join(sorted(allowed))})")
 
-    def number(self, table, key: str, where: str, default=None, positive=False) -> float:
+    def number(self, table, key: str, where: str, default=None, positive=False,
+               maximum: float = MAX_COORDINATE) -> float:
         if key not in table:
             if default is None:
                 self.fail(f"{where}{key}", "missing")
@@ -317,6 +343,8 @@ class _Reader:
             self.fail(f"{where}{key}", f"expected a finite number, got {value!r}")
         if positive and value <= 0:
             self.fail(f"{where}{key}", f"must be > 0, got {value!r}")
+        if abs(value) > maximum:
+            self.fail(f"{where}{key}", f"must be at most {maximum:g} in magnitude, got {value!r}")
         return float(value)
 
     def points(self, value, key: str, count: int | None = None) -> np.ndarray:
@@ -329,7 +357,10 @@ class _Reader:
             self.fail(key, f"expected a list of [x, y] number pairs, got {value!r}")
         if count is not None and len(value) != count:
             self.fail(key, f"expected {count} points, got {len(value)}")
-        return np.array(value, dtype=np.float64).reshape(-1, 2)
+        arr = np.array(value, dtype=np.float64).reshape(-1, 2)
+        if not np.all(np.isfinite(arr)) or (arr.size and np.abs(arr).max() > MAX_COORDINATE):
+            self.fail(key, f"coordinates must be finite and within ±{MAX_COORDINATE:g} m, got {value!r}")
+        return arr
 
     def point(self, value, key: str) -> np.ndarray:
         return self.points([value] if isinstance(value, list) and len(value) == 2 and all(
@@ -386,9 +417,21 @@ def load(path) -> Scenario:
     if not path.is_file():
         raise ScenarioError(f"{path}: no such scenario file")
     try:
-        data = tomllib.loads(path.read_text())
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the file: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        bom = raw[:2] in (b"\xff\xfe", b"\xfe\xff")
+        raise ScenarioError(
+            f"{path}: not UTF-8 text ({'a UTF-16 file' if bom else f'byte {exc.start}'}); TOML "
+            "files are UTF-8: save it again as UTF-8"
+        ) from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     rd = _Reader(path)
     rd.keys(data, _TOP_KEYS, "")
     name = data.get("name", path.stem)
@@ -472,7 +515,7 @@ def load(path) -> Scenario:
         scen = Scenario(
             starts=np.array(starts), goals=np.array(goals), radii=np.array(radii),
             obstacles=tuple(obstacles), name=name,
-            duration=rd.number(data, "duration", "", 5.0, positive=True),
+            duration=rd.number(data, "duration", "", 5.0, positive=True, maximum=np.inf),
             deltas=deltas, epsilons=epsilons, v_max=v_max, u_max=u_max, planner=planner,
             noise=rd.number(noise, "scale", "noise.", 1.0, positive=True), description=description,
         )
@@ -519,7 +562,19 @@ def save(scenario: Scenario, path) -> Path:
     data["agents"] = agents
     if scenario.obstacles:
         data["obstacles"] = [{"vertices": np.asarray(p).tolist()} for p in scenario.obstacles]
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(tomli_w.dumps(data))
-    tmp.replace(path)
+    _write_atomic(path, tomli_w.dumps(data).encode())
     return path
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file of a unique name in the same folder,
+    fsynced, then renamed over ``path`` (readers see the old file or the new one, never a part)."""
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)

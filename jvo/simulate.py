@@ -7,13 +7,18 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
+import uuid
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from ._errors import DataFileError, ParamsError, SimulationError
 from ._threads import single_threaded_blas
+from .limits import check_scenario
 from .scenarios import Scenario
 
 __all__ = ["Run", "noise_samples", "simulate", "simulate_batch"]
@@ -104,15 +109,44 @@ class Run:
         for o, poly in enumerate(obstacles):
             arrays[f"obstacle_{o}"] = poly
         arrays["info_json"] = np.array(json.dumps(info, default=str))
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(tmp, **arrays)
-        tmp.replace(path)
+        # A temporary file of a unique name (concurrent writers never share one), fsynced, then
+        # renamed: readers find the old run or the new one, never a part.
+        tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
+        try:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, **arrays)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> Run:
-        """Read a run written by `save`."""
-        with np.load(Path(path), allow_pickle=False) as data:
+        """Read a run written by `save` (arrays only: ``allow_pickle=False``).
+
+        Raises:
+            DataFileError: the file is missing, empty, truncated, not an ``.npz`` or not a run.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise DataFileError(f"{path}: no such run file")
+        try:
+            with open(path, "rb") as fh:
+                if not zipfile.is_zipfile(fh):
+                    raise DataFileError(f"{path}: not a run file (an .npz archive): empty, "
+                                        "truncated or another format")
+                fh.seek(0)
+                return cls._read(fh)
+        except DataFileError:
+            raise
+        except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile) as exc:
+            raise DataFileError(f"{path}: not a readable run file ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
+    def _read(cls, fh) -> Run:
+        with np.load(fh, allow_pickle=False) as data:
             names = set(data.files)
             n_obs = sum(1 for k in names if k.startswith("obstacle_"))
             kwargs = {
@@ -124,6 +158,16 @@ class Run:
             kwargs["obstacles"] = tuple(data[f"obstacle_{o}"] for o in range(n_obs))
             kwargs["info"] = json.loads(str(data["info_json"]))
         return cls(**kwargs)
+
+
+def _check_steps(steps) -> int:
+    import numbers
+
+    whole = isinstance(steps, numbers.Real) and not isinstance(steps, bool | np.bool_) and bool(
+        np.isfinite(steps) and float(steps).is_integer())
+    if not whole or steps < 1:
+        raise ParamsError(f"steps must be an integer >= 1, got {steps!r}.")
+    return int(steps)
 
 
 def _sqrtm_psd(S: np.ndarray) -> np.ndarray:
@@ -173,7 +217,13 @@ class _Recorder:
         """Store step ``t``'s plans: applied inputs ``u_0`` and the solver statistics."""
         steps, n = self.soft.shape
         for i, plan in enumerate(plans):
-            self.inputs[t, i] = plan.u[0]
+            u0 = np.asarray(plan.u[0], dtype=np.float64)
+            if not np.all(np.isfinite(u0)):
+                raise SimulationError(
+                    f"agent {i}'s input at control step {t} is not finite: {u0.tolist()} (plan "
+                    f"status {plan.status!r}); the plant step was not taken."
+                )
+            self.inputs[t, i] = u0
             s = plan.stats
             self.floats["solve_time"][t, i] = s.time
             self.floats["max_slack"][t, i] = s.max_slack
@@ -235,14 +285,19 @@ def simulate(
 
     Returns:
         The `Run` record.
+
+    Raises:
+        ParamsError: ``steps`` is not an integer >= 1.
+        ResourceError: the run's memory estimate exceeds the limit (`jvo.limits`).
+        SimulationError: a planner returned a non-finite input (named by agent and step).
     """
     params = planner.params
     model = params.model
     W = params.W if W is None else np.asarray(W, dtype=np.float64)
     P = params.P if P is None else np.asarray(P, dtype=np.float64)
     n = scenario.n_agents
-    if int(steps) != steps or steps < 1:
-        raise ValueError(f"steps must be a positive integer, got {steps!r}.")
+    steps = _check_steps(steps)
+    check_scenario(scenario, params, steps)
     w, e = noise_samples(seed, steps, n, W, P)
     planner.reset()
     rec = _Recorder(scenario, steps, model)
@@ -399,8 +454,8 @@ def simulate_batch(
         )
     if len({id(p) for p in planners}) != B:
         raise ValueError("simulate_batch needs B distinct planner objects (each keeps its run's state).")
-    if int(steps) != steps or steps < 1:
-        raise ValueError(f"steps must be a positive integer, got {steps!r}.")
+    steps = _check_steps(steps)
+    check_scenario(scenarios[0], planners[0].params, steps, runs=B)
     models = [p.params.model for p in planners]
     recs, noise = [], []
     for scen, planner, seed, model in zip(scenarios, planners, seeds, models, strict=True):
