@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .cli import _circle_defaults, _params, _setup_jax
+from .cli import POSITIVE, SEED, UsageError, _circle_defaults, _params, _setup_jax, int_range, output_folder
 
 
 def register(subparsers) -> None:
@@ -18,18 +18,19 @@ def register(subparsers) -> None:
         "of one agent, computing time per agent-step).",
     )
     p.add_argument("scenario", help="'circle' (antipodal circle)")
-    p.add_argument("--agents", type=int, default=4)
-    p.add_argument("--radius", type=float, help="circle radius R [m]")
-    p.add_argument("--agent-radius", type=float, help="agent radius r_i [m]")
+    p.add_argument("--agents", type=int_range(1), default=4)
+    p.add_argument("--radius", type=POSITIVE, help="circle radius R [m]")
+    p.add_argument("--agent-radius", type=POSITIVE, help="agent radius r_i [m]")
     p.add_argument("--planners", default="ours,vo,pbmpc,orca",
                    help="comma-separated planner specs NAME[:key=value;key=value], e.g. "
                    "'ours,vo,pbmpc,pbmpc:d_safe=0.5,orca:perturb=0.01' (default: %(default)s)")
-    p.add_argument("--seeds", default="0", help="comma-separated run seeds (default 0)")
-    p.add_argument("--horizon", type=int, help="prediction steps N")
-    p.add_argument("--duration", type=float, help="simulated time [s]")
+    p.add_argument("--seeds", type=_seeds, default=(0,),
+                   help="comma-separated run seeds, integers >= 0 (default 0)")
+    p.add_argument("--horizon", type=int_range(1), help="prediction steps N")
+    p.add_argument("--duration", type=POSITIVE, help="simulated time [s]")
     p.add_argument("--delta", type=float, help="VO risk bound δ_i (default 0.1)")
-    p.add_argument("--noise", type=float, default=1.0, help="scale of the process noise W")
-    p.add_argument("--agent", type=int, default=0, help="agent of the profile figures")
+    p.add_argument("--noise", type=POSITIVE, default=1.0, help="scale of the process noise W")
+    p.add_argument("--agent", type=int_range(0), default=0, help="agent of the profile figures")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/compare_*)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=cmd_compare)
@@ -39,6 +40,19 @@ def _spec_name(spec: str) -> str:
     return spec.partition(":")[0].strip()
 
 
+def _seeds(text: str) -> tuple[int, ...]:
+    """``--seeds``: comma-separated distinct integers >= 0."""
+    parts = [t.strip() for t in text.split(",") if t.strip()]
+    try:
+        seeds = tuple(SEED(t) for t in parts)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers >= 0, e.g. 0,1,2, got {text!r}") from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"expected at least one seed and no repeats, got {text!r}")
+    return seeds
+
+
 def cmd_compare(args) -> int:
     _setup_jax()
     import jvo
@@ -46,7 +60,11 @@ def cmd_compare(args) -> int:
     from jvo.baselines import comparison
 
     if args.scenario != "circle":
-        raise SystemExit(f"unknown scenario {args.scenario!r}: use 'circle'")
+        raise UsageError(f"unknown scenario {args.scenario!r}: use 'circle'")
+    if not args.agent < args.agents:
+        raise UsageError(f"--agent must be in [0, {args.agents - 1}] (--agents {args.agents}), "
+                         f"got {args.agent}")
+    jvo.limits.check_run(args.agents, 1)
     d = _circle_defaults(args.agents)
     radius = args.radius if args.radius is not None else d["radius"]
     agent_radius = args.agent_radius if args.agent_radius is not None else d["agent_radius"]
@@ -54,15 +72,20 @@ def cmd_compare(args) -> int:
     duration = args.duration if args.duration is not None else d["duration"]
     scen = jvo.scenarios.antipodal_circle(args.agents, radius, agent_radius, duration=duration)
     specs = [s.strip() for s in args.planners.split(",") if s.strip()]
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    if not specs:
+        raise UsageError(f"--planners expects comma-separated planner specs, got {args.planners!r}")
+    for spec in specs:
+        comparison.parse_spec(spec)  # an unknown planner or a malformed option, before any run
+    seeds = list(args.seeds)
     params = {}
     for spec in specs:
         name = _spec_name(spec)
         ns = argparse.Namespace(planner=name, delta=args.delta, epsilon=None, neighbours=None,
                                 vo_horizon=None, vo_inflation=None, noise=args.noise)
         params[name] = _params(ns, horizon)
-    out = args.out or Path("runs") / f"compare_{scen.name}_seed{seeds[0]}"
-    out.mkdir(parents=True, exist_ok=True)
+        steps = max(1, round(duration / params[name].tau))
+        jvo.limits.check_scenario(scen, params[name], steps)
+    out = output_folder(args.out or Path("runs") / f"compare_{scen.name}_seed{seeds[0]}")
     result = comparison.compare(scen, specs, params, seeds, progress=True)
     for label in result.labels:
         folder = out / label.replace(":", "_").replace(";", "_").replace("=", "-")

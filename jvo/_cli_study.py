@@ -4,36 +4,57 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
+from .cli import SEED, UsageError, int_range, output_folder
+
 
 def _floats(text: str) -> tuple[float, ...]:
+    """``--noise``: comma-separated finite numbers > 0."""
     try:
-        return tuple(float(x) for x in text.split(",") if x.strip())
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        values = ()
+    if not values or not all(math.isfinite(v) and v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected comma-separated finite numbers > 0, got {text!r}")
+    return values
 
 
 def _names(text: str) -> tuple[str, ...]:
     return tuple(x.strip() for x in text.split(",") if x.strip())
 
 
-def _value(text: str):
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
+def _split_top(text: str) -> list[str]:
+    """``text`` split at the commas outside brackets (``[1,2],[3,4]`` is two values)."""
+    parts, depth, start = [], 0, 0
+    for i, c in enumerate(text):
+        depth += (c == "[") - (c == "]")
+        if c == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    return [*parts, text[start:]]
 
 
 def _assignment(text: str, many: bool):
+    """``--set NAME=VALUE`` / ``--param NAME=V1,V2``: values parsed with the types of the
+    `jvo.Params` field (`jvo.Params.parse_field`), hashable."""
+    from . import Params, ParamsError
+
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE{'S' if many else ''}, got {text!r}")
     name, values = text.split("=", 1)
     name = name.strip().replace("-", "_")
-    if many:
-        return name, tuple(_value(v) for v in values.split(","))
-    return name, _value(values)
+    try:
+        if many:
+            parsed = tuple(Params.parse_field(name, v) for v in _split_top(values))
+            if len(set(map(repr, parsed))) != len(parsed):
+                raise ParamsError(f"{name}: repeated values in {values!r}")
+            return name, parsed
+        return name, Params.parse_field(name, values)
+    except ParamsError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
 
 
 def register(subparsers) -> None:
@@ -49,17 +70,19 @@ def register(subparsers) -> None:
                        help="comma-separated planner names (ours, paper, vo, pbmpc, orca)")
     noise.add_argument("--noise", type=_floats, default=(0.25, 1.0, 4.0),
                        help="comma-separated scales of W, plant and planner (default 0.25,1,4)")
-    noise.add_argument("--runs", type=int, default=100, help="runs per configuration")
-    noise.add_argument("--seed", type=int, default=0, help="study seed (every run's noise derives from it)")
-    noise.add_argument("--steps", type=int, help="control steps per run (default: the scenario's duration)")
-    noise.add_argument("--horizon", type=int, help="prediction steps N (default: the scenario's)")
+    noise.add_argument("--runs", type=int_range(1, 10**6), default=100, help="runs per configuration")
+    noise.add_argument("--seed", type=SEED, default=0, help="study seed (every run's noise derives from it)")
+    noise.add_argument("--steps", type=int_range(1),
+                       help="control steps per run (default: the scenario's duration)")
+    noise.add_argument("--horizon", type=int_range(1), help="prediction steps N (default: the scenario's)")
     noise.add_argument("--param", action="append", default=[], type=lambda t: _assignment(t, True),
                        metavar="NAME=V1,V2", help="sweep a jvo.Params field over values; repeatable")
     noise.add_argument("--set", action="append", default=[], type=lambda t: _assignment(t, False),
                        metavar="NAME=VALUE", help="fix a jvo.Params field for every run; repeatable")
     noise.add_argument("--out", type=Path, required=True, help="study directory")
     where = noise.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, help="K worker processes (a Dask LocalCluster by default)")
+    where.add_argument("--workers", type=int_range(1),
+                       help="K worker processes (a Dask LocalCluster by default)")
     where.add_argument(
         "--scheduler", help="address of an existing Dask scheduler, e.g. tls://host:8786. It must "
         "be trusted: Dask unpickles tasks and results, so it can run code here and on the workers. "
@@ -75,9 +98,9 @@ def register(subparsers) -> None:
                        "instead of refusing (rows of the two are never pooled)")
     noise.add_argument("--executor", choices=("inprocess", "processes", "dask"),
                        help="default: dask with --workers/--scheduler, else inprocess")
-    noise.add_argument("--batch-size", type=int, default=4, help="runs per lockstep batch (task)")
+    noise.add_argument("--batch-size", type=int_range(1), default=4, help="runs per lockstep batch (task)")
     noise.add_argument("--trajectories", action="store_true", help="keep every run under OUT/trajectories")
-    noise.add_argument("--retries", type=int, default=2, help="retries of a failed task")
+    noise.add_argument("--retries", type=int_range(0), default=2, help="retries of a failed task")
     noise.add_argument("--no-progress", action="store_true")
     noise.set_defaults(func=cmd_noise)
     summary = sub.add_parser("summary", help="print a study's table (markdown) and draw its figures")
@@ -101,6 +124,7 @@ def cmd_noise(args) -> int:
         steps=args.steps, batch_size=args.batch_size,
     )
     executor = args.executor or ("dask" if (args.workers or args.scheduler) else "inprocess")
+    _check_noise_args(args, spec, executor)
     try:
         result = study.run_study(
             spec, args.out, executor=executor, workers=args.workers, scheduler=args.scheduler,
@@ -117,10 +141,27 @@ def cmd_noise(args) -> int:
     return 0
 
 
+def _check_noise_args(args, spec, executor: str) -> None:
+    """What ``jvo study noise`` can refuse before the first run: the executor's workers, the
+    output folder, and every configuration's parameters and memory estimate."""
+    from . import limits
+
+    if executor == "processes" and args.workers is None:
+        raise UsageError("--executor processes needs --workers K (an integer >= 1)")
+    if args.out.exists() and not args.out.is_dir():
+        output_folder(args.out)  # the message of a file given as a folder
+    for config in spec.configs():
+        scen, params, steps = config.build()
+        limits.check_scenario(scen, params, steps, runs=min(spec.batch_size, spec.runs))
+
+
 def _print_summary(out: Path, figures: bool) -> None:
     from . import study
 
     table = study.load_table(out)
+    if table is None or table.num_rows == 0:
+        raise UsageError(f"{out} holds no finished runs (no rows under {out}/parts): run "
+                         "`jvo study noise --out` into it first")
     summary = study.summarize_table(table)
     text = study.format_markdown(summary)
     print(text)
@@ -144,7 +185,6 @@ def _print_summary(out: Path, figures: bool) -> None:
 
 def cmd_summary(args) -> int:
     if not (args.out / "study.json").exists() and not (args.out / "runs.parquet").exists():
-        print(f"jvo: error: {args.out} is not a study directory (no study.json)", file=sys.stderr)
-        return 2
+        raise UsageError(f"{args.out} is not a study directory (no study.json)")
     _print_summary(args.out, figures=not args.no_figures)
     return 0

@@ -36,13 +36,11 @@ def test_run_reports_library_errors_in_one_line(tmp_path, capsys):
     rc = main(["run", "circle", "--agents", "2", "--delta", "0.7", "--duration", "0.1",
                "--out", str(tmp_path / "x"), "--no-figures"])
     assert rc == 2
-    assert "delta must lie in (0, 0.5)" in capsys.readouterr().err
+    assert "delta must be a number in (0, 0.5)" in capsys.readouterr().err
 
 
 def test_run_scenario_file_and_epsilon_sweep(tmp_path, capsys):
     from pathlib import Path
-
-    import pytest
 
     corridor = Path(__file__).resolve().parents[2] / "scenarios" / "corridor.toml"
     out = tmp_path / "sweep"
@@ -57,10 +55,11 @@ def test_run_scenario_file_and_epsilon_sweep(tmp_path, capsys):
         assert len(m["obstacle_clearances"]) == 2 and len(m["path_length_m"]) == 1
         run = jvo.Run.load(out / f"epsilon_{eps}" / "run.npz")
         assert run.info["params"]["epsilon"] == float(eps) and run.info["params"]["horizon"] == 8
-    with pytest.raises(SystemExit, match="--agents applies to 'circle' only"):
-        main(["run", str(corridor), "--agents", "3"])
-    with pytest.raises(SystemExit, match="comma-separated"):
-        main(["run", str(corridor), "--epsilon", "0.1,x"])
+    capsys.readouterr()
+    assert main(["run", str(corridor), "--agents", "3"]) == 2
+    assert "--agents applies to 'circle' and 'random' only" in capsys.readouterr().err
+    assert main(["run", str(corridor), "--epsilon", "0.1,x"]) == 2
+    assert "comma-separated" in capsys.readouterr().err
     assert main(["run", str(tmp_path / "missing.toml")]) == 2
     assert "no such scenario file" in capsys.readouterr().err
 
