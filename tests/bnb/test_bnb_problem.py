@@ -74,7 +74,7 @@ def test_save_load_roundtrip(tmp_path):
     prob = mpc_instance(N=6, n_neighbours=2, seed=3)
     path = tmp_path / "inst.npz"
     prob.save(path)
-    with np.load(path) as f:
+    with np.load(path, allow_pickle=False) as f:
         assert set(f.files) == {"P", "q", "A", "l", "u", "lb", "ub", "const", "group_rows",
                                 "group_ptr"}
     back = bnb.DisjunctiveQP.load(path)

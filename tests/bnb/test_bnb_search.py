@@ -223,7 +223,7 @@ def test_step_priorities_prove_an_infeasible_planner_problem_in_a_few_nodes():
     """A hard problem of a colliding circle6 run (W/4, run 73 of study seed 0, agent-step that
     ran into the 1 s time limit): infeasible (Gurobi proves it in presolve). Branching on the
     earliest step first proves it in a handful of nodes; the default order does not in 150."""
-    d = np.load(DATA / "circle6_infeasible_step.npz")
+    d = np.load(DATA / "circle6_infeasible_step.npz", allow_pickle=False)
     groups = bnb.Groups(d["group_rows"], d["group_ptr"])
     prob = bnb.DisjunctiveQP(d["P"], d["q"], d["A"], d["l"], d["u"], groups, d["lb"], d["ub"],
                              float(d["const"]))

@@ -1,0 +1,108 @@
+"""Inputs refused with what they accept: `jvo.Params` field types, scenario ranges, run sizes."""
+
+import numpy as np
+import pytest
+
+import jvo
+from jvo import limits
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(horizon="ten"), r"horizon must be an integer >= 1, got 'ten'"),
+    (dict(horizon=True), r"horizon must be an integer >= 1, got True"),
+    (dict(horizon=2.5), r"horizon must be an integer >= 1"),
+    (dict(node_limit=False), r"node_limit must be an integer >= 1"),
+    (dict(delta="abc"), r"delta must be a number in \(0, 0.5\), got 'abc'"),
+    (dict(delta=np.nan), r"delta must be a number in \(0, 0.5\)"),
+    (dict(tau=True), r"tau must be a positive finite number"),
+    (dict(vo_horizon="1"), r"vo_horizon must be None or a positive finite number"),
+    (dict(tightening_steps=0), r"tightening_steps must be None or an integer >= 1"),
+    (dict(neighbours=3), r"neighbours must be one of 'all', 'radius', 'knn', 'ttc'"),
+    (dict(guide=1), r"guide must be True or False"),
+    (dict(Q="abc"), r"Q must be a \(4, 4\) matrix or a diagonal of 4 numbers"),
+    (dict(Q=[[1, 2], [3]]), r"Q must be a \(4, 4\) matrix"),
+])
+def test_params_refuse_values_of_the_wrong_type(change, match):
+    with pytest.raises(jvo.ParamsError, match=match):
+        jvo.Params(**change)
+
+
+def test_params_keep_accepting_numbers_of_any_numeric_type():
+    p = jvo.Params(horizon=np.int64(7), node_limit=50.0, delta=np.float32(0.25), vo_horizon=None)
+    assert p.horizon == 7 and type(p.horizon) is int and p.node_limit == 50
+    assert p.delta == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize("name, text, value", [
+    ("horizon", "12", 12), ("delta", "0.05", 0.05), ("guide", "false", False), ("guide", "1", True),
+    ("vo_horizon", "none", None), ("neighbours", "knn", "knn"), ("Q", "[10,10,0.1,0.1]", (10, 10, 0.1, 0.1)),
+    ("R", "[[1,0],[0,2]]", ((1, 0), (0, 2))),
+])
+def test_parse_field_uses_the_field_types(name, text, value):
+    parsed = jvo.Params.parse_field(name, text)
+    assert parsed == value and type(parsed) is type(value)
+    hash(parsed)
+    jvo.Params().replace(**{name: parsed})
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("horizon", "ten", "horizon must be an integer >= 1, got 'ten'"),
+    ("horizon", "true", "horizon must be an integer"), ("horizon", "0", "horizon must be"),
+    ("delta", "abc", r"delta must be a number in \(0, 0.5\), got 'abc'"),
+    ("guide", "maybe", "guide must be true or false"), ("Q", "[1, true]", "numbers only"),
+    ("Q", "{}", "JSON list"), ("model", "x", "unknown Params field 'model'"),
+    ("colour", "red", "unknown Params field 'colour'"),
+])
+def test_parse_field_names_the_field_and_what_it_accepts(name, text, match):
+    with pytest.raises(jvo.ParamsError, match=match):
+        jvo.Params.parse_field(name, text)
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(starts=[[1e300, 0.0], [0.0, 1.0]]), r"starts\[0, 0\] = 1e\+300 m is out of range"),
+    (dict(goals=[[0.0, 0.0], [0.0, -2e6]]), r"goals\[1, 1\]"),
+    (dict(radii=[0.2, 5e6]), r"radii\[1\]"),
+    (dict(duration=True), "duration must be a positive number"),
+    (dict(noise="2"), "noise"),
+])
+def test_scenario_ranges(change, match):
+    base = dict(starts=[[0.0, 0.0], [0.0, 1.0]], goals=[[1.0, 0.0], [1.0, 1.0]], radii=[0.2, 0.2])
+    with pytest.raises(jvo.ScenarioError, match=match):
+        jvo.Scenario(**{**base, **change})
+
+
+def test_memory_estimate_refuses_what_would_not_fit(monkeypatch):
+    monkeypatch.delenv("JVO_MEMORY_LIMIT_GB", raising=False)
+    small = limits.memory_estimate(4, 20, 100)
+    assert small < 0.1 * 2**30  # the paper's 4-agent task: tens of MB
+    assert limits.memory_estimate(4, 40, 100) > 3 * small  # quadratic in the horizon
+    assert limits.check_run(20, 25, 250) == limits.memory_estimate(20, 25, 250)
+    for n, N, T in ((4, 2000, 100), (4, 100_000, 100), (4, 20, 2 * 10**13), (100_000, 1, 1)):
+        with pytest.raises(jvo.ResourceError, match="above the limit of 4 GiB"):
+            limits.check_run(n, N, T)
+    with pytest.raises(jvo.ResourceError, match="100000 agents"):
+        jvo.scenarios.antipodal_circle(100_000, 1e4, 0.01)
+    monkeypatch.setenv("JVO_MEMORY_LIMIT_GB", "64")
+    assert limits.check_run(4, 2000, 100) > 4 * 2**30
+    monkeypatch.setenv("JVO_MEMORY_LIMIT_GB", "-1")
+    with pytest.raises(jvo.ResourceError, match="JVO_MEMORY_LIMIT_GB must be a positive number"):
+        limits.memory_limit()
+
+
+def test_scenario_files_must_be_utf8(tmp_path):
+    text = "[[agents]]\nstart = [0.0, 0.0]\ngoal = [1.0, 0.0]\n"
+    (tmp_path / "u16.toml").write_text(text, encoding="utf-16")
+    with pytest.raises(jvo.ScenarioError, match="not UTF-8 text .a UTF-16 file."):
+        jvo.scenarios.load(tmp_path / "u16.toml")
+    (tmp_path / "latin1.toml").write_bytes(text.replace("agents", "agénts").encode("latin-1"))
+    with pytest.raises(jvo.ScenarioError, match="not UTF-8 text"):
+        jvo.scenarios.load(tmp_path / "latin1.toml")
+
+
+def test_scenario_save_writes_through_a_unique_temporary_file(tmp_path):
+    other = tmp_path / "s.toml.tmp"  # another writer's file under the old fixed name
+    other.write_text("busy")
+    path = jvo.scenarios.save(jvo.scenarios.antipodal_circle(2), tmp_path / "s.toml")
+    assert other.read_text() == "busy"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml", "s.toml.tmp"]
+    assert jvo.scenarios.load(path).n_agents == 2
