@@ -139,8 +139,8 @@ class Run:
                                         "truncated or another format")
                 fh.seek(0)
                 return cls._read(fh)
-        except DataFileError:
-            raise
+        except DataFileError as exc:
+            raise DataFileError(exc if str(exc).startswith(str(path)) else f"{path}: {exc}") from None
         except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile) as exc:
             raise DataFileError(f"{path}: not a readable run file ({type(exc).__name__}: {exc})") from None
 
@@ -157,7 +157,28 @@ class Run:
             kwargs["tau"] = float(data["tau"])
             kwargs["obstacles"] = tuple(data[f"obstacle_{o}"] for o in range(n_obs))
             kwargs["info"] = json.loads(str(data["info_json"]))
-        return cls(**kwargs)
+        run = cls(**kwargs)
+        _check_shapes(run)
+        return run
+
+
+def _check_shapes(run: Run) -> None:
+    """A loaded run's arrays agree: (T+1, n, nx) states, (T, n, …) per-step records, (n, 2) goals."""
+    states = run.states
+    if states.ndim != 3 or states.shape[0] < 2 or states.shape[2] < 4:
+        raise DataFileError(f"states must have shape (T+1, n, 4), got {states.shape}")
+    T, n = states.shape[0] - 1, states.shape[1]
+    per_step = {"observed": 3, "inputs": 3, "solve_time": 2, "nodes": 2, "qp_solves": 2, "soft": 2,
+                "max_slack": 2, "overlaps": 2, "status": 2, "objective": 2}
+    for name, ndim in per_step.items():
+        arr = getattr(run, name)
+        if arr.ndim != ndim or arr.shape[:2] != (T, n):
+            raise DataFileError(f"{name} must have shape ({T}, {n}, ...) like states, got {arr.shape}")
+    if run.goals.shape != (n, 2) or run.radii.shape != (n,):
+        raise DataFileError(f"goals and radii must have shapes ({n}, 2) and ({n},), got "
+                            f"{run.goals.shape} and {run.radii.shape}")
+    if not (np.isfinite(run.tau) and run.tau > 0):
+        raise DataFileError(f"tau must be a positive number of seconds, got {run.tau}")
 
 
 def _check_steps(steps) -> int:

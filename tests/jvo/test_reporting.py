@@ -1,6 +1,7 @@
 """Honest reporting: the applied inputs are finite, the run file is written whole, and a step the
 time budget cut short is counted as such, braking included."""
 
+import dataclasses
 import os
 import types
 
@@ -106,3 +107,13 @@ def test_a_time_limited_braking_step_keeps_its_cause_and_is_counted(tmp_path):
     assert (status[0] == "fallback:limit").all()  # the braking step
     assert set(status.ravel()) <= {"fallback:limit", "budget", "shifted"}
     assert row["time_limited_steps"] == status.size == 8
+
+
+def test_run_load_refuses_inconsistent_arrays(tmp_path):
+    from .helpers import make_run
+
+    run = make_run(np.zeros((4, 2, 2)) + np.arange(2)[None, :, None])
+    bad = dataclasses.replace(run, inputs=run.inputs[:, :1])
+    bad.save(tmp_path / "run.npz")
+    with pytest.raises(jvo.DataFileError, match=r"run.npz: inputs must have shape \(3, 2, ...\)"):
+        jvo.Run.load(tmp_path / "run.npz")
