@@ -2,8 +2,8 @@
 
 A closed loop's memory grows with the horizon N (the prediction matrices and every agent
 problem's constraint matrix, quadratic in N), with the team size n (the team step's pairwise
-arrays, quadratic in n) and with the control steps T (the recorded run). Too large a request used
-to end in a JAX out-of-memory error or an XLA abort; `check_run` refuses it first with a
+arrays, quadratic in n) and with the control steps T (the recorded run). Too large a request
+would end in a JAX out-of-memory error or an XLA abort; `check_run` refuses it first with a
 `jvo.ResourceError` that gives the estimate and the limit.
 
 The limit is ``JVO_MEMORY_LIMIT_GB`` from the environment, else `DEFAULT_MEMORY_LIMIT_GB`.
