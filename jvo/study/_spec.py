@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import hashlib
 import json
 from pathlib import Path
@@ -46,8 +47,10 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+@functools.cache
 def _source_hash() -> str:
-    """SHA-256 of every ``.py`` file of the ``jvo`` and ``bnb`` packages (paths and bytes)."""
+    """SHA-256 of every ``.py`` file of the ``jvo`` and ``bnb`` packages (paths and bytes), read
+    once per process: the code it loaded, not later edits on disk."""
     import bnb
     import jvo
 
@@ -65,7 +68,8 @@ def code_version() -> str:
     """``jvo.__version__`` plus 12 hex characters of the source hash: ``0.1.0+src.1a2b3c4d5e6f``.
 
     The hash covers every ``.py`` file of ``jvo`` and ``bnb``, so it changes with any edit of the
-    code (a version string alone stays the same between commits), installed or not.
+    code (a version string alone stays the same between commits), installed or not. It is taken
+    once per process; study workers compare theirs with the client's.
     """
     from .. import __version__
 

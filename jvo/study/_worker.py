@@ -89,12 +89,26 @@ def _ensure_x64(configure: bool) -> None:
         raise TypeError("studies need float64: call jax.config.update('jax_enable_x64', True) first.")
 
 
+def _check_code_version(expected: str) -> None:
+    """Refuse to make rows labelled with another code version than this process runs."""
+    from .._errors import StudyError
+    from . import _spec
+
+    mine = _spec.code_version()
+    if mine != expected:
+        raise StudyError(
+            f"this worker runs jvo {mine}, the study was specified with {expected}: install the "
+            "same jvo and bnb on every worker (and restart workers after editing the code)."
+        )
+
+
 def run_task(payload: dict) -> dict:
     """Run one task (a lockstep batch) and return its rows (and runs when trajectories are kept).
 
     Args:
         payload: ``task`` (a `Task`), ``scenario``, ``params``, ``steps`` (built by the client),
-            ``code_version``, ``keep_runs`` (bool), ``configure_jax`` (True in worker processes:
+            ``code_version`` (the client's; a worker running other code raises `StudyError`),
+            ``keep_runs`` (bool), ``configure_jax`` (True in worker processes:
             they are entry points and enable float64 themselves).
 
     Returns:
@@ -102,6 +116,7 @@ def run_task(payload: dict) -> dict:
         `jvo.Run` records, or None) and ``pid`` (the worker's process id).
     """
     _ensure_x64(payload.get("configure_jax", False))
+    _check_code_version(payload["code_version"])
     from ..registry import make_planner
     from ..simulate import _can_lockstep, lockstep_teams, simulate_batch
 

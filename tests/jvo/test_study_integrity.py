@@ -111,6 +111,16 @@ def test_another_code_version_is_refused_and_force_keeps_the_two_apart(tmp_path,
     assert_never_pooled(out, 2)
 
 
+def test_a_worker_running_other_code_refuses_the_task():
+    resolved = study.StudySpec(**TINY).resolve()
+    (cell,) = resolved.cells
+    payload = {"task": resolved.tasks()[0], "scenario": cell.scenario, "params": cell.params,
+               "steps": cell.steps, "code_version": "0.1.0+src.000000000000", "keep_runs": False}
+    with pytest.raises(study.StudyError, match=r"this worker runs jvo .*, the study was specified "
+                       r"with 0\.1\.0\+src\.0{12}: install the same jvo"):
+        study.run_task(payload)
+
+
 def test_the_configuration_id_covers_resolved_params_defaults_included():
     spec = study.StudySpec(**TINY)
     a = spec.resolve()
