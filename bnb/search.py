@@ -97,7 +97,8 @@ def solve(
             first as one QP to seed the incumbent, and tried first when branching. Never changes the
             optimum.
         node_limit: most node relaxations to solve before returning `Status.NODE_LIMIT`.
-        time_limit: wall seconds before returning `Status.TIME_LIMIT` (checked between nodes).
+        time_limit: wall seconds before returning `Status.TIME_LIMIT` (checked between nodes, and
+            before a node's long relaxation runs, which are shortened to fit what is left).
         gap_tol: prune nodes whose bound is within gap_tol · max(1, |incumbent|) of the incumbent.
         presolve: drop groups and rows the box decides (see `bnb.presolve`).
         node_selection: how to pick the next node once an incumbent exists (before it, always
@@ -167,6 +168,7 @@ def _solve(prob, warm_sides, node_limit, time_limit, gap_tol, *, presolve, node_
     tree = Tree(prob, red, gap_tol=gap_tol, feas_tol=feas_tol, branching=branching,
                 eps_abs=qp_eps_abs, max_iter=qp_max_iter,
                 priorities=None if priorities is None else priorities[red.group_ids])
+    tree.deadline = t0 + time_limit
     if red.report.infeasible:
         logger.debug("%s", red.report.summary())
         return tree.solution(Status.INFEASIBLE, t0, -math.inf, warm)
@@ -234,6 +236,8 @@ def _solve(prob, warm_sides, node_limit, time_limit, gap_tol, *, presolve, node_
             items = items[1:]
         for it in items:
             heapq.heappush(heap, it)
+    if status is None and tree.timed_out:
+        status = Status.TIME_LIMIT
     if status is None:
         if tree.unresolved:
             status = Status.NUMERICAL

@@ -85,6 +85,10 @@ class Tree:
         self.relax = Relaxation(P, prob.q, prob.A, prob.lb, prob.ub, self.base_l, self.base_u,
                                 eps_abs=eps_abs, max_iter=max_iter)
         self.first_stage = min(max_iter, 15)
+        self.second_stage = min(max_iter, 50)
+        self.max_iter = max_iter
+        self.deadline = math.inf  # `bnb.solve` sets it from its time limit
+        self.timed_out = False
         finite = np.isfinite(prob.lb) & np.isfinite(prob.ub)
         self.box_centre = 0.5 * (prob.lb + prob.ub) if finite.all() else None
         self.incumbent, self.x, self.inc_fixed = math.inf, None, None
@@ -151,7 +155,7 @@ class Tree:
         """Solve the QP with every preferred side fixed; a feasible result seeds the incumbent."""
         fixed = warm_row[warm_row >= 0]
         l, u = self._bounds(fixed)
-        res = self._qp(l, u, None)
+        res = self._qp(l, u, None, max_iter=self.second_stage)  # a heuristic: a medium run only
         if res.status is not QPStatus.SOLVED:
             return None
         self._leaf_or_branch(fixed, _EMPTY, res, t0, branch=False)
@@ -176,7 +180,7 @@ class Tree:
             if not self.can_hold[fixed].all():
                 continue
             l, u = self._bounds(fixed)
-            res = self._qp(l, u, warm)
+            res = self._qp(l, u, warm, max_iter=self.second_stage)
             if res.status is QPStatus.SOLVED:
                 self.leaves += 1
                 self._accept(fixed, _EMPTY, res, t0)
@@ -185,8 +189,9 @@ class Tree:
         """Solve the node's relaxation; prune it, record a leaf, or return its children.
 
         ProxQP runs in stages: a short warm-started run (enough for most nodes), then a longer one
-        continuing from where it stopped, then a cold one. Between stages the current iterate is
-        checked: its Lagrangian bound may already prune the node, and its diverging multipliers may
+        continuing from where it stopped; if it is still unsolved, an LP feasibility check (HiGHS)
+        prunes an infeasible relaxation; only then the longest run and a cold one, each cut to what
+        is left of the time limit. Between stages the current iterate is checked: its Lagrangian bound may already prune the node, and its diverging multipliers may
         already prove it infeasible (ProxQP's own detection is slow on these problems).
         """
         fixed, excluded = node
@@ -195,7 +200,27 @@ class Tree:
         l, u = self._bounds(fixed, excluded)
         prob = self.prob
         res = None
-        for start, budget in ((warm, self.first_stage), ("continue", None), (None, None)):
+        stages = ((warm, self.first_stage), ("continue", self.second_stage), ("lp", None),
+                  ("continue", None), (None, None))
+        for start, budget in stages:
+            if start == "lp":
+                # ProxQP rarely certifies these relaxations infeasible: after a short and a medium
+                # run, ask HiGHS before spending the long and the cold runs (almost every
+                # relaxation still unsolved here is infeasible on the dense-scene problems).
+                self.lp_checks += 1
+                if lp_feasible(prob.A, l, u, prob.lb, prob.ub) is False:
+                    self.pruned_infeasible += 1
+                    return Outcome(math.inf, [])
+                continue
+            if budget is None and math.isfinite(self.deadline):
+                # The long runs fit in what is left of the time limit, or are not started.
+                left = self.deadline - time.perf_counter()
+                per_iteration = res.seconds / max(self.second_stage, 1)
+                budget = min(self.max_iter, int(left / per_iteration)) if per_iteration > 0 else None
+                if budget is not None and budget < self.first_stage:
+                    self.timed_out = True
+                    self.unresolved += 1
+                    return Outcome(key, [], unresolved=True)
             if start == "continue":
                 start = (res.x, res.z) if np.isfinite(res.z).all() else warm
             res = self._qp(l, u, start, max_iter=budget)
