@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import logging
+import numbers
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +25,7 @@ from ._errors import StateError
 from ._threads import single_threaded_blas
 from .fallback import FallbackReport, Level, assess, fallback, first_step_rows
 from .guidance import Roadmap
+from .limits import check_scenario
 from .obstacles import pack
 from .params import Params
 from .problem import TeamProblems, qp_matrices, team_problems
@@ -193,6 +195,7 @@ class Planner:
         self.params = params
         self.scenario = scenario
         n = scenario.n_agents
+        check_scenario(scenario, params, steps=1)  # refuse what cannot fit before building it
         for name, given, own, default in (("deltas", deltas, scenario.deltas, params.delta),
                                           ("epsilons", epsilons, scenario.epsilons, params.epsilon)):
             value = given if given is not None else own
@@ -441,8 +444,9 @@ class Planner:
     def plan(self, states, agent: int) -> Plan:
         """Plan for one agent from team ``states`` (n, 4) float64 [m, m, m/s, m/s]."""
         n = self.scenario.n_agents
-        if not 0 <= int(agent) < n:
-            raise StateError(f"agent must be in [0, {n}), got {agent}.")
+        if isinstance(agent, bool | np.bool_) or not isinstance(agent, numbers.Integral) \
+                or not 0 <= agent < n:
+            raise StateError(f"agent must be an integer in [0, {n}), got {agent!r}.")
         t0 = time.perf_counter()
         team = self.team(states)
         x0 = np.asarray(states, dtype=np.float64)[int(agent)]

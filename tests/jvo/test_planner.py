@@ -221,12 +221,29 @@ def test_warm_sides_go_by_row_id_when_a_group_holds_a_subset_of_its_rows():
         prob = planner.agent_problem(team, 0)
         warm = planner._warm_sides(0, prob)
         held = warm >= 0
-        ids = planner._prev_obs_sides[0, prob.group_obstacle, np.minimum(prob.group_step + 1, 9)]
+        ids = np.where(prob.group_stop, planner._prev_stop_sides[0, prob.group_obstacle],
+                       planner._prev_obs_sides[0, prob.group_obstacle,
+                                               np.minimum(prob.group_step + 1, 9)])
         assert np.array_equal(prob.row_side[prob.group_ptr[:-1][held] + warm[held]], ids[held])
         sizes = np.diff(prob.group_ptr)
         assert np.all(warm < sizes)
-        first = prob.group_step == 0
+        first = (prob.group_step == 0) & ~prob.group_stop
         subsets += bool(first.any() and sizes[first].max() < sizes[~first].max())
         plan = planner.plan_all(states)[0]
         states = np.concatenate([plan.x[0, :2], plan.x[0, 2:]])[None]
     assert subsets >= 1  # the first step's group was a strict subset of its rows
+
+
+@pytest.mark.parametrize("agent", [1.5, "0", True, -1, 2])
+def test_plan_refuses_an_agent_that_is_not_an_index(agent):
+    scen = jvo.scenarios.antipodal_circle(2, 1.0, 0.2)
+    planner = jvo.Planner(jvo.Params(horizon=4), scen)
+    with pytest.raises(jvo.StateError, match="agent must be an integer"):
+        planner.plan(scen.initial_states, agent)
+
+
+def test_planner_refuses_a_horizon_that_cannot_fit_in_memory(monkeypatch):
+    monkeypatch.setenv("JVO_MEMORY_LIMIT_GB", "0.001")
+    scen = jvo.scenarios.antipodal_circle(4, 2.0, 0.2)
+    with pytest.raises(jvo.JvoError, match="memory|GiB|GB"):
+        jvo.Planner(jvo.Params(horizon=400), scen)
