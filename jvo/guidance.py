@@ -161,7 +161,7 @@ def _pair_sq_distance(a, b, P: _Packed, o) -> np.ndarray:
     ax, ay, bx, by = a[:, :1], a[:, 1:], b[:, :1], b[:, 1:]  # shape: (K, 1)
     ex, ey = bx - ax, by - ay
     ee = ex * ex + ey * ey
-    einv = np.divide(1.0, ee, out=np.zeros_like(ee), where=ee > 0.0)
+    einv = np.divide(1.0, ee, out=np.zeros_like(ee), where=ee > np.finfo(float).tiny)  # else a point
     d2 = np.minimum(
         np.minimum(
             _sq_point_segment(ax, ay, sx, sy, dx, dy, inv), _sq_point_segment(bx, by, sx, sy, dx, dy, inv)

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 
@@ -77,6 +77,7 @@ def hull_detour(start, goal, polygon, c, k=2000):
 
 @settings(max_examples=200, deadline=None)
 @given(st.integers(0, 2**32 - 1), point, point)
+@example(seed=0, a=np.zeros(2), b=np.array([0.0, 1.0590125236155818e-159]))  # |b − a|² subnormal
 def test_segment_distance_matches_dense_sampling(seed, a, b):
     poly = random_convex(np.random.default_rng(seed), np.zeros(2), 2.0)
     got = segment_distance(a[None], b[None], [poly])[0, 0]
