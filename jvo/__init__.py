@@ -25,6 +25,8 @@ from ._errors import ResourceError as ResourceError
 from ._errors import ScenarioError as ScenarioError
 from ._errors import SimulationError as SimulationError
 from ._errors import StateError as StateError
+from ._errors import StudyError as StudyError
+from ._errors import StudyWarning as StudyWarning
 from .params import Params as Params
 from .planner import Plan as Plan
 from .planner import Planner as Planner
@@ -39,7 +41,8 @@ except _metadata.PackageNotFoundError:  # pragma: no cover - running from a sour
 
 __all__ = [
     "DataFileError", "JvoError", "Params", "ParamsError", "Plan", "Planner", "ResourceError", "Run",
-    "Scenario", "ScenarioError", "SimulationError", "StateError", "fallback", "geometry", "limits",
+    "Scenario", "ScenarioError", "SimulationError", "StateError", "StudyError", "StudyWarning",
+    "fallback", "geometry", "limits",
     "metrics", "models", "plot", "prediction", "problem", "registry", "risk", "scenarios", "simulate",
     "step_one",
 ]
