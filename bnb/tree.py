@@ -191,8 +191,9 @@ class Tree:
         ProxQP runs in stages: a short warm-started run (enough for most nodes), then a longer one
         continuing from where it stopped; if it is still unsolved, an LP feasibility check (HiGHS)
         prunes an infeasible relaxation; only then the longest run and a cold one, each cut to what
-        is left of the time limit. Between stages the current iterate is checked: its Lagrangian bound may already prune the node, and its diverging multipliers may
-        already prove it infeasible (ProxQP's own detection is slow on these problems).
+        is left of the time limit. Between stages the current iterate is checked: its Lagrangian
+        bound may already prune the node, and its diverging multipliers may already prove it
+        infeasible (ProxQP's own detection is slow on these problems).
         """
         fixed, excluded = node
         self.nodes += 1

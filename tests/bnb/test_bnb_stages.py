@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+
 import bnb
 from bnb import relaxation
 
