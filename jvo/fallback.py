@@ -48,7 +48,9 @@ __all__ = ["FallbackReport", "FallbackPlan", "Level", "assess", "first_step_rows
 class Level:
     """Priority levels a plan meets, counted from the top (SPEC §6); `assess` computes them.
 
-    0: the polygons' geometry fails at the first step (least penetration applied);
+    0: the polygons' geometry fails at the first step (least penetration applied), counting
+       the stop points (`FallbackReport.stop_penetration` > 0 with ``polygon_penetration`` 0:
+       the positions clear the walls, only the braking certificate is relaxed);
     1: polygons hold at the first step, its VO geometry fails (least penetration applied);
     2: the whole first step's geometry holds, a later step's fails;
     3: the geometry holds at every step, some tightening fails;
