@@ -245,9 +245,9 @@ def _angular_neighbours(normals, valid, rows):
     pair = valid[:, :, None] & valid[:, None, :] & ~jnp.eye(valid.shape[1], dtype=bool)[None]
     nxt = jnp.argmin(jnp.where(pair, diff, jnp.inf), axis=-1)  # shape: (O, E)
     prv = jnp.argmin(jnp.where(pair, 2 * jnp.pi - diff, jnp.inf), axis=-1)
-    hit_next = jnp.take_along_axis(rows, jnp.broadcast_to(prv[None], rows.shape), axis=-1)
-    hit_prev = jnp.take_along_axis(rows, jnp.broadcast_to(nxt[None], rows.shape), axis=-1)
-    return valid[None] & (hit_next | hit_prev)
+    prev_in = jnp.take_along_axis(rows, jnp.broadcast_to(prv[None], rows.shape), axis=-1)
+    next_in = jnp.take_along_axis(rows, jnp.broadcast_to(nxt[None], rows.shape), axis=-1)
+    return valid[None] & (prev_in | next_in)  # row e's predecessor or successor is in ``rows``
 
 
 def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid,

@@ -449,3 +449,22 @@ def test_stop_point_certifies_a_braking_manoeuvre(vx, vy, ux, uy, angle, offset,
         p, v_next = p + tau * v + 0.5 * tau**2 * brake, v + tau * brake
         assert v_next @ v >= 0.0 and np.linalg.norm(v_next) <= np.linalg.norm(v)
         v = v_next
+
+
+def test_stop_rows_are_the_usable_rows_and_their_angular_neighbours():
+    """A stop point may use the chord rule's rows and the rows beside them by angle: for a square
+    (edges then chamfers, `obs.pack`), an edge brings its two corner rows, a corner its two edges."""
+    from jvo.problem import _angular_neighbours
+
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    triangle = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    normals, _, valid = obs.pack([square, triangle])
+    rows = np.zeros((2, *valid.shape), bool)
+    rows[0, 0, 0] = True  # the square's bottom edge
+    rows[1, 0, 5] = True  # the square's corner at vertex 1, (2, 0)
+    rows[1, 1, 1] = True  # the triangle's hypotenuse
+    got = np.asarray(_angular_neighbours(normals, valid, rows))
+    assert set(np.flatnonzero(got[0, 0])) == {4, 5}  # corners at (0, 0) and (2, 0)
+    assert set(np.flatnonzero(got[1, 0])) == {0, 1}  # the bottom and right edges
+    assert set(np.flatnonzero(got[1, 1])) == {5, 6}  # corners at (1, 0) and (0, 1)
+    assert not np.any(got & ~valid[None])  # never a padding row
