@@ -72,16 +72,26 @@ def instances(args):
 
 def run_bnb(prob, structure, args):
     sol = bnb.solve(prob, time_limit=args.time_limit)
-    out = {"bnb": dict(time=sol.time, objective=sol.objective, nodes=sol.nodes,
-                       status=sol.status.name.lower(), qp_time=sol.stats.qp_time)}
-    if sol.sides is not None and structure is not None and structure[0] * structure[1] == (
-        prob.n_groups
-    ):
+    out = {
+        "bnb": dict(
+            time=sol.time,
+            objective=sol.objective,
+            nodes=sol.nodes,
+            status=sol.status.name.lower(),
+            qp_time=sol.stats.qp_time,
+        )
+    }
+    if sol.sides is not None and structure is not None and structure[0] * structure[1] == (prob.n_groups):
         warm = shifted_sides(sol.sides, *structure)
         ws = bnb.solve(prob, warm_sides=warm, time_limit=args.time_limit)
-        out["bnb+warm"] = dict(time=ws.time, objective=ws.objective, nodes=ws.nodes,
-                               status=ws.status.name.lower(), qp_time=ws.stats.qp_time,
-                               warm_optimal=ws.stats.warm_sides_optimal)
+        out["bnb+warm"] = dict(
+            time=ws.time,
+            objective=ws.objective,
+            nodes=ws.nodes,
+            status=ws.status.name.lower(),
+            qp_time=ws.stats.qp_time,
+            warm_optimal=ws.stats.warm_sides_optimal,
+        )
     return out
 
 
@@ -99,8 +109,11 @@ def run_reference(name, fn, prob, args):
 def summarise(rows, solvers, time_limit):
     best = {}
     for inst, res in rows.items():
-        objs = [r["objective"] for r in res.values() if "objective" in r and
-                r["objective"] is not None and math.isfinite(r["objective"])]
+        objs = [
+            r["objective"]
+            for r in res.values()
+            if "objective" in r and r["objective"] is not None and math.isfinite(r["objective"])
+        ]
         best[inst] = min(objs) if objs else math.inf
     table = {}
     for s in solvers:
@@ -113,7 +126,8 @@ def summarise(rows, solvers, time_limit):
             ran += 1
             ok = (math.isinf(best[inst]) and math.isinf(r["objective"])) or (
                 math.isfinite(r["objective"])
-                and abs(r["objective"] - best[inst]) <= REL * max(1.0, abs(best[inst])))
+                and abs(r["objective"] - best[inst]) <= REL * max(1.0, abs(best[inst]))
+            )
             correct += ok
             times.append(r["time"] if ok else max(r["time"], time_limit))
             if r.get("nodes") is not None:
@@ -123,8 +137,11 @@ def summarise(rows, solvers, time_limit):
             continue
         t = np.array(times)
         table[s] = dict(
-            ran=ran, skipped=skipped, correct=correct / ran,
-            median_ms=float(np.median(t) * 1e3), p90_ms=float(np.percentile(t, 90) * 1e3),
+            ran=ran,
+            skipped=skipped,
+            correct=correct / ran,
+            median_ms=float(np.median(t) * 1e3),
+            p90_ms=float(np.percentile(t, 90) * 1e3),
             sgm=float(np.exp(np.mean(np.log(t + SHIFT))) - SHIFT),
             nodes=float(np.median(nodes)) if nodes else None,
         )
@@ -143,8 +160,9 @@ def header() -> dict:
             return "not installed"
 
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=_ROOT,
-                                capture_output=True, text=True, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=_ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
     cpu = platform.processor() or platform.machine()
@@ -156,9 +174,15 @@ def header() -> dict:
     except OSError:
         pass
     return dict(
-        date=datetime.datetime.now().isoformat(timespec="seconds"), commit=commit, cpu=cpu,
-        python=platform.python_version(), bnb=bnb.__version__, proxsuite=version("proxsuite"),
-        numpy=version("numpy"), pyscipopt=version("PySCIPOpt"), gurobipy=version("gurobipy"),
+        date=datetime.datetime.now().isoformat(timespec="seconds"),
+        commit=commit,
+        cpu=cpu,
+        python=platform.python_version(),
+        bnb=bnb.__version__,
+        proxsuite=version("proxsuite"),
+        numpy=version("numpy"),
+        pyscipopt=version("PySCIPOpt"),
+        gurobipy=version("gurobipy"),
         daqp=version("daqp"),
     )
 
@@ -180,7 +204,8 @@ def markdown(head, table, n_inst) -> str:
         nodes = "–" if v["nodes"] is None else f"{v['nodes']:.0f}"
         lines.append(
             f"| {s} | {v['ran']} | {v['skipped']} | {100 * v['correct']:.0f} % | "
-            f"{v['median_ms']:.2f} | {v['p90_ms']:.2f} | {v['sgm_ratio']:.2f} | {nodes} |")
+            f"{v['median_ms']:.2f} | {v['p90_ms']:.2f} | {v['sgm_ratio']:.2f} | {nodes} |"
+        )
     return "\n".join(lines)
 
 
@@ -192,8 +217,12 @@ def main(argv=None) -> int:
     ap.add_argument("--grid", help="cells NxNEIGHBOURS, comma separated, e.g. 20x3,20x5")
     ap.add_argument("--solvers", default="bnb,scip,gurobi,daqp")
     ap.add_argument("--time-limit", type=float, default=None, help="seconds per solve")
-    ap.add_argument("--daqp-max-binaries", type=int, default=None,
-                    help="skip DAQP above this many binaries (default 120 small, 200 full)")
+    ap.add_argument(
+        "--daqp-max-binaries",
+        type=int,
+        default=None,
+        help="skip DAQP above this many binaries (default 120 small, 200 full)",
+    )
     ap.add_argument("--out", default=str(_HERE / "results"))
     args = ap.parse_args(argv)
     if args.time_limit is None:
@@ -212,14 +241,20 @@ def main(argv=None) -> int:
             if s not in solvers:
                 solvers.append(s)
         rows[name] = res
-        print(f"{name}: n={prob.n} groups={prob.n_groups} " + ", ".join(
-            f"{s} {r['time'] * 1e3:.1f} ms" if "time" in r else f"{s} skipped"
-            for s, r in res.items()), file=sys.stderr, flush=True)
+        print(
+            f"{name}: n={prob.n} groups={prob.n_groups} "
+            + ", ".join(
+                f"{s} {r['time'] * 1e3:.1f} ms" if "time" in r else f"{s} skipped" for s, r in res.items()
+            ),
+            file=sys.stderr,
+            flush=True,
+        )
     head = header()
     table = summarise(rows, solvers, args.time_limit)
     print(markdown(head, table, len(rows)))
-    skipped = {s: sorted({r[s]["skipped"] for r in rows.values() if "skipped" in r.get(s, {})})
-               for s in solvers}
+    skipped = {
+        s: sorted({r[s]["skipped"] for r in rows.values() if "skipped" in r.get(s, {})}) for s in solvers
+    }
     for s, why in skipped.items():
         if why:
             print(f"\n{s} skipped some instances: {'; '.join(why)}")
@@ -227,8 +262,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     tag = "small" if args.small else ("replay" if args.instances else "full")
     path = out / f"bnb-{tag}-{head['date'].replace(':', '')}.json"
-    path.write_text(json.dumps(dict(header=head, table=table, instances=rows), indent=1,
-                               default=float))
+    path.write_text(json.dumps(dict(header=head, table=table, instances=rows), indent=1, default=float))
     print(f"\nwrote {path}", file=sys.stderr)
     return 0
 

@@ -39,16 +39,19 @@ def options(horizon: int) -> dict:
         "knn-4": dict(neighbours="knn", k_nearest=4),
         "ttc": lead,
         "ttc-trunc": dict(lead, vo_horizon=T, ttc_window=horizon * 0.05 + T),
-        "ttc-trunc-nrisk": dict(lead, vo_horizon=T, ttc_window=horizon * 0.05 + T,
-                                risk_allocation="neighbour"),
+        "ttc-trunc-nrisk": dict(
+            lead, vo_horizon=T, ttc_window=horizon * 0.05 + T, risk_allocation="neighbour"
+        ),
         "ttc-cap5": dict(lead, tightening_steps=5),
         "ttc-nrisk": dict(lead, risk_allocation="neighbour"),
         "ttc-early": dict(lead, ttc_margin=0.3, ttc_window=2.0),
         "ttc-early-nrisk": dict(lead, ttc_margin=0.3, ttc_window=2.0, risk_allocation="neighbour"),
-        "ttc-early-nrisk-trunc": dict(lead, ttc_margin=0.3, ttc_window=2.0 + T,
-                                      risk_allocation="neighbour", vo_horizon=T),
-        "ttc-early-nrisk-cap5": dict(lead, ttc_margin=0.3, ttc_window=2.0,
-                                     risk_allocation="neighbour", tightening_steps=5),
+        "ttc-early-nrisk-trunc": dict(
+            lead, ttc_margin=0.3, ttc_window=2.0 + T, risk_allocation="neighbour", vo_horizon=T
+        ),
+        "ttc-early-nrisk-cap5": dict(
+            lead, ttc_margin=0.3, ttc_window=2.0, risk_allocation="neighbour", tightening_steps=5
+        ),
         "default": None,  # jvo.Params() as shipped
     }
 
@@ -81,13 +84,23 @@ def run_one(job):
     m = metrics.summarize(run, scen)
     times = run.solve_time.ravel() * 1e3
     return dict(
-        option=option, task=task, seed=seed, duration=duration, safe=m["safe"],
-        reached=m["reached"], success=m["success"], min_distance=m["min_distance"],
-        soft_steps=m["soft_steps"], soft_fraction=m["soft_fraction"], max_slack=m["max_slack"],
+        option=option,
+        task=task,
+        seed=seed,
+        duration=duration,
+        safe=m["safe"],
+        reached=m["reached"],
+        success=m["success"],
+        min_distance=m["min_distance"],
+        soft_steps=m["soft_steps"],
+        soft_fraction=m["soft_fraction"],
+        max_slack=m["max_slack"],
         settle_error=float(np.nanmax(m["settle_error_m"])),
         time_to_goal=float(np.nanmax(np.array(m["time_to_goal_s"], dtype=float))),
-        solve_ms_median=float(np.median(times)), solve_ms_p90=float(np.percentile(times, 90)),
-        solve_ms_max=float(times.max()), nodes_mean=float(run.nodes.mean()),
+        solve_ms_median=float(np.median(times)),
+        solve_ms_p90=float(np.percentile(times, 90)),
+        solve_ms_max=float(times.max()),
+        nodes_mean=float(run.nodes.mean()),
     )
 
 

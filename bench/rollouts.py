@@ -85,8 +85,10 @@ def main() -> int:
     A, B = params.model.A, params.model.B
     Ph, Wh = rollouts._sqrt_psd(params.P), rollouts._sqrt_psd(params.W)
     key = jax.random.key(0)
+
     def jax_fn():
         return rollouts.rollout(x0, us, params, key, S).block_until_ready()
+
     jax_fn()
     t_jax = best_of(jax_fn, 3)
     # the floor of any rollout that draws the same unit normals: drawing them alone
@@ -100,32 +102,54 @@ def main() -> int:
     # with the row counting of empirical_risk (the whole Monte-Carlo risk estimate)
     team = planner.team(x0)
     plans = planner.plan_team(team, x0)
+
     def risk_fn():
         return rollouts.empirical_risk(planner, x0, plans, team, n_samples=S)
+
     risk_fn()
     t_risk = best_of(risk_fn, 2)
     work = S * n * N
-    rows = [("jvo.rollouts.rollout (JAX, vmap)", t_jax), ("numpy loop (samples x steps)", t_loop),
-            ("numpy vectorised over samples", t_vec), ("jvo.rollouts.empirical_risk (rows counted)", t_risk),
-            (f"drawing the {n_normals:,} unit normals alone (the floor)", t_draw)]
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).resolve().parents[1]).stdout.strip()
-    print(f"rollouts: {n} agents x N = {N}, {S:,} samples ({work:,} agent-steps); jvo "
-          f"{jvo.__version__} {commit}, {platform.processor() or platform.machine()}, "
-          f"{datetime.date.today()}; numpy loop timed on {S_loop:,} samples and scaled\n")
+    rows = [
+        ("jvo.rollouts.rollout (JAX, vmap)", t_jax),
+        ("numpy loop (samples x steps)", t_loop),
+        ("numpy vectorised over samples", t_vec),
+        ("jvo.rollouts.empirical_risk (rows counted)", t_risk),
+        (f"drawing the {n_normals:,} unit normals alone (the floor)", t_draw),
+    ]
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    ).stdout.strip()
+    print(
+        f"rollouts: {n} agents x N = {N}, {S:,} samples ({work:,} agent-steps); jvo "
+        f"{jvo.__version__} {commit}, {platform.processor() or platform.machine()}, "
+        f"{datetime.date.today()}; numpy loop timed on {S_loop:,} samples and scaled\n"
+    )
     print("| method | time [s] | agent-steps / s | vs the numpy loop |")
     print("|---|---|---|---|")
     for name, t in rows:
         print(f"| {name} | {t:.3f} | {work / t:,.0f} | {t_loop / t:.1f}× |")
     args.out.mkdir(parents=True, exist_ok=True)
     out = args.out / ("rollouts-small.json" if args.small else "rollouts.json")
-    out.write_text(json.dumps({
-        "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
-        "agents": n, "horizon": N, "samples": S, "loop_samples": S_loop,
-        "seconds": {name: t for name, t in rows},
-        "speedup_vs_numpy_loop": t_loop / t_jax, "speedup_vs_numpy_vectorised": t_vec / t_jax,
-        "draw_floor_vs_numpy_loop": t_loop / t_draw,
-    }, indent=2))
+    out.write_text(
+        json.dumps(
+            {
+                "date": datetime.datetime.now().isoformat(timespec="seconds"),
+                "commit": commit,
+                "agents": n,
+                "horizon": N,
+                "samples": S,
+                "loop_samples": S_loop,
+                "seconds": {name: t for name, t in rows},
+                "speedup_vs_numpy_loop": t_loop / t_jax,
+                "speedup_vs_numpy_vectorised": t_vec / t_jax,
+                "draw_floor_vs_numpy_loop": t_loop / t_draw,
+            },
+            indent=2,
+        )
+    )
     print(f"\nwrote {out}")
     return 0
 

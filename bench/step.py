@@ -60,8 +60,8 @@ def numpy_agent(states, refs, radii, deltas, params, mats, i):
     c = np.sqrt(1 - s * s)
     px, py = p_hat[..., 0], p_hat[..., 1]
     normals = np.stack(
-        [np.stack([s * px + c * py, -c * px + s * py], -1),
-         np.stack([s * px - c * py, c * px + s * py], -1)], axis=2
+        [np.stack([s * px + c * py, -c * px + s * py], -1), np.stack([s * px - c * py, c * px + s * py], -1)],
+        axis=2,
     )  # shape: (n, N, 2, 2)
     offsets = np.einsum("jkmd,jd->jkm", normals, vel)
     var = np.einsum("jkmd,kde,jkme->jkm", normals, mats["SigmaV"], normals)
@@ -87,25 +87,30 @@ def bench_step(sizes, horizons, batch, repeats):
             params = jvo.Params(horizon=N)
             scen = jvo.scenarios.antipodal_circle(n, 10.0, 0.1)
             rng = np.random.default_rng(0)
-            states = scen.initial_states + np.concatenate(
-                [np.zeros((n, 2)), rng.normal(size=(n, 2))], 1)
+            states = scen.initial_states + np.concatenate([np.zeros((n, 2)), rng.normal(size=(n, 2))], 1)
             deltas = np.full(n, params.delta)
             mats = qp_matrices(params)
             np_mats = {k: np.asarray(v) for k, v in mats._asdict().items()}
             args = (states, scen.references, scen.radii, deltas)
-            t_jax = time_it(
-                lambda: jax.block_until_ready(team_problems(*args, mats, params)), repeats)
-            t_np = time_it(
-                lambda: [numpy_agent(*args, params, np_mats, i) for i in range(n)], repeats)
+            t_jax = time_it(lambda: jax.block_until_ready(team_problems(*args, mats, params)), repeats)
+            t_np = time_it(lambda: [numpy_agent(*args, params, np_mats, i) for i in range(n)], repeats)
             b_args = tuple(np.broadcast_to(a, (batch,) + a.shape).copy() for a in args)
             b_args[0][..., 2:] += rng.normal(size=(batch, n, 2)) * 0.1
-            t_jax_b = time_it(
-                lambda: jax.block_until_ready(team_problems(*b_args, mats, params)), repeats)
-            rows.append(dict(n=n, N=N, jax_ms=1e3 * t_jax, numpy_ms=1e3 * t_np,
-                             speedup=t_np / t_jax, batch=batch, jax_batch_ms=1e3 * t_jax_b,
-                             numpy_batch_ms=1e3 * t_np * batch,
-                             batch_speedup=t_np * batch / t_jax_b))
-            print(f"n={n} N={N}: jax {1e3*t_jax:.2f} ms, numpy {1e3*t_np:.2f} ms", file=sys.stderr)
+            t_jax_b = time_it(lambda: jax.block_until_ready(team_problems(*b_args, mats, params)), repeats)
+            rows.append(
+                dict(
+                    n=n,
+                    N=N,
+                    jax_ms=1e3 * t_jax,
+                    numpy_ms=1e3 * t_np,
+                    speedup=t_np / t_jax,
+                    batch=batch,
+                    jax_batch_ms=1e3 * t_jax_b,
+                    numpy_batch_ms=1e3 * t_np * batch,
+                    batch_speedup=t_np * batch / t_jax_b,
+                )
+            )
+            print(f"n={n} N={N}: jax {1e3 * t_jax:.2f} ms, numpy {1e3 * t_np:.2f} ms", file=sys.stderr)
     return rows
 
 
@@ -127,8 +132,7 @@ def bench_split(steps):
     for t in range(steps):
         x = run.observed[t]
         t0 = time.perf_counter()
-        out = jax.block_until_ready(team_problems(
-            x, scen.references, scen.radii, pl.deltas, pl.mats, params))
+        out = jax.block_until_ready(team_problems(x, scen.references, scen.radii, pl.deltas, pl.mats, params))
         t1 = time.perf_counter()
         team = planner_mod._to_numpy(out)
         pl._x0 = x
@@ -146,8 +150,7 @@ def bench_split(steps):
         split["geometry"] += t1 - t0
         split["handoff"] += t2 - t1
         split["total"] += t3 - t0
-    split["python"] = split["total"] - split["geometry"] - split["handoff"] - split["assembly"] \
-        - split["bnb"]
+    split["python"] = split["total"] - split["geometry"] - split["handoff"] - split["assembly"] - split["bnb"]
     per_step = {k: 1e3 * v / steps for k, v in split.items()}
     per_step["agent_median"] = 1e3 * float(np.median(per_agent))
     per_step["agent_p90"] = 1e3 * float(np.percentile(per_agent, 90))
@@ -156,13 +159,16 @@ def bench_split(steps):
 
 def header():
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=False).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
     except OSError:
         commit = "?"
-    return (f"jvo {jvo.__version__} (commit {commit}), jax {jax.__version__}, "
-            f"{datetime.date.today()}, {platform.processor() or platform.machine()}, "
-            f"{platform.python_version()}")
+    return (
+        f"jvo {jvo.__version__} (commit {commit}), jax {jax.__version__}, "
+        f"{datetime.date.today()}, {platform.processor() or platform.machine()}, "
+        f"{platform.python_version()}"
+    )
 
 
 def main(argv=None):
@@ -177,20 +183,28 @@ def main(argv=None):
         rows = bench_step([4, 20, 50], [10, 25, 50], batch=100, repeats=10)
         split, _ = bench_split(steps=250)
     print(f"## Batched JAX team step vs per-agent numpy loop\n\n{header()}\n")
-    print("| n | N | JAX step [ms] | numpy loop [ms] | speed-up | batch | JAX batch [ms] "
-          "| numpy batch [ms] | batch speed-up |")
+    print(
+        "| n | N | JAX step [ms] | numpy loop [ms] | speed-up | batch | JAX batch [ms] "
+        "| numpy batch [ms] | batch speed-up |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['n']} | {r['N']} | {r['jax_ms']:.3f} | {r['numpy_ms']:.3f} | "
-              f"{r['speedup']:.1f}x | {r['batch']} | {r['jax_batch_ms']:.2f} | "
-              f"{r['numpy_batch_ms']:.1f} | {r['batch_speedup']:.1f}x |")
+        print(
+            f"| {r['n']} | {r['N']} | {r['jax_ms']:.3f} | {r['numpy_ms']:.3f} | "
+            f"{r['speedup']:.1f}x | {r['batch']} | {r['jax_batch_ms']:.2f} | "
+            f"{r['numpy_batch_ms']:.1f} | {r['batch_speedup']:.1f}x |"
+        )
     print("\n## One control step of the 20-agent circle (N = 25), ms per step\n")
-    print("| geometry (JAX) | hand-off | assembly | B&B | Python | total | per agent (mean) "
-          "| per agent-step median / p90 |")
+    print(
+        "| geometry (JAX) | hand-off | assembly | B&B | Python | total | per agent (mean) "
+        "| per agent-step median / p90 |"
+    )
     print("|---|---|---|---|---|---|---|---|")
-    print(f"| {split['geometry']:.2f} | {split['handoff']:.2f} | {split['assembly']:.2f} | "
-          f"{split['bnb']:.2f} | {split['python']:.2f} | {split['total']:.2f} | "
-          f"{split['total'] / 20:.2f} | {split['agent_median']:.2f} / {split['agent_p90']:.2f} |")
+    print(
+        f"| {split['geometry']:.2f} | {split['handoff']:.2f} | {split['assembly']:.2f} | "
+        f"{split['bnb']:.2f} | {split['python']:.2f} | {split['total']:.2f} | "
+        f"{split['total'] / 20:.2f} | {split['agent_median']:.2f} / {split['agent_p90']:.2f} |"
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"header": header(), "step": rows, "split_ms": split}, indent=2))
 

@@ -63,22 +63,39 @@ def point(planner_name, n, horizon, trials, steps) -> dict:
         pooled.append(times.ravel())
     ms = 1e3 * np.asarray(means)
     allms = 1e3 * np.concatenate(pooled)
-    return {"planner": planner_name, "agents": n, "horizon": horizon, "trials": trials,
-            "steps": steps, "trial_means_ms": ms.tolist(), "median_ms": float(np.median(ms)),
-            "min_ms": float(ms.min()), "max_ms": float(ms.max()),
-            "median_agent_step_ms": float(np.median(allms)),
-            "p90_agent_step_ms": float(np.percentile(allms, 90))}
+    return {
+        "planner": planner_name,
+        "agents": n,
+        "horizon": horizon,
+        "trials": trials,
+        "steps": steps,
+        "trial_means_ms": ms.tolist(),
+        "median_ms": float(np.median(ms)),
+        "min_ms": float(ms.min()),
+        "max_ms": float(ms.max()),
+        "median_agent_step_ms": float(np.median(allms)),
+        "p90_agent_step_ms": float(np.percentile(allms, 90)),
+    }
 
 
 def _meta() -> dict:
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, cwd=Path(__file__).parent, check=False).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            check=False,
+        ).stdout.strip()
     except OSError:
         commit = ""
-    return {"jvo": jvo.__version__, "date": datetime.datetime.now().isoformat(timespec="seconds"),
-            "cpu": platform.processor() or platform.machine(), "python": platform.python_version(),
-            "commit": commit or "unknown"}
+    return {
+        "jvo": jvo.__version__,
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "cpu": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "commit": commit or "unknown",
+    }
 
 
 def table(rows, sweep: str, field: str = "trial") -> str:
@@ -112,9 +129,10 @@ def figure(rows, sweep: str, path: Path) -> None:
     for p in dict.fromkeys(r["planner"] for r in rows):
         pts = sorted((r for r in rows if r["planner"] == p), key=lambda r: r[key])
         x = [r[key] for r in pts]
-        line, = ax.plot(x, [r["median_ms"] for r in pts], marker="o", label=p)
-        ax.fill_between(x, [r["min_ms"] for r in pts], [r["max_ms"] for r in pts], alpha=0.25,
-                        color=line.get_color())
+        (line,) = ax.plot(x, [r["median_ms"] for r in pts], marker="o", label=p)
+        ax.fill_between(
+            x, [r["min_ms"] for r in pts], [r["max_ms"] for r in pts], alpha=0.25, color=line.get_color()
+        )
     ax.set_yscale("log")
     ax.set_xlabel("prediction horizon N" if key == "horizon" else "number of agents")
     ax.set_ylabel("computing time per agent per step [ms]")
@@ -132,8 +150,12 @@ def main(argv=None) -> int:
     ap.add_argument("--agents", default="4,8,12,16,20", help="n of the agent sweep")
     ap.add_argument("--agents-horizon", type=int, default=10, help="N of the agent sweep")
     ap.add_argument("--trials", type=int, default=20, help="closed loops per point (paper: 20)")
-    ap.add_argument("--duration", type=float, default=3.0,
-                    help="simulated time per trial [s] (the crossing is over by ~3 s)")
+    ap.add_argument(
+        "--duration",
+        type=float,
+        default=3.0,
+        help="simulated time per trial [s] (the crossing is over by ~3 s)",
+    )
     ap.add_argument("--sweeps", default="horizon,agents")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "timing")
     args = ap.parse_args(argv)
@@ -154,27 +176,41 @@ def main(argv=None) -> int:
             for p in planners:
                 r = point(p, n, N, args.trials, steps)
                 rows[sweep].append(r)
-                print(f"{sweep}: {p:6s} n = {n:2d} N = {N:2d}: mean per trial, median "
-                      f"{r['median_ms']:.3f} ms ({r['min_ms']:.3f}–{r['max_ms']:.3f}); agent-steps "
-                      f"median {r['median_agent_step_ms']:.3f}, p90 {r['p90_agent_step_ms']:.3f} ms",
-                      flush=True)
+                print(
+                    f"{sweep}: {p:6s} n = {n:2d} N = {N:2d}: mean per trial, median "
+                    f"{r['median_ms']:.3f} ms ({r['min_ms']:.3f}–{r['max_ms']:.3f}); agent-steps "
+                    f"median {r['median_agent_step_ms']:.3f}, p90 {r['p90_agent_step_ms']:.3f} ms",
+                    flush=True,
+                )
     meta = _meta()
-    meta.update(trials=args.trials, duration_s=args.duration, steps=steps,
-                wall_s=time.perf_counter() - t0, small=args.small)
+    meta.update(
+        trials=args.trials,
+        duration_s=args.duration,
+        steps=steps,
+        wall_s=time.perf_counter() - t0,
+        small=args.small,
+    )
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "timing.json").write_text(json.dumps({"meta": meta, **rows}, indent=2))
-    text = [f"Computing time per agent per step [ms]: the mean over each trial's agent-steps, median "
-            f"over {args.trials} trials (min–max over trials); then the median / p90 over all "
-            f"agent-steps. {steps} steps per trial; jvo {meta['jvo']}, {meta['date']}, "
-            f"{meta['cpu']}, commit {meta['commit']}\n"]
-    titles = {"horizon": f"Against the horizon ({args.horizon_agents}-agent circle)",
-              "agents": f"Against the number of agents (N = {args.agents_horizon})"}
+    text = [
+        f"Computing time per agent per step [ms]: the mean over each trial's agent-steps, median "
+        f"over {args.trials} trials (min–max over trials); then the median / p90 over all "
+        f"agent-steps. {steps} steps per trial; jvo {meta['jvo']}, {meta['date']}, "
+        f"{meta['cpu']}, commit {meta['commit']}\n"
+    ]
+    titles = {
+        "horizon": f"Against the horizon ({args.horizon_agents}-agent circle)",
+        "agents": f"Against the number of agents (N = {args.agents_horizon})",
+    }
     for sweep in ("horizon", "agents"):
         if rows[sweep]:
-            text.append(f"\n### {titles[sweep]}: mean per trial\n\n" + table(rows[sweep], sweep)
-                        + f"\n### {titles[sweep]}: agent-step median / p90\n\n"
-                        + table(rows[sweep], sweep, "agent_step"))
+            text.append(
+                f"\n### {titles[sweep]}: mean per trial\n\n"
+                + table(rows[sweep], sweep)
+                + f"\n### {titles[sweep]}: agent-step median / p90\n\n"
+                + table(rows[sweep], sweep, "agent_step")
+            )
             figure(rows[sweep], sweep, out / f"timing_{sweep}.png")
     (out / "timing.md").write_text("".join(text))
     print("".join(text))

@@ -26,6 +26,15 @@ except _metadata.PackageNotFoundError:  # running from a source tree that is not
     __version__ = "0+unknown"
 
 __all__ = [
-    "BigM", "BnBError", "DisjunctiveQP", "Groups", "InputError", "PresolveReport", "Solution", "Stats",
-    "Status", "solve", "__version__",
+    "BigM",
+    "BnBError",
+    "DisjunctiveQP",
+    "Groups",
+    "InputError",
+    "PresolveReport",
+    "Solution",
+    "Stats",
+    "Status",
+    "solve",
+    "__version__",
 ]

@@ -75,7 +75,9 @@ def to_big_m(prob: DisjunctiveQP, M: float = 1e4) -> BigM:
     if M < M_required:
         logger.warning(
             "big-M %.3g is smaller than %.3g, the largest violation a grouped row reaches on the "
-            "box: the MIQP cuts off points of the disjunctive QP", M, M_required
+            "box: the MIQP cuts off points of the disjunctive QP",
+            M,
+            M_required,
         )
     eye = np.eye(nb)
     blocks_A, blocks_l, blocks_u = [], [], []
@@ -99,9 +101,18 @@ def to_big_m(prob: DisjunctiveQP, M: float = 1e4) -> BigM:
     P = np.zeros((n + nb, n + nb))
     P[:n, :n] = prob.P
     return BigM(
-        P=P, q=np.concatenate([prob.q, np.zeros(nb)]), const=prob.const,
-        A=np.vstack(blocks_A), l=np.concatenate(blocks_l), u=np.concatenate(blocks_u),
-        lb=np.concatenate([prob.lb, np.zeros(nb)]), ub=np.concatenate([prob.ub, np.ones(nb)]),
-        integer=np.concatenate([np.zeros(n, bool), np.ones(nb, bool)]), n=n,
-        binary_rows=rows.copy(), binary_group=binary_group, M=float(M), M_required=M_required,
+        P=P,
+        q=np.concatenate([prob.q, np.zeros(nb)]),
+        const=prob.const,
+        A=np.vstack(blocks_A),
+        l=np.concatenate(blocks_l),
+        u=np.concatenate(blocks_u),
+        lb=np.concatenate([prob.lb, np.zeros(nb)]),
+        ub=np.concatenate([prob.ub, np.ones(nb)]),
+        integer=np.concatenate([np.zeros(n, bool), np.ones(nb, bool)]),
+        n=n,
+        binary_rows=rows.copy(),
+        binary_group=binary_group,
+        M=float(M),
+        M_required=M_required,
     )

@@ -61,9 +61,11 @@ def proves_infeasible(A, l, u, lb, ub, z: np.ndarray, rtol: float = 1e-9) -> boo
     lo = terms.sum()
     if not np.isfinite(lo):
         return False
-    scale = np.abs(terms).sum() + np.abs(zz) @ np.where(np.isfinite(l), np.abs(l), 0.0) + np.abs(
-        zz
-    ) @ np.where(np.isfinite(u), np.abs(u), 0.0)
+    scale = (
+        np.abs(terms).sum()
+        + np.abs(zz) @ np.where(np.isfinite(l), np.abs(l), 0.0)
+        + np.abs(zz) @ np.where(np.isfinite(u), np.abs(u), 0.0)
+    )
     return bool(lo - h > rtol * max(scale, 1e-300))
 
 

@@ -29,8 +29,9 @@ class Polished:
     rounds: int
 
 
-def polish(P, q, G, L, U, z0: np.ndarray, x0: np.ndarray, *, tol: float = 1e-9,
-           max_rounds: int = 8) -> Polished | None:
+def polish(
+    P, q, G, L, U, z0: np.ndarray, x0: np.ndarray, *, tol: float = 1e-9, max_rounds: int = 8
+) -> Polished | None:
     """Polish (x0, z0) for the QP above. G (k, n), L, U (k,), z0 (k,), x0 (n,). None on failure."""
     n = P.shape[0]
     k = G.shape[0]
@@ -65,7 +66,7 @@ def polish(P, q, G, L, U, z0: np.ndarray, x0: np.ndarray, *, tol: float = 1e-9,
         viol = np.maximum(gx - U, L - gx) / scale
         # wrong sign: an upper-active row pulling (ν < 0) or a lower-active row pushing (ν > 0),
         # except on equality rows (L = U) where either sign is right
-        eq = (L[act] == U[act])
+        eq = L[act] == U[act]
         sgn = np.where(upper[act], nu, -nu)
         numax = max(1.0, float(np.abs(nu).max(initial=0.0)))
         wrong = (sgn < -1e-9 * numax) & ~eq

@@ -77,11 +77,15 @@ def identity(prob: DisjunctiveQP) -> Reduced:
     bad = prob.always_on[holds_nowhere(prob)[prob.always_on]]
     infeasible = f"always-on row {int(bad[0])} holds nowhere (l = +inf or u = -inf)" if bad.size else None
     return Reduced(
-        always_rows=prob.always_on, group_rows=prob.group_rows, group_ptr=prob.group_ptr,
-        group_ids=np.arange(prob.n_groups), group_pos=np.arange(prob.group_rows.size)
-        - np.repeat(prob.group_ptr[:-1], sizes), fixed_pos=np.full(prob.n_groups, -1),
-        report=PresolveReport(n_groups_before=prob.n_groups, n_groups_after=prob.n_groups,
-                              infeasible=infeasible),
+        always_rows=prob.always_on,
+        group_rows=prob.group_rows,
+        group_ptr=prob.group_ptr,
+        group_ids=np.arange(prob.n_groups),
+        group_pos=np.arange(prob.group_rows.size) - np.repeat(prob.group_ptr[:-1], sizes),
+        fixed_pos=np.full(prob.n_groups, -1),
+        report=PresolveReport(
+            n_groups_before=prob.n_groups, n_groups_after=prob.n_groups, infeasible=infeasible
+        ),
     )
 
 

@@ -60,8 +60,11 @@ def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(groups, Groups):
         rows = np.asarray(groups.rows)
         ptr = np.asarray(groups.ptr)
-        if rows.ndim != 1 or ptr.ndim != 1 or ptr.size < 1 or not (
-            np.issubdtype(rows.dtype, np.integer) and np.issubdtype(ptr.dtype, np.integer)
+        if (
+            rows.ndim != 1
+            or ptr.ndim != 1
+            or ptr.size < 1
+            or not (np.issubdtype(rows.dtype, np.integer) and np.issubdtype(ptr.dtype, np.integer))
         ):
             raise BnBError("Groups(rows, ptr) needs 1-D integer arrays with ptr of size >= 1")
         if ptr[0] != 0 or ptr[-1] != rows.size or np.any(np.diff(ptr) <= 0):
@@ -78,8 +81,12 @@ def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
                 f"(valid indices 0..{m - 1})"
             )
         return _check_disjoint(rows.astype(np.int64), ptr.astype(np.int64).tolist())
-    if (isinstance(groups, np.ndarray) and groups.ndim == 2 and groups.shape[1] > 0
-            and np.issubdtype(groups.dtype, np.integer)):
+    if (
+        isinstance(groups, np.ndarray)
+        and groups.ndim == 2
+        and groups.shape[1] > 0
+        and np.issubdtype(groups.dtype, np.integer)
+    ):
         # Equal-sized groups (the planner's (G, M) layout): validate without a Python loop.
         G, M = groups.shape
         group_rows = groups.astype(np.int64).ravel()
@@ -95,9 +102,7 @@ def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(groups, np.ndarray) and groups.ndim == 2:
         groups = list(groups)
     if not isinstance(groups, Sequence | np.ndarray):
-        raise BnBError(
-            f"groups must be a sequence of int arrays of row indices, got {type(groups)}"
-        )
+        raise BnBError(f"groups must be a sequence of int arrays of row indices, got {type(groups)}")
     rows, ptr = [], [0]
     for g, grp in enumerate(groups):
         arr = np.asarray(grp)
@@ -185,9 +190,7 @@ class DisjunctiveQP:
         scale = max(1.0, float(np.abs(P).max()))
         asym = float(np.abs(P - P.T).max())
         if asym > PSD_RTOL * scale:
-            raise BnBError(
-                f"P must be symmetric: max |P - Pᵀ| = {asym:.3g} > {PSD_RTOL * scale:.3g}"
-            )
+            raise BnBError(f"P must be symmetric: max |P - Pᵀ| = {asym:.3g} > {PSD_RTOL * scale:.3g}")
         P = 0.5 * (P + P.T)
         eig = np.linalg.eigvalsh(P)
         if eig[0] < -PSD_RTOL * max(1.0, abs(eig[-1])):
@@ -220,8 +223,18 @@ class DisjunctiveQP:
         n_groups = len(group_ptr) - 1
         groups = tuple(group_rows[group_ptr[g] : group_ptr[g + 1]] for g in range(n_groups))
         for name, value in dict(
-            P=P, q=q, A=A, l=l, u=u, lb=lb, ub=ub, const=const, groups=groups,
-            group_rows=group_rows, group_ptr=group_ptr, always_on=np.flatnonzero(~in_group),
+            P=P,
+            q=q,
+            A=A,
+            l=l,
+            u=u,
+            lb=lb,
+            ub=ub,
+            const=const,
+            groups=groups,
+            group_rows=group_rows,
+            group_ptr=group_ptr,
+            always_on=np.flatnonzero(~in_group),
             lambda_min=max(0.0, float(eig[0])),
         ).items():
             if isinstance(value, np.ndarray):
@@ -279,15 +292,25 @@ class DisjunctiveQP:
         """(n_groups,) position within each group of its least violated row at x (first on ties)."""
         v = self.row_violation(x)[self.group_rows]
         ptr = self.group_ptr
-        return np.array([int(np.argmin(v[a:b])) for a, b in zip(ptr[:-1], ptr[1:], strict=True)],
-                        dtype=np.int64)
+        return np.array(
+            [int(np.argmin(v[a:b])) for a, b in zip(ptr[:-1], ptr[1:], strict=True)], dtype=np.int64
+        )
 
     # -- files ----------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write an `.npz` with P, q, A, l, u, lb, ub, const, group_rows, group_ptr (CSR groups)."""
         np.savez(
-            path, P=self.P, q=self.q, A=self.A, l=self.l, u=self.u, lb=self.lb, ub=self.ub,
-            const=np.float64(self.const), group_rows=self.group_rows, group_ptr=self.group_ptr,
+            path,
+            P=self.P,
+            q=self.q,
+            A=self.A,
+            l=self.l,
+            u=self.u,
+            lb=self.lb,
+            ub=self.ub,
+            const=np.float64(self.const),
+            group_rows=self.group_rows,
+            group_ptr=self.group_ptr,
         )
 
     @classmethod
@@ -309,8 +332,7 @@ class DisjunctiveQP:
         except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
             if "allow_pickle" in str(exc):
                 raise BnBError(f"{path}: holds pickled objects, refused (allow_pickle=False)") from None
-            raise BnBError(f"{path}: not a readable bnb problem file ({type(exc).__name__}: "
-                           f"{exc})") from None
+            raise BnBError(f"{path}: not a readable bnb problem file ({type(exc).__name__}: {exc})") from None
 
     @classmethod
     def _load(cls, path) -> DisjunctiveQP:
@@ -324,17 +346,27 @@ class DisjunctiveQP:
                 if missing:
                     raise BnBError(f"{path}: missing arrays {sorted(missing)}; it holds {f.files}")
                 rows, ptr = f["group_rows"], f["group_ptr"]
-                if ptr.ndim != 1 or ptr.size < 1 or ptr[0] != 0 or ptr[-1] != rows.size or (
-                    np.diff(ptr) < 0
-                ).any():
+                if (
+                    ptr.ndim != 1
+                    or ptr.size < 1
+                    or ptr[0] != 0
+                    or ptr[-1] != rows.size
+                    or (np.diff(ptr) < 0).any()
+                ):
                     raise BnBError(
-                        f"{path}: group_ptr must rise from 0 to len(group_rows) = {rows.size}, "
-                        f"got {ptr}"
+                        f"{path}: group_ptr must rise from 0 to len(group_rows) = {rows.size}, got {ptr}"
                     )
                 groups = [rows[a:b] for a, b in zip(ptr[:-1], ptr[1:], strict=True)]
                 get = {k: f[k] for k in ("lb", "ub") if k in f.files}
                 return cls(
-                    f["P"], f["q"], f["A"], f["l"], f["u"], groups, get.get("lb"), get.get("ub"),
+                    f["P"],
+                    f["q"],
+                    f["A"],
+                    f["l"],
+                    f["u"],
+                    groups,
+                    get.get("lb"),
+                    get.get("ub"),
                     float(f["const"]) if "const" in f.files else 0.0,
                 )
 

@@ -54,15 +54,17 @@ class Relaxation:
     `max_iter` its iteration limit (hitting it gives `QPStatus.UNKNOWN`).
     """
 
-    def __init__(self, P, q, A, lb, ub, l0, u0, *, eps_abs: float = 1e-7, max_iter: int = 200,
-                 max_iter_in: int = 30):
+    def __init__(
+        self, P, q, A, lb, ub, l0, u0, *, eps_abs: float = 1e-7, max_iter: int = 200, max_iter_in: int = 30
+    ):
         n, m = P.shape[0], A.shape[0]
         self.n, self.m = n, m
         self.lb, self.ub = lb, ub
         self._H, self._g = np.ascontiguousarray(P), np.ascontiguousarray(q)
         self._C = np.ascontiguousarray(np.vstack([A, np.eye(n)]))
-        self._qp = proxqp.dense.QP(n, 0, m + n, False, proxqp.dense.HessianType.Dense,
-                                   proxqp.dense.DenseBackend.PrimalDualLDLT)
+        self._qp = proxqp.dense.QP(
+            n, 0, m + n, False, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
+        )
         s = self._qp.settings
         s.eps_abs, s.eps_rel, s.max_iter, s.verbose = eps_abs, 0.0, max_iter, False
         s.max_iter_in = max_iter_in
@@ -74,8 +76,14 @@ class Relaxation:
         self._uC = np.concatenate([u0, ub])
         self._qp.init(self._H, self._g, None, None, self._C, self._lC, self._uC)
 
-    def solve(self, l: np.ndarray, u: np.ndarray, warm: tuple[np.ndarray, np.ndarray] | None = None,
-              eps_abs: float | None = None, max_iter: int | None = None) -> QPResult:
+    def solve(
+        self,
+        l: np.ndarray,
+        u: np.ndarray,
+        warm: tuple[np.ndarray, np.ndarray] | None = None,
+        eps_abs: float | None = None,
+        max_iter: int | None = None,
+    ) -> QPResult:
         """Solve with row bounds l, u (m,), warm-started from (x (n,), z (m + n,)) when given.
 
         `eps_abs` and `max_iter` (ProxQP outer iterations) override the defaults for this call.
@@ -112,8 +120,9 @@ class Relaxation:
         return QPResult(status, x, z, int(r.info.iter), seconds)
 
 
-def lp_feasible(A: np.ndarray, l: np.ndarray, u: np.ndarray, lb: np.ndarray, ub: np.ndarray,
-                tol: float = 1e-9) -> bool | None:
+def lp_feasible(
+    A: np.ndarray, l: np.ndarray, u: np.ndarray, lb: np.ndarray, ub: np.ndarray, tol: float = 1e-9
+) -> bool | None:
     """Is {x : l ≤ A x ≤ u, lb ≤ x ≤ ub} non-empty? An independent check (HiGHS through scipy).
 
     A (m, n); returns None when HiGHS gives no verdict. Rows are loosened by `tol`.
@@ -122,10 +131,14 @@ def lp_feasible(A: np.ndarray, l: np.ndarray, u: np.ndarray, lb: np.ndarray, ub:
     lo_rows, hi_rows = np.isfinite(l), np.isfinite(u)
     A_ub = np.vstack([A[hi_rows], -A[lo_rows]])
     b_ub = np.concatenate([u[hi_rows] + tol, -l[lo_rows] + tol])
-    bounds = np.column_stack([np.where(np.isfinite(lb), lb, -np.inf), np.where(np.isfinite(ub), ub,
-                                                                               np.inf)])
-    res = linprog(np.zeros(n), A_ub=A_ub if A_ub.size else None, b_ub=b_ub if A_ub.size else None,
-                  bounds=bounds, method="highs")
+    bounds = np.column_stack([np.where(np.isfinite(lb), lb, -np.inf), np.where(np.isfinite(ub), ub, np.inf)])
+    res = linprog(
+        np.zeros(n),
+        A_ub=A_ub if A_ub.size else None,
+        b_ub=b_ub if A_ub.size else None,
+        bounds=bounds,
+        method="highs",
+    )
     if res.status == 0:
         return True
     if res.status == 2:
@@ -145,9 +158,23 @@ def lp_unbounded(P, q, A, l, u, lb, ub, rtol: float = 1e-9) -> bool:
     N = vec[:, eig <= rtol * max(1.0, float(np.abs(eig).max()))]
     if N.shape[1] == 0:
         return False
-    G = np.vstack([-A[np.isfinite(l)], A[np.isfinite(u)], -np.eye(P.shape[0])[np.isfinite(lb)],
-                   np.eye(P.shape[0])[np.isfinite(ub)]]) @ N
+    G = (
+        np.vstack(
+            [
+                -A[np.isfinite(l)],
+                A[np.isfinite(u)],
+                -np.eye(P.shape[0])[np.isfinite(lb)],
+                np.eye(P.shape[0])[np.isfinite(ub)],
+            ]
+        )
+        @ N
+    )
     c = q @ N
-    res = linprog(c, A_ub=G if G.size else None, b_ub=np.zeros(G.shape[0]) if G.size else None,
-                  bounds=[(-1.0, 1.0)] * N.shape[1], method="highs")
+    res = linprog(
+        c,
+        A_ub=G if G.size else None,
+        b_ub=np.zeros(G.shape[0]) if G.size else None,
+        bounds=[(-1.0, 1.0)] * N.shape[1],
+        method="highs",
+    )
     return bool(res.status == 0 and res.fun < -rtol * max(1.0, float(np.abs(q).max())))

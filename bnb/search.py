@@ -35,8 +35,7 @@ NODE_SELECTIONS = ("hybrid", "best_bound", "depth_first")
 BRANCHINGS = ("most_violated", "bound_gain")
 
 
-def _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection, feas_tol,
-                   branching):
+def _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection, feas_tol, branching):
     if not isinstance(prob, DisjunctiveQP):
         raise BnBError(f"prob must be a bnb.DisjunctiveQP, got {type(prob).__name__}")
     if not (isinstance(node_limit, int | np.integer) and node_limit >= 1):
@@ -136,11 +135,23 @@ def solve(
     multi-threaded OpenBLAS slowed the polishing solves by up to 400× on a loaded machine.
     """
     with single_threaded_blas():
-        return _solve(prob, warm_sides, node_limit, time_limit, gap_tol, presolve=presolve,
-                      node_selection=node_selection, branching=branching, feas_tol=feas_tol,
-                      qp_eps_abs=qp_eps_abs, qp_max_iter=qp_max_iter, heuristics=heuristics,
-                      incumbent_node_limit=incumbent_node_limit, priorities=priorities,
-                      first_feasible=first_feasible)
+        return _solve(
+            prob,
+            warm_sides,
+            node_limit,
+            time_limit,
+            gap_tol,
+            presolve=presolve,
+            node_selection=node_selection,
+            branching=branching,
+            feas_tol=feas_tol,
+            qp_eps_abs=qp_eps_abs,
+            qp_max_iter=qp_max_iter,
+            heuristics=heuristics,
+            incumbent_node_limit=incumbent_node_limit,
+            priorities=priorities,
+            first_feasible=first_feasible,
+        )
 
 
 def _check_priorities(prob, priorities):
@@ -148,26 +159,51 @@ def _check_priorities(prob, priorities):
         return None
     pr = np.asarray(priorities)
     if pr.shape != (prob.n_groups,) or not (np.issubdtype(pr.dtype, np.integer) or pr.size == 0):
-        raise BnBError(f"priorities must be an int array of shape ({prob.n_groups},) (one per "
-                       f"group), got shape {pr.shape} dtype {pr.dtype}")
+        raise BnBError(
+            f"priorities must be an int array of shape ({prob.n_groups},) (one per "
+            f"group), got shape {pr.shape} dtype {pr.dtype}"
+        )
     return pr.astype(np.int64)
 
 
-def _solve(prob, warm_sides, node_limit, time_limit, gap_tol, *, presolve, node_selection,
-           branching, feas_tol, qp_eps_abs, qp_max_iter, heuristics, incumbent_node_limit,
-           priorities, first_feasible):
+def _solve(
+    prob,
+    warm_sides,
+    node_limit,
+    time_limit,
+    gap_tol,
+    *,
+    presolve,
+    node_selection,
+    branching,
+    feas_tol,
+    qp_eps_abs,
+    qp_max_iter,
+    heuristics,
+    incumbent_node_limit,
+    priorities,
+    first_feasible,
+):
     t0 = time.perf_counter()
-    warm = _check_options(prob, warm_sides, node_limit, time_limit, gap_tol, node_selection,
-                          feas_tol, branching)
+    warm = _check_options(
+        prob, warm_sides, node_limit, time_limit, gap_tol, node_selection, feas_tol, branching
+    )
     priorities = _check_priorities(prob, priorities)
     if incumbent_node_limit is not None and not (
         isinstance(incumbent_node_limit, int | np.integer) and incumbent_node_limit >= 1
     ):
         raise BnBError(f"incumbent_node_limit must be a positive int or None, got {incumbent_node_limit!r}")
     red = _presolve.presolve(prob) if presolve else _presolve.identity(prob)
-    tree = Tree(prob, red, gap_tol=gap_tol, feas_tol=feas_tol, branching=branching,
-                eps_abs=qp_eps_abs, max_iter=qp_max_iter,
-                priorities=None if priorities is None else priorities[red.group_ids])
+    tree = Tree(
+        prob,
+        red,
+        gap_tol=gap_tol,
+        feas_tol=feas_tol,
+        branching=branching,
+        eps_abs=qp_eps_abs,
+        max_iter=qp_max_iter,
+        priorities=None if priorities is None else priorities[red.group_ids],
+    )
     tree.deadline = t0 + time_limit
     if red.report.infeasible:
         logger.debug("%s", red.report.summary())
@@ -189,8 +225,7 @@ def _solve(prob, warm_sides, node_limit, time_limit, gap_tol, *, presolve, node_
             status = Status.FEASIBLE
             break
         if tree.nodes >= node_limit or (
-            incumbent_node_limit is not None and not tree.has_incumbent
-            and tree.nodes >= incumbent_node_limit
+            incumbent_node_limit is not None and not tree.has_incumbent and tree.nodes >= incumbent_node_limit
         ):
             status = Status.NODE_LIMIT
             break

@@ -49,8 +49,18 @@ class Outcome:
 class Tree:
     """State of one search; see module docstring."""
 
-    def __init__(self, prob: DisjunctiveQP, red: Reduced, *, gap_tol, feas_tol, eps_abs, max_iter,
-                 branching="most_violated", priorities=None):
+    def __init__(
+        self,
+        prob: DisjunctiveQP,
+        red: Reduced,
+        *,
+        gap_tol,
+        feas_tol,
+        eps_abs,
+        max_iter,
+        branching="most_violated",
+        priorities=None,
+    ):
         self.prob, self.red, self.feas_tol, self.gap_tol = prob, red, feas_tol, gap_tol
         self.branching = branching
         self.priorities = priorities  # (n_kept_groups,) int or None; used until an incumbent
@@ -82,8 +92,9 @@ class Tree:
         self.G = np.vstack([prob.A, np.eye(prob.n)])
         self.all_rows = np.arange(self.gr.size)
         self.est = ChildBounds(P, prob.A, self.lam, self.gr)
-        self.relax = Relaxation(P, prob.q, prob.A, prob.lb, prob.ub, self.base_l, self.base_u,
-                                eps_abs=eps_abs, max_iter=max_iter)
+        self.relax = Relaxation(
+            P, prob.q, prob.A, prob.lb, prob.ub, self.base_l, self.base_u, eps_abs=eps_abs, max_iter=max_iter
+        )
         self.first_stage = min(max_iter, 15)
         self.second_stage = min(max_iter, 50)
         self.max_iter = max_iter
@@ -201,8 +212,13 @@ class Tree:
         l, u = self._bounds(fixed, excluded)
         prob = self.prob
         res = None
-        stages = ((warm, self.first_stage), ("continue", self.second_stage), ("lp", None),
-                  ("continue", None), (None, None))
+        stages = (
+            (warm, self.first_stage),
+            ("continue", self.second_stage),
+            ("lp", None),
+            ("continue", None),
+            (None, None),
+        )
         for start, budget in stages:
             if start == "lp":
                 # ProxQP rarely certifies these relaxations infeasible: after a short and a medium
@@ -270,8 +286,7 @@ class Tree:
             if not free.any():
                 return Outcome(-math.inf, [], unbounded=True)
             g = int(np.flatnonzero(free)[0])
-            return Outcome(key, [(c, key) for c in self._children(fixed, excluded,
-                                                                  self._order(g, None))])
+            return Outcome(key, [(c, key) for c in self._children(fixed, excluded, self._order(g, None))])
         x = res.x if np.isfinite(res.x).all() else None
         if x is not None and free.any():
             gv = self._group_violation(x, fixed)
@@ -343,8 +358,7 @@ class Tree:
         keys = np.maximum(key, d + np.maximum(fix_gain, best_ex))
         return [(c, float(k)) for c, k in zip(children, keys, strict=True)]
 
-    def _leaf_or_branch(self, fixed, excluded, res, t0, branch=True, key=-math.inf, l=None,
-                        u=None):
+    def _leaf_or_branch(self, fixed, excluded, res, t0, branch=True, key=-math.inf, l=None, u=None):
         gv = self._group_violation(res.x, fixed)
         if gv.size and gv.max() > self.feas_tol:
             if not branch:
@@ -402,17 +416,35 @@ class Tree:
         gap = max(0.0, (obj - bound) / max(1.0, abs(obj))) if self.x is not None else math.inf
         wv = self.warm_value
         stats = Stats(
-            qp_iterations=self.qp_iterations, qp_time=self.qp_time,
-            python_time=elapsed - self.qp_time, root_bound=self.root_bound,
-            time_to_first_incumbent=self.first_time, nodes_to_first_incumbent=self.first_nodes,
+            qp_iterations=self.qp_iterations,
+            qp_time=self.qp_time,
+            python_time=elapsed - self.qp_time,
+            root_bound=self.root_bound,
+            time_to_first_incumbent=self.first_time,
+            nodes_to_first_incumbent=self.first_nodes,
             warm_sides_given=warm is not None,
             warm_sides_feasible=None if warm is None else wv is not None,
-            warm_sides_optimal=None if warm is None else (
-                wv is not None and wv <= obj + self.gap_tol * max(1.0, abs(obj))),
-            presolve=self.red.report, max_depth=self.max_depth,
-            pruned_by_bound=self.pruned_bound, pruned_infeasible=self.pruned_infeasible,
-            feasible_leaves=self.leaves, unresolved_nodes=self.unresolved,
-            lp_checks=self.lp_checks, polish_failures=self.polish_failures,
+            warm_sides_optimal=None
+            if warm is None
+            else (wv is not None and wv <= obj + self.gap_tol * max(1.0, abs(obj))),
+            presolve=self.red.report,
+            max_depth=self.max_depth,
+            pruned_by_bound=self.pruned_bound,
+            pruned_infeasible=self.pruned_infeasible,
+            feasible_leaves=self.leaves,
+            unresolved_nodes=self.unresolved,
+            lp_checks=self.lp_checks,
+            polish_failures=self.polish_failures,
         )
-        return Solution(x=self.x, objective=obj, status=status, sides=sides, nodes=self.nodes,
-                        qp_solves=self.qp_solves, gap=gap, bound=bound, time=elapsed, stats=stats)
+        return Solution(
+            x=self.x,
+            objective=obj,
+            status=status,
+            sides=sides,
+            nodes=self.nodes,
+            qp_solves=self.qp_solves,
+            gap=gap,
+            bound=bound,
+            time=elapsed,
+            stats=stats,
+        )

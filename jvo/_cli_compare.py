@@ -11,7 +11,8 @@ from .cli import POSITIVE, SEED, UsageError, _circle_defaults, _params, _setup_j
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "compare", help="run several planners on one scenario and seed; table and figures",
+        "compare",
+        help="run several planners on one scenario and seed; table and figures",
         description="Run planners on the same antipodal circle and seeds (same noise), write "
         "OUT/table.md, OUT/table.json, every run under OUT/<planner>/seed<S>/, and the "
         "comparison figures of the first seed (trajectories side by side, velocity and input "
@@ -21,11 +22,15 @@ def register(subparsers) -> None:
     p.add_argument("--agents", type=int_range(1), default=4)
     p.add_argument("--radius", type=POSITIVE, help="circle radius R [m]")
     p.add_argument("--agent-radius", type=POSITIVE, help="agent radius r_i [m]")
-    p.add_argument("--planners", default="ours,vo,pbmpc,orca",
-                   help="comma-separated planner specs NAME[:key=value;key=value], e.g. "
-                   "'ours,vo,pbmpc,pbmpc:d_safe=0.5,orca:perturb=0.01' (default: %(default)s)")
-    p.add_argument("--seeds", type=_seeds, default=(0,),
-                   help="comma-separated run seeds, integers >= 0 (default 0)")
+    p.add_argument(
+        "--planners",
+        default="ours,vo,pbmpc,orca",
+        help="comma-separated planner specs NAME[:key=value;key=value], e.g. "
+        "'ours,vo,pbmpc,pbmpc:d_safe=0.5,orca:perturb=0.01' (default: %(default)s)",
+    )
+    p.add_argument(
+        "--seeds", type=_seeds, default=(0,), help="comma-separated run seeds, integers >= 0 (default 0)"
+    )
     p.add_argument("--horizon", type=int_range(1), help="prediction steps N")
     p.add_argument("--duration", type=POSITIVE, help="simulated time [s]")
     p.add_argument("--delta", type=float, help="VO risk bound δ_i (default 0.1)")
@@ -47,7 +52,8 @@ def _seeds(text: str) -> tuple[int, ...]:
         seeds = tuple(SEED(t) for t in parts)
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers >= 0, e.g. 0,1,2, got {text!r}") from None
+            f"expected comma-separated integers >= 0, e.g. 0,1,2, got {text!r}"
+        ) from None
     if not seeds or len(set(seeds)) != len(seeds):
         raise argparse.ArgumentTypeError(f"expected at least one seed and no repeats, got {text!r}")
     return seeds
@@ -62,8 +68,9 @@ def cmd_compare(args) -> int:
     if args.scenario != "circle":
         raise UsageError(f"unknown scenario {args.scenario!r}: use 'circle'")
     if not args.agent < args.agents:
-        raise UsageError(f"--agent must be in [0, {args.agents - 1}] (--agents {args.agents}), "
-                         f"got {args.agent}")
+        raise UsageError(
+            f"--agent must be in [0, {args.agents - 1}] (--agents {args.agents}), got {args.agent}"
+        )
     jvo.limits.check_run(args.agents, 1)
     d = _circle_defaults(args.agents)
     radius = args.radius if args.radius is not None else d["radius"]
@@ -80,8 +87,15 @@ def cmd_compare(args) -> int:
     params = {}
     for spec in specs:
         name = _spec_name(spec)
-        ns = argparse.Namespace(planner=name, delta=args.delta, epsilon=None, neighbours=None,
-                                vo_horizon=None, vo_inflation=None, noise=args.noise)
+        ns = argparse.Namespace(
+            planner=name,
+            delta=args.delta,
+            epsilon=None,
+            neighbours=None,
+            vo_horizon=None,
+            vo_inflation=None,
+            noise=args.noise,
+        )
         params[name] = _params(ns, horizon)
         steps = max(1, round(duration / params[name].tau))
         jvo.limits.check_scenario(scen, params[name], steps)
@@ -89,20 +103,32 @@ def cmd_compare(args) -> int:
     result = comparison.compare(scen, specs, params, seeds, progress=True)
     for label in result.labels:
         folder = out / label.replace(":", "_").replace(";", "_").replace("=", "-")
-        for seed, run, metrics in zip(result.seeds, result.runs[label], result.metrics[label],
-                                      strict=True):
+        for seed, run, metrics in zip(result.seeds, result.runs[label], result.metrics[label], strict=True):
             run_dir = folder / f"seed{seed}"
             run_dir.mkdir(parents=True, exist_ok=True)
             run.save(run_dir / "run.npz")
             (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
     table = comparison.table_markdown(result)
-    header = (f"{scen.name}: {args.agents} agents, R = {radius} m, r = {agent_radius} m, "
-              f"N = {horizon}, {duration} s, seeds {', '.join(map(str, seeds))}\n\n")
+    header = (
+        f"{scen.name}: {args.agents} agents, R = {radius} m, r = {agent_radius} m, "
+        f"N = {horizon}, {duration} s, seeds {', '.join(map(str, seeds))}\n\n"
+    )
     (out / "table.md").write_text(header + table)
-    (out / "table.json").write_text(json.dumps(
-        {"scenario": scen.name, "agents": args.agents, "radius": radius,
-         "agent_radius": agent_radius, "horizon": horizon, "duration": duration, "seeds": seeds,
-         "rows": comparison.table_rows(result)}, indent=2))
+    (out / "table.json").write_text(
+        json.dumps(
+            {
+                "scenario": scen.name,
+                "agents": args.agents,
+                "radius": radius,
+                "agent_radius": agent_radius,
+                "horizon": horizon,
+                "duration": duration,
+                "seeds": seeds,
+                "rows": comparison.table_rows(result),
+            },
+            indent=2,
+        )
+    )
     print(header + table)
     if not args.no_figures:
         plot.save_comparison(result.first_runs(), out, agent=args.agent)

@@ -130,8 +130,9 @@ def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance from points ``p`` to segments ``[a, b]``; (..., 2) broadcast -> (...)."""
     e = b - a
     ee = np.sum(e * e, axis=-1)
-    t = np.divide(np.sum((p - a) * e, axis=-1), ee, out=np.zeros(np.broadcast(ee, p[..., 0]).shape),
-                  where=ee > 0.0)
+    t = np.divide(
+        np.sum((p - a) * e, axis=-1), ee, out=np.zeros(np.broadcast(ee, p[..., 0]).shape), where=ee > 0.0
+    )
     return np.linalg.norm(p - a - np.clip(t, 0.0, 1.0)[..., None] * e, axis=-1)
 
 
@@ -139,9 +140,7 @@ def _edges(poly) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """CCW vertices (m, 2), unit outward normals (m, 2) and offsets (m,) of a convex polygon."""
     v = np.asarray(poly, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
-        raise ScenarioError(
-            f"an obstacle must be a finite (m, 2) vertex array with m >= 3, got {v.shape}."
-        )
+        raise ScenarioError(f"an obstacle must be a finite (m, 2) vertex array with m >= 3, got {v.shape}.")
     w = np.roll(v, -1, axis=0)
     if np.sum(v[:, 0] * w[:, 1] - w[:, 0] * v[:, 1]) < 0.0:  # clockwise: reverse
         v = v[::-1]
@@ -173,11 +172,13 @@ def segment_polygon_clearance(a, b, poly) -> np.ndarray:
     w = np.roll(v, -1, axis=0)
     # Disjoint case: distance between the segment and the nearest edge (segment-segment distance of
     # non-crossing segments = min of the four endpoint-to-segment distances).
-    dist = np.minimum.reduce([
-        _point_segment(a[:, None], v[None], w[None]).min(axis=1),
-        _point_segment(b[:, None], v[None], w[None]).min(axis=1),
-        _point_segment(v[None], a[:, None], b[:, None]).min(axis=1),
-    ])  # shape: (K,)
+    dist = np.minimum.reduce(
+        [
+            _point_segment(a[:, None], v[None], w[None]).min(axis=1),
+            _point_segment(b[:, None], v[None], w[None]).min(axis=1),
+            _point_segment(v[None], a[:, None], b[:, None]).min(axis=1),
+        ]
+    )  # shape: (K,)
     # Touching case: h(s) = max_n alpha_n + beta_n s is convex piecewise linear; its minimum over
     # [0, 1] lies at an end or where two lines cross. Only segments whose box meets the polygon's.
     lo, hi = np.minimum(a, b), np.maximum(a, b)
@@ -186,12 +187,13 @@ def segment_polygon_clearance(a, b, poly) -> np.ndarray:
     iu, ju = np.triu_indices(v.shape[0], 1)
     chunk = max(1, 2**21 // ((iu.size + 2) * v.shape[0]))  # bounds the (k, c, m) block below
     for start in range(0, near.size, chunk):
-        idx = near[start:start + chunk]
+        idx = near[start : start + chunk]
         alpha = a[idx] @ normals.T - offsets  # shape: (k, m)
         beta = (b[idx] - a[idx]) @ normals.T  # shape: (k, m)
         den = beta[:, iu] - beta[:, ju]
-        cross = np.divide(alpha[:, ju] - alpha[:, iu], den, out=np.zeros_like(den),
-                          where=np.abs(den) > 1e-300)
+        cross = np.divide(
+            alpha[:, ju] - alpha[:, iu], den, out=np.zeros_like(den), where=np.abs(den) > 1e-300
+        )
         ends = np.broadcast_to([0.0, 1.0], (idx.size, 2))
         s = np.clip(np.concatenate([ends, cross], axis=1), 0.0, 1.0)  # shape: (k, c)
         h = np.max(alpha[:, None, :] + s[:, :, None] * beta[:, None, :], axis=2)  # shape: (k, c)

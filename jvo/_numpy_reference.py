@@ -116,7 +116,12 @@ def agent_arrays(states, refs, radii, deltas, params: Params, agent: int) -> dic
                 backoff[j, k, mm] = z * np.sqrt(Ns[mm] @ Sv @ Ns[mm])
                 lower[j, k, mm] = cs[mm] + backoff[j, k, mm] - Ns[mm] @ v_free
     out.update(
-        vo_normals=normals, vo_lower=lower, vo_backoff=backoff, mask=mask, overlap=overlap,
-        ttc=ttc, row_risk=row_risk,
+        vo_normals=normals,
+        vo_lower=lower,
+        vo_backoff=backoff,
+        mask=mask,
+        overlap=overlap,
+        ttc=ttc,
+        row_risk=row_risk,
     )
     return out

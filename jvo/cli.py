@@ -62,8 +62,7 @@ def int_range(lo: int, hi: int | None = None):
     return parse
 
 
-def real_range(lo: float = -math.inf, hi: float = math.inf, *, low_open: bool = False,
-               unit: str = ""):
+def real_range(lo: float = -math.inf, hi: float = math.inf, *, low_open: bool = False, unit: str = ""):
     """An argparse ``type``: a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``low_open``)."""
     if lo == 0 and low_open and hi == math.inf:
         words = "a finite number > 0"
@@ -118,24 +117,41 @@ def _circle_defaults(n: int) -> dict:
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--planner", default="ours", choices=PLANNERS,
-                   help="'ours' (the project's defaults), 'paper' (the literal formulation), or a "
-                   "baseline: 'vo' (pure velocity obstacle), 'pbmpc' (position-based MPC), 'orca'")
+    p.add_argument(
+        "--planner",
+        default="ours",
+        choices=PLANNERS,
+        help="'ours' (the project's defaults), 'paper' (the literal formulation), or a "
+        "baseline: 'vo' (pure velocity obstacle), 'pbmpc' (position-based MPC), 'orca'",
+    )
     p.add_argument("--horizon", type=int_range(1), help="prediction steps N")
     p.add_argument("--duration", type=POSITIVE, help="simulated time [s]")
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--delta", type=float, help="VO risk bound δ_i (default 0.1)")
-    p.add_argument("--epsilon", help="obstacle risk bound ε_i (default 0.01); a comma-separated list "
-                   "runs one closed loop per value and draws their paths on one map")
-    p.add_argument("--noise", type=POSITIVE, default=1.0,
-                   help="scale of the process noise W (plant and planner), default 1")
-    p.add_argument("--neighbours", choices=("all", "radius", "knn", "ttc"),
-                   help="neighbour set B_i (default: ttc filter)")
+    p.add_argument(
+        "--epsilon",
+        help="obstacle risk bound ε_i (default 0.01); a comma-separated list "
+        "runs one closed loop per value and draws their paths on one map",
+    )
+    p.add_argument(
+        "--noise",
+        type=POSITIVE,
+        default=1.0,
+        help="scale of the process noise W (plant and planner), default 1",
+    )
+    p.add_argument(
+        "--neighbours",
+        choices=("all", "radius", "knn", "ttc"),
+        help="neighbour set B_i (default: ttc filter)",
+    )
     p.add_argument("--vo-horizon", type=POSITIVE, help="time-truncated VO T [s] (default: off)")
     p.add_argument("--vo-inflation", type=real_range(0.0), help="VO disc inflation [m] (default 0.1)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/NAME)")
-    p.add_argument("--dump-problems", action="store_true",
-                   help="also save every agent-step problem in bnb's npz form under OUT/problems")
+    p.add_argument(
+        "--dump-problems",
+        action="store_true",
+        help="also save every agent-step problem in bnb's npz form under OUT/problems",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
@@ -197,7 +213,9 @@ def _scenario(args):
     if args.scenario == "random":
         n = args.agents if args.agents is not None else 6
         scen = jvo.scenarios.random_team(
-            n, seed=args.seed, extent=args.radius if args.radius is not None else 5.0,
+            n,
+            seed=args.seed,
+            extent=args.radius if args.radius is not None else 5.0,
             agent_radius=args.agent_radius if args.agent_radius is not None else 0.2,
         )
         return scen.replace(duration=args.duration) if args.duration is not None else scen
@@ -206,12 +224,15 @@ def _scenario(args):
         return scen.replace(duration=args.duration) if args.duration is not None else scen
     path = Path(args.scenario)
     if path.suffix != ".toml":
-        raise UsageError(f"unknown scenario {args.scenario!r}: use 'circle', 'corridor', 'random' or "
-                         "a scenario file (.toml)")
+        raise UsageError(
+            f"unknown scenario {args.scenario!r}: use 'circle', 'corridor', 'random' or "
+            "a scenario file (.toml)"
+        )
     for flag in ("agents", "radius", "agent_radius"):
         if getattr(args, flag) is not None:
-            raise UsageError(f"--{flag.replace('_', '-')} applies to 'circle' and 'random' only; "
-                             f"edit {path} instead")
+            raise UsageError(
+                f"--{flag.replace('_', '-')} applies to 'circle' and 'random' only; edit {path} instead"
+            )
     scen = jvo.scenarios.load(path)
     return scen.replace(duration=args.duration) if args.duration is not None else scen
 
@@ -276,8 +297,12 @@ def _epsilon_sweep(args, scen, sweep, out: Path) -> int:
     print(table)
     if not args.no_figures:
         epsilons = [eps for eps, _ in sweep]
-        path = plot.save_paths_by_parameter(runs, [f"ε = {e:g}" for e in epsilons], out / "paths.png",
-                                            title=f"{scen.name}: paths by obstacle risk bound ε")
+        path = plot.save_paths_by_parameter(
+            runs,
+            [f"ε = {e:g}" for e in epsilons],
+            out / "paths.png",
+            title=f"{scen.name}: paths by obstacle risk bound ε",
+        )
         log.info("wrote %s", path)
     print(f"outputs in {out}/")
     return 0
@@ -287,8 +312,11 @@ def _sweep_table(rows) -> str:
     def fmt(value, spec=".3f"):
         return "–" if value is None else format(value, spec)
 
-    lines = ["| ε | safe | reached | min obstacle clearance [m] | per obstacle [m] | path length [m] "
-             "| soft steps | median solve [ms] |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| ε | safe | reached | min obstacle clearance [m] | per obstacle [m] | path length [m] "
+        "| soft steps | median solve [ms] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for eps, m in rows:
         per = ", ".join(fmt(c) for c in m.get("obstacle_clearances") or [])
         length = m.get("path_length_m")
@@ -308,8 +336,10 @@ def cmd_plot(args) -> int:
         raise UsageError(f"RUN_DIR {args.run_dir} is not a folder: give the folder holding run.npz")
     run = jvo.Run.load(args.run_dir / "run.npz")
     if not args.agent < run.n_agents:
-        raise UsageError(f"--agent must be in [0, {run.n_agents - 1}] for this run of {run.n_agents} "
-                         f"agents, got {args.agent}")
+        raise UsageError(
+            f"--agent must be in [0, {run.n_agents - 1}] for this run of {run.n_agents} "
+            f"agents, got {args.agent}"
+        )
     for path in plot.save_figures(run, args.run_dir, agent=args.agent):
         print(path)
     return 0
@@ -327,15 +357,18 @@ def _subcommand_modules():
 def main(argv=None) -> int:
     """Run the ``jvo`` command line on ``argv`` (default ``sys.argv[1:]``); returns the exit status:
     0 on success, 2 for a bad input (one line on stderr), 1 for an unexpected error."""
-    parser = _Parser(prog="jvo", description=__doc__,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("-v", "--verbose", action="store_true",
-                        help="log progress, and print the traceback of an error")
+    parser = _Parser(prog="jvo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument(
+        "-v", "--verbose", action="store_true", help="log progress, and print the traceback of an error"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="closed-loop run of a scenario")
-    run.add_argument("scenario", help="'circle' (antipodal circle), 'corridor' (the narrow corridor), "
-                     "'random' (random starts and goals; --radius is the half-width of the square) or "
-                     "a scenario file, e.g. scenarios/corridor.toml")
+    run.add_argument(
+        "scenario",
+        help="'circle' (antipodal circle), 'corridor' (the narrow corridor), "
+        "'random' (random starts and goals; --radius is the half-width of the square) or "
+        "a scenario file, e.g. scenarios/corridor.toml",
+    )
     run.add_argument("--agents", type=int_range(1), help="circle: number of agents (default 4)")
     run.add_argument("--radius", type=POSITIVE, help="circle radius R [m]")
     run.add_argument("--agent-radius", type=POSITIVE, help="agent radius r_i [m]")
@@ -351,14 +384,20 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a one-line error (2, see `_Parser`)
         return exc.code if isinstance(exc.code, int) else 2
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
     return _run_command(args)
 
 
 def _run_command(args) -> int:
-    prog = " ".join(["jvo", args.command, *(v for k, v in vars(args).items()
-                                           if k.endswith("_command") and isinstance(v, str))])
+    prog = " ".join(
+        [
+            "jvo",
+            args.command,
+            *(v for k, v in vars(args).items() if k.endswith("_command") and isinstance(v, str)),
+        ]
+    )
     try:
         return args.func(args)
     except SystemExit as exc:
@@ -382,10 +421,13 @@ def _describe(exc: Exception) -> tuple[str, int]:
     if isinstance(exc, OSError):  # a path that cannot be read or written
         return (f"{exc.filename}: " if exc.filename else "") + str(exc.strerror or exc), 2
     if isinstance(exc, MemoryError):
-        return ("out of memory: lower the horizon, the agents or the duration (and "
-                "JVO_MEMORY_LIMIT_GB, the limit of the memory estimate)"), 2
-    return (f"internal error {type(exc).__name__}: {exc} (a bug; rerun with -v for the traceback "
-            "and report it)"), 1
+        return (
+            "out of memory: lower the horizon, the agents or the duration (and "
+            "JVO_MEMORY_LIMIT_GB, the limit of the memory estimate)"
+        ), 2
+    return (
+        f"internal error {type(exc).__name__}: {exc} (a bug; rerun with -v for the traceback and report it)"
+    ), 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -41,8 +41,15 @@ import bnb
 
 from .step_one import PlanarRows, least_penetration
 
-__all__ = ["FallbackReport", "FallbackPlan", "Level", "assess", "first_step_rows", "fallback",
-           "level_one_lower"]
+__all__ = [
+    "FallbackReport",
+    "FallbackPlan",
+    "Level",
+    "assess",
+    "first_step_rows",
+    "fallback",
+    "level_one_lower",
+]
 
 
 class Level:
@@ -116,12 +123,13 @@ def level_one_lower(prob) -> np.ndarray:
     """(R,) the geometry bounds of the grouped rows: tightened bounds less the back-off, except
     the first step's polygon rows, which keep their tightening (see the module docstring)."""
     _, step, poly = _row_info(prob)
-    tight = prob.qp.l[prob.n_always:]
+    tight = prob.qp.l[prob.n_always :]
     return np.where(poly & (step == 0), tight, tight - prob.backoff)
 
 
-def first_step_rows(prob, nu: int, lower: np.ndarray | None = None,
-                    groups: np.ndarray | None = None) -> PlanarRows:
+def first_step_rows(
+    prob, nu: int, lower: np.ndarray | None = None, groups: np.ndarray | None = None
+) -> PlanarRows:
     """The first step's rows of an `jvo.planner.AgentProblem` in the plane of ``u_0``.
 
     Args:
@@ -140,8 +148,14 @@ def first_step_rows(prob, nu: int, lower: np.ndarray | None = None,
     A = qp.A
     always = np.flatnonzero(~np.any(A[:na, nu:], axis=1))
     return PlanarRows(
-        a=A[na + rows, :nu], b=lower[rows], ptr=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-        C=A[always, :nu], cl=qp.l[always], cu=qp.u[always], lo=qp.lb[:nu], hi=qp.ub[:nu],
+        a=A[na + rows, :nu],
+        b=lower[rows],
+        ptr=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+        C=A[always, :nu],
+        cl=qp.l[always],
+        cu=qp.u[always],
+        lo=qp.lb[:nu],
+        hi=qp.ub[:nu],
     )
 
 
@@ -149,7 +163,7 @@ def _group_shortfall(prob, U: np.ndarray, lower: np.ndarray) -> np.ndarray:
     """(G,) by how much each group misses its best row at U: ``min_r (l_r − A_r U)``, ≤ 0 holds."""
     if prob.group_step.size == 0:
         return np.zeros(0)
-    short = lower - prob.qp.A[prob.n_always:] @ U
+    short = lower - prob.qp.A[prob.n_always :] @ U
     return np.minimum.reduceat(short, prob.group_ptr[:-1])
 
 
@@ -163,7 +177,7 @@ def assess(prob, U: np.ndarray, tol: float = 1e-6) -> tuple[int, float, float]:
     """
     if prob.group_step.size == 0:
         return Level.FEASIBLE, 0.0, 0.0
-    tight = prob.qp.l[prob.n_always:]
+    tight = prob.qp.l[prob.n_always :]
     short_t = _group_shortfall(prob, U, tight)
     short_g = _group_shortfall(prob, U, tight - prob.backoff)
     first = prob.group_step == 0
@@ -190,7 +204,7 @@ class _Search:
         self.prob, self.deadline, self.node_limit = prob, deadline, node_limit
         self.priorities = priorities
         self.owner, self.row_step, self.row_poly = _row_info(prob)
-        self.tight = prob.qp.l[prob.n_always:]
+        self.tight = prob.qp.l[prob.n_always :]
         self.geom = level_one_lower(prob)
         self.shift = np.zeros_like(self.tight)  # first-step relaxation t_1 / t_2 per row
         self.group_poly = prob.group_obstacle >= 0
@@ -225,13 +239,24 @@ class _Search:
         qp, na = prob.qp, prob.n_always
         ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         sub = bnb.DisjunctiveQP(
-            qp.P, qp.q, np.concatenate([qp.A[:na], qp.A[na + rows]]),
-            np.concatenate([qp.l[:na], lower[rows]]), np.concatenate([qp.u[:na], qp.u[na + rows]]),
-            bnb.Groups(na + np.arange(rows.size), ptr), lb=qp.lb, ub=qp.ub, const=qp.const,
+            qp.P,
+            qp.q,
+            np.concatenate([qp.A[:na], qp.A[na + rows]]),
+            np.concatenate([qp.l[:na], lower[rows]]),
+            np.concatenate([qp.u[:na], qp.u[na + rows]]),
+            bnb.Groups(na + np.arange(rows.size), ptr),
+            lb=qp.lb,
+            ub=qp.ub,
+            const=qp.const,
         )
-        sol = bnb.solve(sub, warm_sides=self.sides[g], node_limit=self.node_limit, time_limit=left,
-                        first_feasible=not optimal,
-                        priorities=prob.group_step[g] if self.priorities else None)
+        sol = bnb.solve(
+            sub,
+            warm_sides=self.sides[g],
+            node_limit=self.node_limit,
+            time_limit=left,
+            first_feasible=not optimal,
+            priorities=prob.group_step[g] if self.priorities else None,
+        )
         self.checks += 1
         self.nodes += sol.nodes
         self.qp_solves += sol.qp_solves
@@ -273,9 +298,18 @@ class _Search:
         return good
 
 
-def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, node_limit: int,
-             brake: np.ndarray, branch_by_step: bool = True,
-             tight_first_feasible: bool = True, proved_infeasible: bool = True) -> FallbackPlan:
+def fallback(
+    prob,
+    nu: int,
+    horizon: int,
+    warm: np.ndarray,
+    deadline: float,
+    node_limit: int,
+    brake: np.ndarray,
+    branch_by_step: bool = True,
+    tight_first_feasible: bool = True,
+    proved_infeasible: bool = True,
+) -> FallbackPlan:
     """The prioritised fallback plan of an agent problem (see the module docstring).
 
     Args:
@@ -312,11 +346,13 @@ def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, nod
     if stop_g.any():  # the stop points, with the positions held at t1
         polys = first_step_rows(prob, nu, lower=s.geom, groups=g_first & s.group_poly)
         is_stop = stop_r[poly_p]
-        t1s = least_penetration(polys, weights=np.where(is_stop, 1.0, 0.0),
-                                base_shift=np.where(is_stop, 0.0, t1))[0]
+        t1s = least_penetration(
+            polys, weights=np.where(is_stop, 1.0, 0.0), base_shift=np.where(is_stop, 0.0, t1)
+        )[0]
     poly_shift = np.where(stop_r, t1s, t1)
-    t2, u0 = least_penetration(planar, weights=np.where(poly_p, 0.0, 1.0),
-                               base_shift=np.where(poly_p, poly_shift, 0.0))
+    t2, u0 = least_penetration(
+        planar, weights=np.where(poly_p, 0.0, 1.0), base_shift=np.where(poly_p, poly_shift, 0.0)
+    )
     s.shift[row_ids] = np.where(poly_p, poly_shift, t2)
     N = horizon
     has_poly, has_vo = s.group_poly.any(), (~s.group_poly).any()
@@ -351,12 +387,20 @@ def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, nod
     # problem was proved infeasible with every step's geometry held.
     K4p = K4v = 0
     if has_poly and not s.budget_out:
-        K4p = s.prefix(0, K1, lambda K: (K1, K3, K, 0),
-                       hi_known_infeasible=proved_infeasible and K1 == K3 == N and not has_vo)
+        K4p = s.prefix(
+            0,
+            K1,
+            lambda K: (K1, K3, K, 0),
+            hi_known_infeasible=proved_infeasible and K1 == K3 == N and not has_vo,
+        )
     if tight_first_feasible and not s.budget_out:
         if has_vo and K3 > 0:
-            K4v = s.prefix(0, K3, lambda K: (K1, K3, K4p, K),
-                           hi_known_infeasible=proved_infeasible and K1 == K3 == K4p == N)
+            K4v = s.prefix(
+                0,
+                K3,
+                lambda K: (K1, K3, K4p, K),
+                hi_known_infeasible=proved_infeasible and K1 == K3 == K4p == N,
+            )
     K4 = min(K4p if has_poly else N, K4v if has_vo else N)
     # Level 5: the cost.
     best = s.solve(K1, K3, K4p, K4v, optimal=True) or s.best
@@ -369,8 +413,13 @@ def fallback(prob, nu: int, horizon: int, warm: np.ndarray, deadline: float, nod
     report = FallbackReport(
         polygon_penetration=float(t1),
         vo_penetration=float(t2) if K3 >= 1 or not has_vo else float("inf"),
-        polygon_steps=int(K1), vo_steps=int(K3), tightened_steps=int(K4),
-        checks=s.checks, budget_out=s.budget_out, polygon_tightened_steps=int(K4p),
-        vo_tightened_steps=int(K4v), stop_penetration=float(t1s),
+        polygon_steps=int(K1),
+        vo_steps=int(K3),
+        tightened_steps=int(K4),
+        checks=s.checks,
+        budget_out=s.budget_out,
+        polygon_tightened_steps=int(K4p),
+        vo_tightened_steps=int(K4v),
+        stop_penetration=float(t1s),
     )
     return FallbackPlan(U=U, sides=sides, report=report, nodes=s.nodes, qp_solves=s.qp_solves)

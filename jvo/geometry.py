@@ -75,8 +75,9 @@ def closest_approach_time(p_rel, w_rel, t_max):
     return t_star, jnp.sqrt(jnp.sum(closest * closest, axis=-1))
 
 
-def neighbour_mask(positions, velocities, radii, rule, *, horizon_time, sensing_radius, k_nearest,
-                   ttc_margin, near_radius):
+def neighbour_mask(
+    positions, velocities, radii, rule, *, horizon_time, sensing_radius, k_nearest, ttc_margin, near_radius
+):
     """Which ordered pairs (i, j) are in the neighbour set B_i (SPEC §3 and `jvo.Params`).
 
     Args:

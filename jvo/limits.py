@@ -24,7 +24,11 @@ import os
 from ._errors import ResourceError
 
 __all__ = [
-    "DEFAULT_MEMORY_LIMIT_GB", "MEMORY_LIMIT_ENV", "check_run", "check_scenario", "memory_estimate",
+    "DEFAULT_MEMORY_LIMIT_GB",
+    "MEMORY_LIMIT_ENV",
+    "check_run",
+    "check_scenario",
+    "memory_estimate",
     "memory_limit",
 ]
 
@@ -51,8 +55,16 @@ def memory_limit() -> float:
     return value * _GIB
 
 
-def memory_estimate(n_agents: int, horizon: int, steps: int = 1, *, n_neighbours: int | None = None,
-                    n_sides: int = 2, obstacle_rows: int = 0, runs: int = 1) -> float:
+def memory_estimate(
+    n_agents: int,
+    horizon: int,
+    steps: int = 1,
+    *,
+    n_neighbours: int | None = None,
+    n_sides: int = 2,
+    obstacle_rows: int = 0,
+    runs: int = 1,
+) -> float:
     """Estimated peak memory [bytes] of ``runs`` closed loops run together (module docstring).
 
     Args:
@@ -70,9 +82,17 @@ def memory_estimate(n_agents: int, horizon: int, steps: int = 1, *, n_neighbours
     return 256.0 * N * N + float(runs) * per_run
 
 
-def check_run(n_agents: int, horizon: int, steps: int = 1, *, tau: float | None = None,
-              n_neighbours: int | None = None, n_sides: int = 2, obstacle_rows: int = 0,
-              runs: int = 1) -> float:
+def check_run(
+    n_agents: int,
+    horizon: int,
+    steps: int = 1,
+    *,
+    tau: float | None = None,
+    n_neighbours: int | None = None,
+    n_sides: int = 2,
+    obstacle_rows: int = 0,
+    runs: int = 1,
+) -> float:
     """Refuse a run whose `memory_estimate` exceeds `memory_limit`; return the estimate [bytes].
 
     ``tau`` [s], when given, lets the message give the simulated duration of the steps.
@@ -80,8 +100,15 @@ def check_run(n_agents: int, horizon: int, steps: int = 1, *, tau: float | None 
     Raises:
         ResourceError: naming the team size, horizon and steps, the estimate and the limit.
     """
-    need = memory_estimate(n_agents, horizon, steps, n_neighbours=n_neighbours, n_sides=n_sides,
-                           obstacle_rows=obstacle_rows, runs=runs)
+    need = memory_estimate(
+        n_agents,
+        horizon,
+        steps,
+        n_neighbours=n_neighbours,
+        n_sides=n_sides,
+        obstacle_rows=obstacle_rows,
+        runs=runs,
+    )
     limit = memory_limit()
     if need > limit:
         duration = "" if tau is None else f" (duration {steps * tau:.6g} s at tau = {tau:g} s)"
@@ -104,5 +131,13 @@ def check_scenario(scenario, params, steps: int, runs: int = 1) -> float:
     n = scenario.n_agents
     nb = min(params.k_nearest, n - 1) if params.neighbours == "knn" else n - 1
     rows = sum(2 * len(poly) for poly in scenario.obstacles)
-    return check_run(n, params.horizon, steps, tau=params.tau, n_neighbours=nb,
-                     n_sides=params.n_sides, obstacle_rows=rows, runs=runs)
+    return check_run(
+        n,
+        params.horizon,
+        steps,
+        tau=params.tau,
+        n_neighbours=nb,
+        n_sides=params.n_sides,
+        obstacle_rows=rows,
+        runs=runs,
+    )

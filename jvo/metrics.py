@@ -85,8 +85,7 @@ class Arrival:
     settle_error: np.ndarray
 
 
-def arrival(states, goals, tau: float, tol: float = GOAL_TOLERANCE,
-            window: float = SETTLE_WINDOW) -> Arrival:
+def arrival(states, goals, tau: float, tol: float = GOAL_TOLERANCE, window: float = SETTLE_WINDOW) -> Arrival:
     """Arrival of each agent at its goal.
 
     Args:
@@ -211,7 +210,6 @@ def path_length_ratio(states, goals) -> np.ndarray:
     return np.divide(length, straight, out=np.full_like(length, np.nan), where=straight > 0.0)
 
 
-
 def command_inputs(commands, v0, tau: float) -> np.ndarray:
     """The accelerations that realise velocity commands instantly (a single integrator).
 
@@ -309,8 +307,7 @@ def _stats_ms(seconds: np.ndarray) -> dict:
     ms = 1e3 * np.asarray(seconds, dtype=np.float64).ravel()
     if ms.size == 0:
         return {"median": None, "p90": None, "max": None}
-    return {"median": _num(np.median(ms)), "p90": _num(np.percentile(ms, 90)),
-            "max": _num(ms.max())}
+    return {"median": _num(np.median(ms)), "p90": _num(np.percentile(ms, 90)), "max": _num(ms.max())}
 
 
 def _count_stats(counts: np.ndarray) -> dict:
@@ -395,8 +392,9 @@ def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
         "soft_fraction": _num(soft.mean()) if soft.size else 0.0,
         "max_slack": _num(np.max(run.max_slack)) if np.size(run.max_slack) else 0.0,
         "max_first_step_slack": (
-            _num(np.max(run.first_slack)) if getattr(run, "first_slack", None) is not None
-            and np.size(run.first_slack) else None
+            _num(np.max(run.first_slack))
+            if getattr(run, "first_slack", None) is not None and np.size(run.first_slack)
+            else None
         ),
         "overlaps": int(np.sum(run.overlaps)),
         "command_smoothness": None,
@@ -404,8 +402,7 @@ def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
     if run.commands is not None:
         if u_max is None:
             u_max = float(run.info.get("params", {}).get("u_max", 10.0))
-        metrics["command_smoothness"] = command_smoothness(run.commands, states[0, :, 2:4], tau,
-                                                           u_max)
+        metrics["command_smoothness"] = command_smoothness(run.commands, states[0, :, 2:4], tau, u_max)
     if collisions:
         logger.info("run collided: %d contacts, min gap %.4f m", collisions, pairs.gap)
     return metrics

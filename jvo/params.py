@@ -123,8 +123,9 @@ def _matrix(name, value, n):
     try:
         m = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ParamsError(f"{name} must be a ({n}, {n}) matrix or a diagonal of {n} numbers, "
-                          f"got {value!r}.") from None
+        raise ParamsError(
+            f"{name} must be a ({n}, {n}) matrix or a diagonal of {n} numbers, got {value!r}."
+        ) from None
     if m.ndim == 1:
         m = np.diag(m)
     if m.shape != (n, n):
@@ -258,7 +259,10 @@ class Params:
     def paper(cls, **overrides) -> Params:
         """The paper's literal formulation (SPEC §3–4 without deviations), with keyword overrides."""
         literal = dict(
-            neighbours="all", vo_inflation=0.0, vo_horizon=None, risk_allocation="paper",
+            neighbours="all",
+            vo_inflation=0.0,
+            vo_horizon=None,
+            risk_allocation="paper",
             tightening_steps=None,
         )
         literal.update(overrides)
@@ -290,8 +294,9 @@ class Params:
         except json.JSONDecodeError:
             value = None
         if not isinstance(value, list) or not value:
-            raise ParamsError(f"{name} must be a JSON list: a diagonal [a, b, ...] or a matrix "
-                              f"[[...], ...], got {text!r}.")
+            raise ParamsError(
+                f"{name} must be a JSON list: a diagonal [a, b, ...] or a matrix [[...], ...], got {text!r}."
+            )
         value = tuple(tuple(row) if isinstance(row, list) else row for row in value)
         flat = [x for row in value for x in (row if isinstance(row, tuple) else (row,))]
         if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in flat):

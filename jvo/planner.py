@@ -37,20 +37,24 @@ __all__ = ["AgentProblem", "Ending", "Plan", "PlanStats", "Planner"]
 log = logging.getLogger(__name__)
 
 
-
 class Ending(enum.Enum):
     """Why a plan ended (`PlanStats.ending`); the value says what the plan is."""
 
     OPTIMAL = "optimal: the hard problem's optimum"
-    BUDGET = ("budget: the hard B&B stopped at the time budget or node limit with a plan; the "
-              "best hard plan found (every row holds, optimality unproven)")
-    SHIFTED = ("shifted: no hard plan within the budget; the previous plan shifted by one step, "
-               "which still satisfies the applied step's rows")
-    STEP_ONE = ("step_one: the exact first-step check proved the hard problem infeasible; the "
-                "prioritised fallback (`jvo.fallback`)")
+    BUDGET = (
+        "budget: the hard B&B stopped at the time budget or node limit with a plan; the "
+        "best hard plan found (every row holds, optimality unproven)"
+    )
+    SHIFTED = (
+        "shifted: no hard plan within the budget; the previous plan shifted by one step, "
+        "which still satisfies the applied step's rows"
+    )
+    STEP_ONE = (
+        "step_one: the exact first-step check proved the hard problem infeasible; the "
+        "prioritised fallback (`jvo.fallback`)"
+    )
     INFEASIBLE = "infeasible: the B&B proved the hard problem infeasible; the prioritised fallback"
-    LIMIT = ("limit: no hard plan within the budget and no usable previous plan; the prioritised "
-             "fallback")
+    LIMIT = "limit: no hard plan within the budget and no usable previous plan; the prioritised fallback"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,14 +194,21 @@ class Planner:
 
     name = "ours"
 
-    def __init__(self, params: Params, scenario: Scenario, deltas: Sequence[float] | None = None,
-                 epsilons: Sequence[float] | None = None):
+    def __init__(
+        self,
+        params: Params,
+        scenario: Scenario,
+        deltas: Sequence[float] | None = None,
+        epsilons: Sequence[float] | None = None,
+    ):
         self.params = params
         self.scenario = scenario
         n = scenario.n_agents
         check_scenario(scenario, params, steps=1)  # refuse what cannot fit before building it
-        for name, given, own, default in (("deltas", deltas, scenario.deltas, params.delta),
-                                          ("epsilons", epsilons, scenario.epsilons, params.epsilon)):
+        for name, given, own, default in (
+            ("deltas", deltas, scenario.deltas, params.delta),
+            ("epsilons", epsilons, scenario.epsilons, params.epsilon),
+        ):
             value = given if given is not None else own
             arr = np.full(n, default) if value is None else np.asarray(value, float)
             if arr.shape != (n,) or np.any((arr <= 0) | (arr >= 0.5)):
@@ -207,8 +218,11 @@ class Planner:
             own = getattr(scenario, name)
             setattr(self, name, np.full(n, getattr(params, name)) if own is None else np.asarray(own))
         self._obstacles = pack(scenario.obstacles)
-        self.roadmap = (Roadmap(scenario.obstacles, scenario.radii, scenario.goals)
-                        if params.guide and scenario.obstacles else None)
+        self.roadmap = (
+            Roadmap(scenario.obstacles, scenario.radii, scenario.goals)
+            if params.guide and scenario.obstacles
+            else None
+        )
         self.mats = qp_matrices(params)
         self._H = np.asarray(self.mats.H)
         self._LvSu = np.asarray(self.mats.LvSu)  # shape: (N, 2, nU)
@@ -258,9 +272,17 @@ class Planner:
     def _team_inputs(self, states) -> dict:
         """The per-run keyword arguments of `team_problems` besides ``states``."""
         normals, offsets, valid = self._obstacles
-        return dict(refs=self.references(states), radii=self.scenario.radii, deltas=self.deltas,
-                    epsilons=self.epsilons, v_max=self.v_max, u_max=self.u_max,
-                    obs_normals=normals, obs_offsets=offsets, obs_valid=valid)
+        return dict(
+            refs=self.references(states),
+            radii=self.scenario.radii,
+            deltas=self.deltas,
+            epsilons=self.epsilons,
+            v_max=self.v_max,
+            u_max=self.u_max,
+            obs_normals=normals,
+            obs_offsets=offsets,
+            obs_valid=valid,
+        )
 
     def team(self, states) -> TeamProblems:
         """Every agent's QP data for team ``states`` (n, 4), as numpy arrays (one JAX call)."""
@@ -275,15 +297,17 @@ class Planner:
         js = np.flatnonzero(team.mask[i])
         normals = team.vo_normals[i, js]  # shape: (nj, N, M, 2)
         G_vo = js.size * N
-        vo_rows = np.einsum("gmd,gdu->gmu", normals.reshape(G_vo, M, 2),
-                            self._LvSu[np.tile(np.arange(N), js.size)]).reshape(G_vo * M, self._H.shape[0])
+        vo_rows = np.einsum(
+            "gmd,gdu->gmu", normals.reshape(G_vo, M, 2), self._LvSu[np.tile(np.arange(N), js.size)]
+        ).reshape(G_vo * M, self._H.shape[0])
         # Polygon groups: the active (step, obstacle) pairs, one row per valid edge.
         ks, os = np.nonzero(team.obs_active[i])  # shape: (G_o,) each
         sel = team.obs_usable[i, ks, os]  # shape: (G_o, E)
         gi, es = np.nonzero(sel)
         kr, orow = ks[gi], os[gi]
         obs_rows = np.einsum("rd,rdu->ru", team.obs_normals[orow, es], self._LpSu[kr]).reshape(
-            es.size, self._H.shape[0])
+            es.size, self._H.shape[0]
+        )
         # Stop-point groups: rows on s_1 = p_1 + c v_1, the first step's usable rows.
         ss = np.flatnonzero(team.obs_stop_active[i])  # shape: (G_s,)
         sel_s = team.obs_stop_usable[i, ss]  # shape: (G_s, E)
@@ -294,12 +318,25 @@ class Planner:
         group_ptr = np.concatenate([[0], np.cumsum(sizes)])
         n_always = self._vel_rows.shape[0]
         A = np.concatenate([self._vel_rows, vo_rows, obs_rows, stop_rows])
-        l = np.concatenate([team.vel_lower[i], team.vo_lower[i, js].reshape(G_vo * M),
-                            team.obs_lower[i, kr, orow, es], team.obs_stop_lower[i, ss[gs], es_s]])
+        l = np.concatenate(
+            [
+                team.vel_lower[i],
+                team.vo_lower[i, js].reshape(G_vo * M),
+                team.obs_lower[i, kr, orow, es],
+                team.obs_stop_lower[i, ss[gs], es_s],
+            ]
+        )
         u = np.concatenate([team.vel_upper[i], np.full(A.shape[0] - n_always, np.inf)])
         groups = bnb.Groups(n_always + np.arange(group_ptr[-1]), group_ptr)
         qp = bnb.DisjunctiveQP(
-            self._H, team.q[i], A, l, u, groups, lb=self._lb[i], ub=self._ub[i],
+            self._H,
+            team.q[i],
+            A,
+            l,
+            u,
+            groups,
+            lb=self._lb[i],
+            ub=self._ub[i],
             const=float(team.const[i]),
         )
         G_o, G_s = ks.size, ss.size
@@ -309,11 +346,17 @@ class Planner:
             group_obstacle=np.concatenate([np.full(G_vo, -1), os, ss]),
             group_step=np.concatenate([np.tile(np.arange(N), js.size), ks, np.zeros(G_s, np.int64)]),
             group_ptr=group_ptr,
-            backoff=np.concatenate([team.vo_backoff[i, js].reshape(G_vo * M),
-                                    team.obs_backoff[i, kr, orow, es], np.zeros(es_s.size)]),
+            backoff=np.concatenate(
+                [
+                    team.vo_backoff[i, js].reshape(G_vo * M),
+                    team.obs_backoff[i, kr, orow, es],
+                    np.zeros(es_s.size),
+                ]
+            ),
             ttc=np.concatenate([np.repeat(team.ttc[i, js], N), np.zeros(G_o + G_s)]),
             row_side=np.concatenate([np.tile(np.arange(M), G_vo), es, es_s]).astype(np.int64),
-            n_always=n_always, overlaps=int(team.overlap[i, js].sum()),
+            n_always=n_always,
+            overlaps=int(team.overlap[i, js].sum()),
             group_stop=np.concatenate([np.zeros(G_vo + G_o, bool), np.ones(G_s, bool)]),
         )
 
@@ -378,10 +421,14 @@ class Planner:
         gap = np.nan
         warm_optimal = None
         if first_ok:
-            sol = bnb.solve(prob.qp, warm_sides=warm, node_limit=p.node_limit,
-                            time_limit=min(p.time_limit, 0.5 * p.time_budget),
-                            incumbent_node_limit=p.feasibility_node_limit,
-                            priorities=prob.group_step if p.branch_by_step else None)
+            sol = bnb.solve(
+                prob.qp,
+                warm_sides=warm,
+                node_limit=p.node_limit,
+                time_limit=min(p.time_limit, 0.5 * p.time_budget),
+                incumbent_node_limit=p.feasibility_node_limit,
+                priorities=prob.group_step if p.branch_by_step else None,
+            )
             nodes, qp_solves = sol.nodes, sol.qp_solves
             warm_optimal = getattr(sol.stats, "warm_sides_optimal", None)
             if sol.x is not None:
@@ -397,10 +444,18 @@ class Planner:
         else:
             ending = Ending.STEP_ONE
         if U is None:
-            fb = fallback(prob, nu, p.horizon, warm, deadline, p.fallback_node_limit,
-                          brake=self._brake(agent, x0), branch_by_step=p.branch_by_step,
-                          tight_first_feasible=first_ok,
-                          proved_infeasible=ending is not Ending.LIMIT)
+            fb = fallback(
+                prob,
+                nu,
+                p.horizon,
+                warm,
+                deadline,
+                p.fallback_node_limit,
+                brake=self._brake(agent, x0),
+                branch_by_step=p.branch_by_step,
+                tight_first_feasible=first_ok,
+                proved_infeasible=ending is not Ending.LIMIT,
+            )
             U, sides, report = fb.U, fb.sides, fb.report
             nodes, qp_solves = nodes + fb.nodes, qp_solves + fb.qp_solves
         level, max_slack, first_slack = assess(prob, U)
@@ -413,20 +468,29 @@ class Planner:
         x = self._Sx @ x0 + self._Su @ U  # shape: (N, nx)
         soft = report is not None
         stats = PlanStats(
-            time=time.perf_counter() - t0 + t_assembly, nodes=int(nodes), qp_solves=int(qp_solves),
-            soft=soft, max_slack=float(max_slack), gap=float(gap),
+            time=time.perf_counter() - t0 + t_assembly,
+            nodes=int(nodes),
+            qp_solves=int(qp_solves),
+            soft=soft,
+            max_slack=float(max_slack),
+            gap=float(gap),
             n_neighbours=int(np.unique(prob.group_neighbour[prob.group_neighbour >= 0]).size),
-            n_groups=int(prob.group_step.size), overlaps=prob.overlaps,
-            warm_optimal=warm_optimal if not soft else None, first_slack=float(first_slack),
-            level=int(level), ending=ending, fallback=report,
+            n_groups=int(prob.group_step.size),
+            overlaps=prob.overlaps,
+            warm_optimal=warm_optimal if not soft else None,
+            first_slack=float(first_slack),
+            level=int(level),
+            ending=ending,
+            fallback=report,
         )
         status = ending.name.lower()
         if soft:
             status = "fallback:" + status
             if level <= Level.POLYGONS:
                 status += ":penetration"
-        return Plan(u=U.reshape(p.horizon, nu), x=x, objective=objective, status=status,
-                    stats=stats, sides=sides)
+        return Plan(
+            u=U.reshape(p.horizon, nu), x=x, objective=objective, status=status, stats=stats, sides=sides
+        )
 
     def _brake(self, agent: int, x0: np.ndarray) -> np.ndarray:
         """(nU,) inputs that cancel the velocity as fast as ``|u| ≤ u_max`` allows, from x0 (nx,)."""
@@ -436,16 +500,18 @@ class Planner:
         B_v = p.model.Lv @ p.model.B  # shape: (2, nu)
         for k in range(p.horizon):
             v = p.model.Lv @ x
-            U[k] = np.clip(np.linalg.lstsq(B_v, -v, rcond=None)[0], -self.u_max[agent],
-                           self.u_max[agent])
+            U[k] = np.clip(np.linalg.lstsq(B_v, -v, rcond=None)[0], -self.u_max[agent], self.u_max[agent])
             x = p.model.A @ x + p.model.B @ U[k]
         return U.ravel()
 
     def plan(self, states, agent: int) -> Plan:
         """Plan for one agent from team ``states`` (n, 4) float64 [m, m, m/s, m/s]."""
         n = self.scenario.n_agents
-        if isinstance(agent, bool | np.bool_) or not isinstance(agent, numbers.Integral) \
-                or not 0 <= agent < n:
+        if (
+            isinstance(agent, bool | np.bool_)
+            or not isinstance(agent, numbers.Integral)
+            or not 0 <= agent < n
+        ):
             raise StateError(f"agent must be an integer in [0, {n}), got {agent!r}.")
         t0 = time.perf_counter()
         team = self.team(states)
@@ -489,4 +555,3 @@ class Planner:
                 plans.append(self._solve(prob, i, share + time.perf_counter() - t1, states[i]))
         self._step += 1
         return plans
-

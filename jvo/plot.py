@@ -93,8 +93,16 @@ def trajectories(run, ax=None, *, discs: bool = True, title: str | None = None):
     obstacles(run.obstacles, ax)
     for i, col in enumerate(colors):
         ax.plot(pos[:, i, 0], pos[:, i, 1], color=col, linewidth=1.2, zorder=2)
-    ax.scatter(pos[0, :, 0], pos[0, :, 1], facecolors="none", edgecolors=colors, marker="o",
-               s=30, zorder=3, label="start")
+    ax.scatter(
+        pos[0, :, 0],
+        pos[0, :, 1],
+        facecolors="none",
+        edgecolors=colors,
+        marker="o",
+        s=30,
+        zorder=3,
+        label="start",
+    )
     ax.scatter(run.goals[:, 0], run.goals[:, 1], c=colors, marker="x", s=30, zorder=3, label="goal")
     if discs:
         _discs(ax, pos[-1], np.asarray(run.radii), colors, alpha=0.6, zorder=4)
@@ -111,8 +119,9 @@ def _finish_map(ax, title: str):
     return ax
 
 
-def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title: str | None = None,
-                       inflate: bool = True):
+def paths_by_parameter(
+    runs: Sequence, labels: Sequence[str], ax=None, *, title: str | None = None, inflate: bool = True
+):
     """Several runs of the same scenario on one map, one colour per run (the paper's corridor
     figure: the paths for each risk bound ε).
 
@@ -125,8 +134,9 @@ def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title:
             centre must avoid: no edge or corner row of `jvo.obstacles` holds there).
     """
     if len(runs) != len(labels) or not runs:
-        raise JvoError(f"paths_by_parameter needs one label per run, got {len(runs)} runs and "
-                       f"{len(labels)} labels.")
+        raise JvoError(
+            f"paths_by_parameter needs one label per run, got {len(runs)} runs and {len(labels)} labels."
+        )
     ax = _new_ax(ax)
     first = runs[0]
     obstacles(first.obstacles, ax)
@@ -136,14 +146,23 @@ def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title:
         r = float(np.asarray(first.radii)[0])
         for poly in first.obstacles:
             grown = inflated_outline(poly, r)  # grown by r, corners chamfered (the planner's rows)
-            ax.add_patch(Polygon(grown, closed=True, fill=False, edgecolor="0.4", linestyle=":",
-                                 linewidth=0.8, zorder=1))
+            ax.add_patch(
+                Polygon(
+                    grown, closed=True, fill=False, edgecolor="0.4", linestyle=":", linewidth=0.8, zorder=1
+                )
+            )
     colors = [f"C{k % 10}" for k in range(len(runs))]
     for run, label, col in zip(runs, labels, colors, strict=True):
         pos = np.asarray(run.states)[:, :, :2]
         for i in range(pos.shape[1]):
-            ax.plot(pos[:, i, 0], pos[:, i, 1], color=col, linewidth=1.4, zorder=2,
-                    label=label if i == 0 else None)
+            ax.plot(
+                pos[:, i, 0],
+                pos[:, i, 1],
+                color=col,
+                linewidth=1.4,
+                zorder=2,
+                label=label if i == 0 else None,
+            )
     pos0 = np.asarray(first.states)[0, :, :2]
     ax.scatter(pos0[:, 0], pos0[:, 1], facecolors="none", edgecolors="k", marker="o", s=30, zorder=3)
     ax.scatter(first.goals[:, 0], first.goals[:, 1], c="k", marker="x", s=30, zorder=3)
@@ -151,8 +170,15 @@ def paths_by_parameter(runs: Sequence, labels: Sequence[str], ax=None, *, title:
     return _finish_map(ax, title if title is not None else first.info.get("scenario", "paths"))
 
 
-def save_paths_by_parameter(runs: Sequence, labels: Sequence[str], path: str | Path, *,
-                            title: str | None = None, dpi: int = 120, zoom: float = 0.6) -> Path:
+def save_paths_by_parameter(
+    runs: Sequence,
+    labels: Sequence[str],
+    path: str | Path,
+    *,
+    title: str | None = None,
+    dpi: int = 120,
+    zoom: float = 0.6,
+) -> Path:
     """Write `paths_by_parameter` as a PNG at ``path``: the whole map, and beside it a close-up
     (half-width ``zoom`` [m]) around the first run's closest approach to an obstacle, where the
     paths of different risk bounds part. Returns the path (parent folders are created)."""
@@ -166,8 +192,10 @@ def save_paths_by_parameter(runs: Sequence, labels: Sequence[str], path: str | P
         from ._continuous import obstacle_clearance
 
         pos = np.asarray(first.states)[:, 0, :2]
-        clear = [obstacle_clearance(first.states[t:t + 2], first.radii[:1], first.obstacles).min()
-                 for t in range(len(pos) - 1)]
+        clear = [
+            obstacle_clearance(first.states[t : t + 2], first.radii[:1], first.obstacles).min()
+            for t in range(len(pos) - 1)
+        ]
         centre = pos[int(np.argmin(clear))]
         paths_by_parameter(runs, labels, ax_zoom, title="close-up of the closest approach")
         ax_zoom.set_aspect("equal", adjustable="box")
@@ -206,8 +234,15 @@ def snapshots(run, times: Sequence[float], axes=None, *, trail: float = 1.0):
 
         cols = min(3, len(times))
         rows = -(-len(times) // cols)
-        _, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.2 * rows), squeeze=False,
-                               sharex=True, sharey=True, layout="constrained")
+        _, axes = plt.subplots(
+            rows,
+            cols,
+            figsize=(3.2 * cols, 3.2 * rows),
+            squeeze=False,
+            sharex=True,
+            sharey=True,
+            layout="constrained",
+        )
     axes = np.asarray(axes, dtype=object).ravel()
     if axes.size < len(times):
         raise JvoError(f"got {axes.size} axes for {len(times)} snapshot times.")
@@ -222,7 +257,7 @@ def snapshots(run, times: Sequence[float], axes=None, *, trail: float = 1.0):
         k = _index(run, t)
         obstacles(run.obstacles, ax)
         ax.scatter(run.goals[:, 0], run.goals[:, 1], c=colors, marker="x", s=12, alpha=0.5)
-        seg = pos[max(0, k - n_trail):k + 1]
+        seg = pos[max(0, k - n_trail) : k + 1]
         for i, col in enumerate(colors):
             ax.plot(seg[:, i, 0], seg[:, i, 1], color=col, linewidth=1.0, alpha=0.7)
         _discs(ax, pos[k], radii, colors, alpha=0.9, zorder=4)
@@ -235,7 +270,7 @@ def snapshots(run, times: Sequence[float], axes=None, *, trail: float = 1.0):
             ax.set_xlabel("x [m]")
         if spec is None or spec.is_first_col():
             ax.set_ylabel("y [m]")
-    for ax in axes[len(times):]:
+    for ax in axes[len(times) :]:
         ax.set_visible(False)
     return axes
 
@@ -267,8 +302,8 @@ def input_profile(run, agent: int = 0, ax=None):
     u = np.asarray(run.inputs)[:, i]
     t = run.times
     u_held = np.concatenate([u, u[-1:]]) if len(u) else np.zeros((1, 2))
-    ax.step(t[:len(u_held)], u_held[:, 0], where="post", label="$a_x$")
-    ax.step(t[:len(u_held)], u_held[:, 1], where="post", label="$a_y$")
+    ax.step(t[: len(u_held)], u_held[:, 0], where="post", label="$a_x$")
+    ax.step(t[: len(u_held)], u_held[:, 1], where="post", label="$a_y$")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("input [m/s$^2$]")
     ax.set_title(f"agent {i}: input")
@@ -345,8 +380,7 @@ def compare_trajectories(runs, axes=None):
     if axes is None:
         import matplotlib.pyplot as plt
 
-        _, axes = plt.subplots(1, len(runs), figsize=(4 * len(runs), 4), squeeze=False,
-                               layout="constrained")
+        _, axes = plt.subplots(1, len(runs), figsize=(4 * len(runs), 4), squeeze=False, layout="constrained")
     axes = np.asarray(axes, dtype=object).ravel()
     if axes.size < len(runs):
         raise JvoError(f"got {axes.size} axes for {len(runs)} runs.")
@@ -357,7 +391,7 @@ def compare_trajectories(runs, axes=None):
         pos = np.asarray(run.states)[:, :, :2].reshape(-1, 2)
         pts += [pos - pad, pos + pad, np.asarray(run.goals), *map(np.asarray, run.obstacles)]
     lo, hi = np.concatenate(pts).min(axis=0), np.concatenate(pts).max(axis=0)
-    for ax in axes[:len(runs)]:
+    for ax in axes[: len(runs)]:
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal", adjustable="box")
@@ -415,7 +449,7 @@ def compare_solve_times(runs, ax=None):
             continue
         t = run.times[:-1]
         lo = np.maximum(ms.min(axis=1), 1e-4)
-        line, = ax.plot(t, np.maximum(np.median(ms, axis=1), 1e-4), label=label)
+        (line,) = ax.plot(t, np.maximum(np.median(ms, axis=1), 1e-4), label=label)
         ax.fill_between(t, lo, ms.max(axis=1), alpha=0.25, color=line.get_color())
     ax.set_yscale("log")
     ax.set_xlabel("t [s]")

@@ -160,11 +160,17 @@ def qp_matrices(params: Params) -> QPMatrices:
     SigmaV = jnp.einsum("ax,kxy,by->kab", Lv, Sigma, Lv)[steps]
     SigmaP = jnp.einsum("ax,kxy,by->kab", Lp, Sigma, Lp)
     return QPMatrices(
-        Sx=Sx, Su=Su, H=H, Qbar=Qbar,
-        LvSx=jnp.einsum("ax,kxy->kay", Lv, Sx), LvSu=LvSu,
+        Sx=Sx,
+        Su=Su,
+        H=H,
+        Qbar=Qbar,
+        LvSx=jnp.einsum("ax,kxy->kay", Lv, Sx),
+        LvSu=LvSu,
         reach=params.u_max * jnp.sum(jnp.abs(LvSu), axis=-1),
-        SigmaV=SigmaV, SigmaP=SigmaP,
-        LpSx=jnp.einsum("ax,kxy->kay", Lp, Sx), LpSu=jnp.einsum("ax,kxu->kau", Lp, Su),
+        SigmaV=SigmaV,
+        SigmaP=SigmaP,
+        LpSx=jnp.einsum("ax,kxy->kay", Lp, Sx),
+        LpSu=jnp.einsum("ax,kxu->kau", Lp, Su),
     )
 
 
@@ -189,15 +195,24 @@ class _Static(NamedTuple):
     @classmethod
     def of(cls, p: Params) -> _Static:
         return cls(
-            p.horizon, float(p.tau), float(p.v_max), float(p.u_max), p.neighbours, float(p.sensing_radius),
-            int(p.k_nearest), float(p.ttc_margin), float(p.near_radius), float(p.vo_inflation),
-            None if p.vo_horizon is None else float(p.vo_horizon), p.risk_allocation,
-            float(p.filter_window), bool(p.stop_point),
+            p.horizon,
+            float(p.tau),
+            float(p.v_max),
+            float(p.u_max),
+            p.neighbours,
+            float(p.sensing_radius),
+            int(p.k_nearest),
+            float(p.ttc_margin),
+            float(p.near_radius),
+            float(p.vo_inflation),
+            None if p.vo_horizon is None else float(p.vo_horizon),
+            p.risk_allocation,
+            float(p.filter_window),
+            bool(p.stop_point),
         )
 
 
-def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats: QPMatrices,
-                   s: _Static):
+def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats: QPMatrices, s: _Static):
     """Tightened polygon-edge rows of every agent, step and polygon (see the module docstring)."""
     O = offsets.shape[0]
     p_free = jnp.einsum("kax,ix->ika", mats.LpSx, states)  # shape: (n, N, 2)
@@ -207,7 +222,9 @@ def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats
         normals[None, None], mats.SigmaP[None, :, None, None], obs_risk[:, None, :, None]
     )  # shape: (n, N, O, E)
     lower = (
-        offsets[None, None] + radii[:, None, None, None] + backoff
+        offsets[None, None]
+        + radii[:, None, None, None]
+        + backoff
         - jnp.einsum("oed,ikd->ikoe", normals, p_free)
     )
     # Smallest value of the row over the input box: -u_max,i Σ_u |(a_n · LpSu_k)_u|.
@@ -250,8 +267,20 @@ def _angular_neighbours(normals, valid, rows):
     return valid[None] & (prev_in | next_in)  # row e's predecessor or successor is in ``rows``
 
 
-def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid,
-          mats: QPMatrices, s: _Static) -> TeamProblems:
+def _team(
+    states,
+    refs,
+    radii,
+    deltas,
+    epsilons,
+    v_max,
+    u_max,
+    obs_normals,
+    obs_offsets,
+    obs_valid,
+    mats: QPMatrices,
+    s: _Static,
+) -> TeamProblems:
     """One run: states (n, nx) observed, refs (n, nx), radii (n,), deltas (n,), epsilons (n,),
     per-agent bounds v_max, u_max (n,), polygons (O, E, 2) normals, (O, E) offsets, valid flags."""
     n = states.shape[0]
@@ -272,15 +301,22 @@ def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_
     with jax.named_scope("neighbours"):
         pos, vel = states[:, :2], states[:, 2:4]
         mask, ttc = geometry.neighbour_mask(
-            pos, vel, radii, s.rule, horizon_time=s.filter_window, sensing_radius=s.sensing_radius,
-            k_nearest=s.k_nearest, ttc_margin=s.ttc_margin, near_radius=s.near_radius,
+            pos,
+            vel,
+            radii,
+            s.rule,
+            horizon_time=s.filter_window,
+            sensing_radius=s.sensing_radius,
+            k_nearest=s.k_nearest,
+            ttc_margin=s.ttc_margin,
+            near_radius=s.near_radius,
         )
         row_risk = risk.allocate(deltas, jnp.sum(mask, axis=1), s.risk_allocation)
     with jax.named_scope("velocity_obstacles"):
         t = s.tau * jnp.arange(1, N + 1)  # shape: (N,)
-        p_rel = (pos[:, None] - pos[None])[:, :, None, :] + t[:, None] * (
-            vel[:, None] - vel[None]
-        )[:, :, None, :]  # shape: (n, n, N, 2)
+        p_rel = (pos[:, None] - pos[None])[:, :, None, :] + t[:, None] * (vel[:, None] - vel[None])[
+            :, :, None, :
+        ]  # shape: (n, n, N, 2)
         r = (radii[:, None] + radii[None] + s.vo_inflation)[:, :, None]
         idx = jnp.arange(n)
         sign = jnp.where(idx[:, None] < idx[None], 1.0, -1.0)
@@ -293,38 +329,70 @@ def _team(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_
             p_rel, v_j, jnp.broadcast_to(r, p_rel.shape[:3]), jnp.broadcast_to(fallback, p_rel.shape)
         )  # shapes: (n, n, N, M, 2), (n, n, N, M), (n, n, N)
     with jax.named_scope("tightening"):
-        backoff = risk.tightening(
-            normals, mats.SigmaV[None, None, :, None], row_risk[:, None, None, None]
-        )
+        backoff = risk.tightening(normals, mats.SigmaV[None, None, :, None], row_risk[:, None, None, None])
         vo_lower = offsets + backoff - jnp.einsum("ijkmd,ikd->ijkm", normals, v_free)
     with jax.named_scope("obstacles"):
-        (obs_lower, obs_backoff, obs_active, obs_risk, obs_usable, gain, stop_lower,
-         stop_active, stop_usable) = _obstacle_rows(
-            states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s
-        )
+        (
+            obs_lower,
+            obs_backoff,
+            obs_active,
+            obs_risk,
+            obs_usable,
+            gain,
+            stop_lower,
+            stop_active,
+            stop_usable,
+        ) = _obstacle_rows(states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s)
     return TeamProblems(
-        q=q, const=const, vel_lower=vel_lower, vel_upper=vel_upper, vo_normals=normals,
-        vo_lower=vo_lower, vo_backoff=backoff, mask=mask, overlap=overlap & mask[:, :, None],
-        ttc=ttc, row_risk=row_risk, obs_normals=obs_normals, obs_valid=obs_valid,
-        obs_lower=obs_lower, obs_backoff=obs_backoff, obs_active=obs_active, obs_risk=obs_risk,
-        obs_usable=obs_usable, stop_gain=gain, obs_stop_lower=stop_lower,
-        obs_stop_active=stop_active, obs_stop_usable=stop_usable,
+        q=q,
+        const=const,
+        vel_lower=vel_lower,
+        vel_upper=vel_upper,
+        vo_normals=normals,
+        vo_lower=vo_lower,
+        vo_backoff=backoff,
+        mask=mask,
+        overlap=overlap & mask[:, :, None],
+        ttc=ttc,
+        row_risk=row_risk,
+        obs_normals=obs_normals,
+        obs_valid=obs_valid,
+        obs_lower=obs_lower,
+        obs_backoff=obs_backoff,
+        obs_active=obs_active,
+        obs_risk=obs_risk,
+        obs_usable=obs_usable,
+        stop_gain=gain,
+        obs_stop_lower=stop_lower,
+        obs_stop_active=stop_active,
+        obs_stop_usable=stop_usable,
     )
 
 
 @functools.partial(jax.jit, static_argnames="static")
-def _team_batched(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets,
-                  obs_valid, mats, static):
+def _team_batched(
+    states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid, mats, static
+):
     fn = functools.partial(_team, mats=mats, s=static)
     for _ in range(states.ndim - 2):
         fn = jax.vmap(fn)
-    return fn(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets,
-              obs_valid)
+    return fn(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid)
 
 
 def team_problems(
-    states, refs, radii, deltas, mats: QPMatrices, params: Params, *,
-    epsilons=None, v_max=None, u_max=None, obs_normals=None, obs_offsets=None, obs_valid=None,
+    states,
+    refs,
+    radii,
+    deltas,
+    mats: QPMatrices,
+    params: Params,
+    *,
+    epsilons=None,
+    v_max=None,
+    u_max=None,
+    obs_normals=None,
+    obs_offsets=None,
+    obs_valid=None,
 ) -> TeamProblems:
     """Every agent's QP data for one control step, for all agents (and runs) in one jitted call.
 
@@ -353,5 +421,17 @@ def team_problems(
         obs_normals = jnp.zeros((*batch, 0, 3, 2))
         obs_offsets = jnp.zeros((*batch, 0, 3))
         obs_valid = jnp.zeros((*batch, 0, 3), dtype=bool)
-    return _team_batched(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals,
-                         obs_offsets, obs_valid, mats, _Static.of(params))
+    return _team_batched(
+        states,
+        refs,
+        radii,
+        deltas,
+        epsilons,
+        v_max,
+        u_max,
+        obs_normals,
+        obs_offsets,
+        obs_valid,
+        mats,
+        _Static.of(params),
+    )

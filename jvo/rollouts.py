@@ -34,8 +34,14 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = [
-    "RiskReport", "RowBlock", "empirical_risk", "rollout", "rollout_plan", "team_rows",
-    "violation_counts", "wilson_interval",
+    "RiskReport",
+    "RowBlock",
+    "empirical_risk",
+    "rollout",
+    "rollout_plan",
+    "team_rows",
+    "violation_counts",
+    "wilson_interval",
 ]
 
 VELOCITY, POSITION = 0, 1
@@ -146,8 +152,12 @@ def _rollout_team(key, x0_means, us, A, B, P_half, W_half, n_samples):
 
 def _model_arrays(params):
     m = params.model
-    return (jnp.asarray(m.A), jnp.asarray(m.B), jnp.asarray(_sqrt_psd(params.P)),
-            jnp.asarray(_sqrt_psd(params.W)))
+    return (
+        jnp.asarray(m.A),
+        jnp.asarray(m.B),
+        jnp.asarray(_sqrt_psd(params.P)),
+        jnp.asarray(_sqrt_psd(params.W)),
+    )
 
 
 def rollout_plan(x0_mean, us, params, key, n_samples: int):
@@ -264,8 +274,11 @@ def team_rows(planner, team, states, plans) -> list[RowBlock]:
     # VO rows: groups (j, k) flattened to G = n·N.
     normals = np.asarray(team.vo_normals)  # shape: (n, n, N, M, 2)
     M = normals.shape[3]
-    bounds = (np.asarray(team.vo_lower) - np.asarray(team.vo_backoff)
-              + np.einsum("ijkmd,ikd->ijkm", normals, v_free))
+    bounds = (
+        np.asarray(team.vo_lower)
+        - np.asarray(team.vo_backoff)
+        + np.einsum("ijkmd,ikd->ijkm", normals, v_free)
+    )
     active = np.zeros((n, n, N, M), dtype=bool)
     for i, sides in enumerate(chosen):
         for (kind, j, k), m in sides.items():
@@ -273,16 +286,21 @@ def team_rows(planner, team, states, plans) -> list[RowBlock]:
                 active[i, j, k, m] = True
     valid = np.broadcast_to(np.asarray(team.mask, dtype=bool)[:, :, None, None], active.shape)
     jj, kk = np.meshgrid(np.arange(n), np.arange(N), indexing="ij")
-    blocks = [RowBlock(
-        kind="vo", output=VELOCITY,
-        normals=normals.reshape(n, n * N, M, 2), bounds=bounds.reshape(n, n * N, M),
-        steps=np.broadcast_to(kk.ravel(), (n, n * N)).copy(),
-        others=np.broadcast_to(jj.ravel(), (n, n * N)).copy(),
-        sides=np.broadcast_to(np.arange(M), (n, n * N, M)).copy(),
-        risk=np.broadcast_to(np.asarray(team.row_risk)[:, None, None], (n, n * N, M)).copy(),
-        active=active.reshape(n, n * N, M), valid=valid.reshape(n, n * N, M).copy(),
-        budget=deltas,
-    )]
+    blocks = [
+        RowBlock(
+            kind="vo",
+            output=VELOCITY,
+            normals=normals.reshape(n, n * N, M, 2),
+            bounds=bounds.reshape(n, n * N, M),
+            steps=np.broadcast_to(kk.ravel(), (n, n * N)).copy(),
+            others=np.broadcast_to(jj.ravel(), (n, n * N)).copy(),
+            sides=np.broadcast_to(np.arange(M), (n, n * N, M)).copy(),
+            risk=np.broadcast_to(np.asarray(team.row_risk)[:, None, None], (n, n * N, M)).copy(),
+            active=active.reshape(n, n * N, M),
+            valid=valid.reshape(n, n * N, M).copy(),
+            budget=deltas,
+        )
+    ]
     if getattr(team, "obs_lower", None) is not None and np.shape(team.obs_lower)[2] > 0:
         blocks.append(_obstacle_block(planner, team, p_free, chosen))
     return blocks
@@ -305,15 +323,19 @@ def _obstacle_block(planner, team, p_free, chosen) -> RowBlock:
     kk, oo = np.meshgrid(np.arange(N), np.arange(O), indexing="ij")
     eps = np.asarray(getattr(planner, "epsilons", np.full(n, params.epsilon)), dtype=np.float64)
     return RowBlock(
-        kind="obstacle", output=POSITION,
+        kind="obstacle",
+        output=POSITION,
         normals=np.broadcast_to(a[None, None], (n, N, O, E, 2)).reshape(n, N * O, E, 2),
         bounds=bounds.reshape(n, N * O, E),
         steps=np.broadcast_to(kk.ravel(), (n, N * O)).copy(),
         others=np.broadcast_to(oo.ravel(), (n, N * O)).copy(),
         sides=np.broadcast_to(np.arange(E), (n, N * O, E)).copy(),
-        risk=np.broadcast_to(np.asarray(team.obs_risk)[:, None, :, None], (n, N, O, E)).reshape(
-            n, N * O, E).copy(),
-        active=active.reshape(n, N * O, E), valid=valid.reshape(n, N * O, E), budget=eps,
+        risk=np.broadcast_to(np.asarray(team.obs_risk)[:, None, :, None], (n, N, O, E))
+        .reshape(n, N * O, E)
+        .copy(),
+        active=active.reshape(n, N * O, E),
+        valid=valid.reshape(n, N * O, E),
+        budget=eps,
     )
 
 
@@ -338,8 +360,11 @@ def _count_block(outputs, normals, bounds, steps, active, valid, N):
     joint = jnp.einsum("sig,igk->sik", active_bad.astype(outputs.dtype), onehot) > 0
     joint_groups = jnp.einsum("sig,igk->sik", inside.astype(outputs.dtype), onehot) > 0
     return _Counts(
-        rows=jnp.sum(bad, axis=0), groups=jnp.sum(inside, axis=0), joint=jnp.sum(joint, axis=0),
-        joint_groups=jnp.sum(joint_groups, axis=0), horizon=jnp.sum(jnp.any(joint, axis=-1), axis=0),
+        rows=jnp.sum(bad, axis=0),
+        groups=jnp.sum(inside, axis=0),
+        joint=jnp.sum(joint, axis=0),
+        joint_groups=jnp.sum(joint_groups, axis=0),
+        horizon=jnp.sum(jnp.any(joint, axis=-1), axis=0),
     )
 
 
@@ -354,7 +379,8 @@ def _count(key, states, us, A, B, Ph, Wh, L, normals, bounds, steps, active, val
         return jax.tree_util.tree_map(jnp.add, carry, c), None
 
     zero = _Counts(
-        rows=jnp.zeros(bounds.shape, jnp.int64), groups=jnp.zeros(bounds.shape[:2], jnp.int64),
+        rows=jnp.zeros(bounds.shape, jnp.int64),
+        groups=jnp.zeros(bounds.shape[:2], jnp.int64),
         joint=jnp.zeros((bounds.shape[0], N), jnp.int64),
         joint_groups=jnp.zeros((bounds.shape[0], N), jnp.int64),
         horizon=jnp.zeros(bounds.shape[:1], jnp.int64),
@@ -363,8 +389,9 @@ def _count(key, states, us, A, B, Ph, Wh, L, normals, bounds, steps, active, val
     return out
 
 
-def violation_counts(block: RowBlock, states, us, params, key, n_samples: int,
-                     chunk: int | None = None) -> dict:
+def violation_counts(
+    block: RowBlock, states, us, params, key, n_samples: int, chunk: int | None = None
+) -> dict:
     """Monte-Carlo violation counts of one `RowBlock` (one jitted call; samples in chunks).
 
     The same ``key`` gives the same sample paths for every block (common random numbers).
@@ -384,9 +411,23 @@ def violation_counts(block: RowBlock, states, us, params, key, n_samples: int,
     n_chunks = max(1, math.ceil(n_samples / chunk))
     A, B, Ph, Wh = _model_arrays(params)
     L = params.model.Lv if block.output == VELOCITY else params.model.Lp
-    out = _count(key, jnp.asarray(states), jnp.asarray(us), A, B, Ph, Wh, jnp.asarray(L),
-                 jnp.asarray(block.normals), jnp.asarray(block.bounds), jnp.asarray(block.steps),
-                 jnp.asarray(block.active), jnp.asarray(block.valid), n_chunks, int(chunk))
+    out = _count(
+        key,
+        jnp.asarray(states),
+        jnp.asarray(us),
+        A,
+        B,
+        Ph,
+        Wh,
+        jnp.asarray(L),
+        jnp.asarray(block.normals),
+        jnp.asarray(block.bounds),
+        jnp.asarray(block.steps),
+        jnp.asarray(block.active),
+        jnp.asarray(block.valid),
+        n_chunks,
+        int(chunk),
+    )
     counts = {k: np.asarray(v) for k, v in out._asdict().items()}
     counts["n_samples"] = n_chunks * int(chunk)
     return counts
@@ -438,8 +479,10 @@ class RiskReport:
         r = self.rows
         idx = np.flatnonzero(r["active"])
         order = idx[np.argsort(-(r["frequency"][idx] / r["allocated"][idx]))][:top]
-        lines = ["| agent | kind | other | step | side | allocated | empirical | Wilson interval | soft |",
-                 "|---|---|---|---|---|---|---|---|---|"]
+        lines = [
+            "| agent | kind | other | step | side | allocated | empirical | Wilson interval | soft |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for t in order:
             lines.append(
                 f"| {r['agent'][t]} | {r['kind'][t]} | {r['other'][t]} | {r['step'][t] + 1} | "
@@ -449,8 +492,17 @@ class RiskReport:
         return "\n".join(lines)
 
 
-def empirical_risk(planner, states, plans=None, team=None, *, n_samples: int = 100_000,
-                   seed: int = 0, confidence: float = 0.95, chunk: int | None = None) -> RiskReport:
+def empirical_risk(
+    planner,
+    states,
+    plans=None,
+    team=None,
+    *,
+    n_samples: int = 100_000,
+    seed: int = 0,
+    confidence: float = 0.95,
+    chunk: int | None = None,
+) -> RiskReport:
     """Empirical risk of every agent's plan at one control step, against its allocation.
 
     Args:
@@ -487,14 +539,29 @@ def empirical_risk(planner, states, plans=None, team=None, *, n_samples: int = 1
         n, G, M = block.bounds.shape
         sel = np.nonzero(block.valid)
         agent = sel[0]
-        _append(rows, agent=agent, kind=np.full(agent.size, block.kind), other=block.others[sel[:2]],
-                step=block.steps[sel[:2]], side=block.sides[sel], active=block.active[sel],
-                soft=soft[agent], allocated=block.risk[sel], violations=c["rows"][sel])
+        _append(
+            rows,
+            agent=agent,
+            kind=np.full(agent.size, block.kind),
+            other=block.others[sel[:2]],
+            step=block.steps[sel[:2]],
+            side=block.sides[sel],
+            active=block.active[sel],
+            soft=soft[agent],
+            allocated=block.risk[sel],
+            violations=c["rows"][sel],
+        )
         gsel = np.nonzero(block.valid.any(axis=-1))
-        _append(groups, agent=gsel[0], kind=np.full(gsel[0].size, block.kind),
-                other=block.others[gsel], step=block.steps[gsel], soft=soft[gsel[0]],
-                allocated=np.where(block.active, block.risk, 0.0).sum(-1)[gsel],
-                violations=c["groups"][gsel])
+        _append(
+            groups,
+            agent=gsel[0],
+            kind=np.full(gsel[0].size, block.kind),
+            other=block.others[gsel],
+            step=block.steps[gsel],
+            soft=soft[gsel[0]],
+            allocated=np.where(block.active, block.risk, 0.0).sum(-1)[gsel],
+            violations=c["groups"][gsel],
+        )
         joint["count"].append(c["joint"])
         joint["inside"].append(c["joint_groups"])
         joint["budget"].append(np.broadcast_to(block.budget[:, None], c["joint"].shape))
@@ -505,12 +572,20 @@ def empirical_risk(planner, states, plans=None, team=None, *, n_samples: int = 1
     count = np.stack(joint["count"], axis=-1)
     low, high = wilson_interval(count, S, confidence)
     return RiskReport(
-        rows=rows, groups=groups,
-        joint={"frequency": count / S, "low": low, "high": high,
-               "inside": np.stack(joint["inside"], axis=-1) / S,
-               "budget": np.stack(joint["budget"], axis=-1), "kinds": tuple(kinds), "soft": soft},
+        rows=rows,
+        groups=groups,
+        joint={
+            "frequency": count / S,
+            "low": low,
+            "high": high,
+            "inside": np.stack(joint["inside"], axis=-1) / S,
+            "budget": np.stack(joint["budget"], axis=-1),
+            "kinds": tuple(kinds),
+            "soft": soft,
+        },
         horizon={"frequency": np.stack(horizon, axis=-1) / S, "kinds": tuple(kinds)},
-        n_samples=int(S), confidence=float(confidence),
+        n_samples=int(S),
+        confidence=float(confidence),
     )
 
 

@@ -43,8 +43,10 @@ def _as_array(name: str, value, shape: tuple) -> np.ndarray:
 def _check_magnitude(name: str, arr: np.ndarray) -> None:
     if arr.size and np.abs(arr).max() > MAX_COORDINATE:
         i = np.unravel_index(int(np.argmax(np.abs(arr))), arr.shape)
-        raise ScenarioError(f"{name}{list(map(int, i))} = {arr[i]:.6g} m is out of range: coordinates "
-                            f"and radii must lie within ±{MAX_COORDINATE:g} m.")
+        raise ScenarioError(
+            f"{name}{list(map(int, i))} = {arr[i]:.6g} m is out of range: coordinates "
+            f"and radii must lie within ±{MAX_COORDINATE:g} m."
+        )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -101,12 +103,13 @@ class Scenario:
         object.__setattr__(self, "radii", _as_array("radii", radii, (n,)))
         if np.any(self.radii <= 0):
             raise ScenarioError(f"agent radii must be > 0 m, got {self.radii}.")
-        if isinstance(self.duration, bool) or not isinstance(self.duration, numbers.Real) or not (
-                np.isfinite(self.duration) and self.duration > 0):
+        if (
+            isinstance(self.duration, bool)
+            or not isinstance(self.duration, numbers.Real)
+            or not (np.isfinite(self.duration) and self.duration > 0)
+        ):
             raise ScenarioError(f"duration must be a positive number of seconds, got {self.duration!r}.")
-        obstacles = tuple(
-            check_polygon(poly, f"obstacles[{o}]") for o, poly in enumerate(self.obstacles)
-        )
+        obstacles = tuple(check_polygon(poly, f"obstacles[{o}]") for o, poly in enumerate(self.obstacles))
         for o, poly in enumerate(obstacles):
             _check_magnitude(f"obstacles[{o}]", np.asarray(poly))
         object.__setattr__(self, "obstacles", obstacles)
@@ -125,8 +128,11 @@ class Scenario:
                     raise ScenarioError(f"{name} must be > 0 for every agent, got {arr.tolist()}.")
                 object.__setattr__(self, name, arr)
         object.__setattr__(self, "planner", dict(self.planner))
-        if isinstance(self.noise, bool) or not isinstance(self.noise, numbers.Real) or not (
-                np.isfinite(self.noise) and self.noise > 0):
+        if (
+            isinstance(self.noise, bool)
+            or not isinstance(self.noise, numbers.Real)
+            or not (np.isfinite(self.noise) and self.noise > 0)
+        ):
             raise ScenarioError(f"noise (the scale of W) must be a finite number > 0, got {self.noise!r}.")
         for o, poly in enumerate(obstacles):
             for what, points in (("starts", self.starts), ("goals", self.goals)):
@@ -261,14 +267,27 @@ def corridor(width: float = 1.3, wall: float = -0.25, agent_radius: float = 0.2)
     left = [[-4.0, 3.5], [wall - width, 4.5], [wall - width, 6.5], [-4.0, 7.5]]
     right = [[1.5, 3.0], [3.0, 3.0], [3.0, 8.0], [1.5, 8.0], [wall, 6.5], [wall, 4.5]]
     return Scenario(
-        starts=[[0.0, 0.0]], goals=[[0.0, 10.0]], radii=[agent_radius],
-        obstacles=(np.array(left), np.array(right)), name="corridor", duration=8.0,
-        planner={"horizon": 20}, description=CORRIDOR_DESCRIPTION,
+        starts=[[0.0, 0.0]],
+        goals=[[0.0, 10.0]],
+        radii=[agent_radius],
+        obstacles=(np.array(left), np.array(right)),
+        name="corridor",
+        duration=8.0,
+        planner={"horizon": 20},
+        description=CORRIDOR_DESCRIPTION,
     )
 
 
-def random_team(n: int, seed: int = 0, extent: float = 5.0, agent_radius: float = 0.2, *,
-                separation: float = 1.0, obstacles=(), duration: float = 8.0) -> Scenario:
+def random_team(
+    n: int,
+    seed: int = 0,
+    extent: float = 5.0,
+    agent_radius: float = 0.2,
+    *,
+    separation: float = 1.0,
+    obstacles=(),
+    duration: float = 8.0,
+) -> Scenario:
     """``n`` agents with random starts and goals in the square ``[-extent, extent]²``.
 
     Starts are pairwise at least ``separation`` [m] apart, and so are goals. Points whose disc
@@ -298,12 +317,20 @@ def random_team(n: int, seed: int = 0, extent: float = 5.0, agent_radius: float 
                     pts.append(p)
                     break
             else:
-                raise ScenarioError(f"could not place {n} points {separation} m apart in the "
-                                    f"{2 * extent} m square; enlarge extent or lower separation.")
+                raise ScenarioError(
+                    f"could not place {n} points {separation} m apart in the "
+                    f"{2 * extent} m square; enlarge extent or lower separation."
+                )
         return np.array(pts)
 
-    return Scenario(starts=draw(), goals=draw(), radii=np.full(n, float(agent_radius)),
-                    obstacles=tuple(polys), name=f"random{n}_seed{seed}", duration=duration)
+    return Scenario(
+        starts=draw(),
+        goals=draw(),
+        radii=np.full(n, float(agent_radius)),
+        obstacles=tuple(polys),
+        name=f"random{n}_seed{seed}",
+        duration=duration,
+    )
 
 
 # ------------------------------------------------------------------------------------- files
@@ -329,11 +356,14 @@ class _Reader:
             self.fail(where, f"expected a table, got {type(table).__name__}")
         unknown = sorted(set(table) - allowed)
         if unknown:
-            self.fail(f"{where}.{unknown[0]}" if where else unknown[0],
-                      f"unknown key (allowed: {', '.join(sorted(allowed))})")
+            self.fail(
+                f"{where}.{unknown[0]}" if where else unknown[0],
+                f"unknown key (allowed: {', '.join(sorted(allowed))})",
+            )
 
-    def number(self, table, key: str, where: str, default=None, positive=False,
-               maximum: float = MAX_COORDINATE) -> float:
+    def number(
+        self, table, key: str, where: str, default=None, positive=False, maximum: float = MAX_COORDINATE
+    ) -> float:
         if key not in table:
             if default is None:
                 self.fail(f"{where}{key}", "missing")
@@ -349,7 +379,8 @@ class _Reader:
 
     def points(self, value, key: str, count: int | None = None) -> np.ndarray:
         ok = isinstance(value, list) and all(
-            isinstance(p, list) and len(p) == 2
+            isinstance(p, list)
+            and len(p) == 2
             and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p)
             for p in value
         )
@@ -363,9 +394,15 @@ class _Reader:
         return arr
 
     def point(self, value, key: str) -> np.ndarray:
-        return self.points([value] if isinstance(value, list) and len(value) == 2 and all(
-            isinstance(c, int | float) and not isinstance(c, bool) for c in value) else value,
-            key, 1)[0]
+        return self.points(
+            [value]
+            if isinstance(value, list)
+            and len(value) == 2
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for c in value)
+            else value,
+            key,
+            1,
+        )[0]
 
 
 def load(path) -> Scenario:
@@ -449,7 +486,8 @@ def load(path) -> Scenario:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             rd.fail("circle.agents", f"expected a positive integer, got {n!r}")
         base = antipodal_circle(
-            n, rd.number(c, "radius", "circle.", positive=True),
+            n,
+            rd.number(c, "radius", "circle.", positive=True),
             rd.number(c, "agent_radius", "circle.", 0.2, positive=True),
             phase=rd.number(c, "phase", "circle.", 0.0),
         )
@@ -466,8 +504,11 @@ def load(path) -> Scenario:
             rd.keys(a, _AGENT_KEYS | _TEAM_WIDE, where)
             team_wide = sorted(set(a) & _TEAM_WIDE)
             if team_wide:
-                rd.fail(f"{where}.{team_wide[0]}", "planner parameters are team-wide: set them in "
-                        "[planner] (per agent: start, goal, radius, delta, epsilon, v_max, u_max)")
+                rd.fail(
+                    f"{where}.{team_wide[0]}",
+                    "planner parameters are team-wide: set them in "
+                    "[planner] (per agent: start, goal, radius, delta, epsilon, v_max, u_max)",
+                )
             for key in ("start", "goal"):
                 if key not in a:
                     rd.fail(f"{where}.{key}", "missing")
@@ -480,11 +521,12 @@ def load(path) -> Scenario:
             um_list.append(rd.number(a, "u_max", f"{where}.", np.nan, positive=True))
         deltas, epsilons = np.array(d_list), np.array(e_list)
         v_max, u_max = np.array(vm_list), np.array(um_list)
-        for label, arr in (("delta", deltas), ("epsilon", epsilons), ("v_max", v_max),
-                           ("u_max", u_max)):
+        for label, arr in (("delta", deltas), ("epsilon", epsilons), ("v_max", v_max), ("u_max", u_max)):
             if np.isnan(arr).any() and not np.isnan(arr).all():
-                rd.fail(f"agents[{int(np.flatnonzero(np.isnan(arr))[0])}].{label}",
-                        "give it for every agent or for none")
+                rd.fail(
+                    f"agents[{int(np.flatnonzero(np.isnan(arr))[0])}].{label}",
+                    "give it for every agent or for none",
+                )
         deltas, epsilons, v_max, u_max = (
             None if np.isnan(arr).all() else arr for arr in (deltas, epsilons, v_max, u_max)
         )
@@ -513,11 +555,19 @@ def load(path) -> Scenario:
     rd.keys(noise, _NOISE_KEYS, "noise")
     try:
         scen = Scenario(
-            starts=np.array(starts), goals=np.array(goals), radii=np.array(radii),
-            obstacles=tuple(obstacles), name=name,
+            starts=np.array(starts),
+            goals=np.array(goals),
+            radii=np.array(radii),
+            obstacles=tuple(obstacles),
+            name=name,
             duration=rd.number(data, "duration", "", 5.0, positive=True, maximum=np.inf),
-            deltas=deltas, epsilons=epsilons, v_max=v_max, u_max=u_max, planner=planner,
-            noise=rd.number(noise, "scale", "noise.", 1.0, positive=True), description=description,
+            deltas=deltas,
+            epsilons=epsilons,
+            v_max=v_max,
+            u_max=u_max,
+            planner=planner,
+            noise=rd.number(noise, "scale", "noise.", 1.0, positive=True),
+            description=description,
         )
         scen.params()  # validates the [planner] table
     except ScenarioError as exc:
@@ -549,8 +599,11 @@ def save(scenario: Scenario, path) -> Path:
         data["noise"] = {"scale": float(scenario.noise)}
     agents = []
     for i in range(scenario.n_agents):
-        a = {"start": scenario.starts[i].tolist(), "goal": scenario.goals[i].tolist(),
-             "radius": float(scenario.radii[i])}
+        a = {
+            "start": scenario.starts[i].tolist(),
+            "goal": scenario.goals[i].tolist(),
+            "radius": float(scenario.radii[i]),
+        }
         if scenario.deltas is not None:
             a["delta"] = float(scenario.deltas[i])
         if scenario.epsilons is not None:

@@ -135,8 +135,9 @@ class Run:
         try:
             with open(path, "rb") as fh:
                 if not zipfile.is_zipfile(fh):
-                    raise DataFileError(f"{path}: not a run file (an .npz archive): empty, "
-                                        "truncated or another format")
+                    raise DataFileError(
+                        f"{path}: not a run file (an .npz archive): empty, truncated or another format"
+                    )
                 fh.seek(0)
                 return cls._read(fh)
         except DataFileError as exc:
@@ -168,15 +169,27 @@ def _check_shapes(run: Run) -> None:
     if states.ndim != 3 or states.shape[0] < 2 or states.shape[2] < 4:
         raise DataFileError(f"states must have shape (T+1, n, 4), got {states.shape}")
     T, n = states.shape[0] - 1, states.shape[1]
-    per_step = {"observed": 3, "inputs": 3, "solve_time": 2, "nodes": 2, "qp_solves": 2, "soft": 2,
-                "max_slack": 2, "overlaps": 2, "status": 2, "objective": 2}
+    per_step = {
+        "observed": 3,
+        "inputs": 3,
+        "solve_time": 2,
+        "nodes": 2,
+        "qp_solves": 2,
+        "soft": 2,
+        "max_slack": 2,
+        "overlaps": 2,
+        "status": 2,
+        "objective": 2,
+    }
     for name, ndim in per_step.items():
         arr = getattr(run, name)
         if arr.ndim != ndim or arr.shape[:2] != (T, n):
             raise DataFileError(f"{name} must have shape ({T}, {n}, ...) like states, got {arr.shape}")
     if run.goals.shape != (n, 2) or run.radii.shape != (n,):
-        raise DataFileError(f"goals and radii must have shapes ({n}, 2) and ({n},), got "
-                            f"{run.goals.shape} and {run.radii.shape}")
+        raise DataFileError(
+            f"goals and radii must have shapes ({n}, 2) and ({n},), got "
+            f"{run.goals.shape} and {run.radii.shape}"
+        )
     if not (np.isfinite(run.tau) and run.tau > 0):
         raise DataFileError(f"tau must be a positive number of seconds, got {run.tau}")
 
@@ -184,8 +197,11 @@ def _check_shapes(run: Run) -> None:
 def _check_steps(steps) -> int:
     import numbers
 
-    whole = isinstance(steps, numbers.Real) and not isinstance(steps, bool | np.bool_) and bool(
-        np.isfinite(steps) and float(steps).is_integer())
+    whole = (
+        isinstance(steps, numbers.Real)
+        and not isinstance(steps, bool | np.bool_)
+        and bool(np.isfinite(steps) and float(steps).is_integer())
+    )
     if not whole or steps < 1:
         raise ParamsError(f"steps must be an integer >= 1, got {steps!r}.")
     return int(steps)
@@ -227,8 +243,9 @@ class _Recorder:
         self.states[0, :, :4] = scenario.initial_states
         self.observed = np.zeros((steps, n, nx))
         self.inputs = np.zeros((steps, n, model.nu))
-        self.floats = {k: np.zeros((steps, n))
-                       for k in ("solve_time", "max_slack", "first_slack", "objective")}
+        self.floats = {
+            k: np.zeros((steps, n)) for k in ("solve_time", "max_slack", "first_slack", "objective")
+        }
         self.ints = {k: np.zeros((steps, n), dtype=np.int64) for k in ("nodes", "qp_solves", "overlaps")}
         self.soft = np.zeros((steps, n), dtype=bool)
         self.status = np.empty((steps, n), dtype=object)
@@ -273,13 +290,24 @@ class _Recorder:
             **extra_info,
         }
         return Run(
-            tau=float(params.tau), states=self.states, observed=self.observed, inputs=self.inputs,
-            solve_time=self.floats["solve_time"], nodes=self.ints["nodes"],
-            qp_solves=self.ints["qp_solves"], soft=self.soft, max_slack=self.floats["max_slack"],
-            overlaps=self.ints["overlaps"], status=self.status.astype(str),
-            objective=self.floats["objective"], goals=scenario.goals, radii=scenario.radii,
-            obstacles=scenario.obstacles, commands=self.commands,
-            first_slack=self.floats["first_slack"], info=info,
+            tau=float(params.tau),
+            states=self.states,
+            observed=self.observed,
+            inputs=self.inputs,
+            solve_time=self.floats["solve_time"],
+            nodes=self.ints["nodes"],
+            qp_solves=self.ints["qp_solves"],
+            soft=self.soft,
+            max_slack=self.floats["max_slack"],
+            overlaps=self.ints["overlaps"],
+            status=self.status.astype(str),
+            objective=self.floats["objective"],
+            goals=scenario.goals,
+            radii=scenario.radii,
+            obstacles=scenario.obstacles,
+            commands=self.commands,
+            first_slack=self.floats["first_slack"],
+            info=info,
         )
 
 
@@ -326,8 +354,7 @@ def simulate(
     if progress:
         from tqdm.auto import tqdm
 
-        iterator = tqdm(iterator, desc=f"{getattr(planner, 'name', 'plan')} {scenario.name}",
-                        unit="step")
+        iterator = tqdm(iterator, desc=f"{getattr(planner, 'name', 'plan')} {scenario.name}", unit="step")
     t_start = time.perf_counter()
     with single_threaded_blas():
         for t in iterator:
@@ -362,13 +389,16 @@ def _mapped_team_fn(params, per_run_mats: bool):
     key = (_formulation_key(params), per_run_mats)
     fn = _MAPPED_TEAMS.get(key)
     if fn is None:
+
         def one(x, inputs, mats):  # inputs: `Planner._team_inputs()` (refs, radii, polygons, ...)
             return team_problems(x, mats=mats, params=params, **inputs)
 
         if per_run_mats:
+
             def mapped(states, inputs, mats):
                 return jax.lax.map(lambda a: one(*a), (states, inputs, mats))
         else:
+
             def mapped(states, inputs, mats):
                 return jax.lax.map(lambda a: one(a[0], a[1], mats), (states, inputs))
 
@@ -419,8 +449,9 @@ def lockstep_teams(planners: Sequence, states) -> list:
 
 def _can_lockstep(planners: Sequence) -> bool:
     """All planners expose the team step (`jvo.Planner`) with one formulation and team size."""
-    if not all(hasattr(p, "plan_team") and hasattr(p, "_team_inputs") and hasattr(p, "mats")
-               for p in planners):
+    if not all(
+        hasattr(p, "plan_team") and hasattr(p, "_team_inputs") and hasattr(p, "mats") for p in planners
+    ):
         return False
     p0 = planners[0]
     key = _formulation_key(p0.params)
@@ -508,5 +539,7 @@ def simulate_batch(
             for rec, (w, _), model in zip(recs, noise, models, strict=True):
                 rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
     wall = (time.perf_counter() - t_start) / B
-    return [rec.finish(planner, seed, wall, batch_size=B, lockstep=lockstep)
-            for rec, planner, seed in zip(recs, planners, seeds, strict=True)]
+    return [
+        rec.finish(planner, seed, wall, batch_size=B, lockstep=lockstep)
+        for rec, planner, seed in zip(recs, planners, seeds, strict=True)
+    ]

@@ -64,8 +64,10 @@ class PlanarRows:
             return box
         c = points @ self.C.T
         with np.errstate(invalid="ignore"):
-            rows = np.minimum(np.where(np.isfinite(self.cl), c - self.cl, np.inf),
-                              np.where(np.isfinite(self.cu), self.cu - c, np.inf))
+            rows = np.minimum(
+                np.where(np.isfinite(self.cl), c - self.cl, np.inf),
+                np.where(np.isfinite(self.cu), self.cu - c, np.inf),
+            )
         return np.minimum(box, rows.min(axis=1))
 
     def _lines(self, shift) -> tuple[np.ndarray, np.ndarray]:
@@ -93,8 +95,9 @@ class PlanarRows:
         return np.stack([x, y], axis=1)
 
 
-def feasible_point(rows: PlanarRows, shift: np.ndarray | float = 0.0, tol: float = 1e-9,
-                   hints: np.ndarray | None = None) -> np.ndarray | None:
+def feasible_point(
+    rows: PlanarRows, shift: np.ndarray | float = 0.0, tol: float = 1e-9, hints: np.ndarray | None = None
+) -> np.ndarray | None:
     """A point of the first-step set with the group rows relaxed by ``shift``, or None (exact).
 
     Args:
@@ -123,8 +126,13 @@ def feasible_point(rows: PlanarRows, shift: np.ndarray | float = 0.0, tol: float
     return None
 
 
-def least_penetration(rows: PlanarRows, weights: np.ndarray | float = 1.0, base_shift=0.0,
-                      t_tol: float = 1e-6, tol: float = 1e-9) -> tuple[float, np.ndarray]:
+def least_penetration(
+    rows: PlanarRows,
+    weights: np.ndarray | float = 1.0,
+    base_shift=0.0,
+    t_tol: float = 1e-6,
+    tol: float = 1e-9,
+) -> tuple[float, np.ndarray]:
     """The smallest ``t ≥ 0`` for which the set with bounds ``b_r − base_r − t·w_r`` is non-empty.
 
     Minimises the worst weighted penetration ``max_g min_{r∈g} (b_r − base_r − a_r·u)/w_r`` over
@@ -148,8 +156,9 @@ def least_penetration(rows: PlanarRows, weights: np.ndarray | float = 1.0, base_
     # of zero weight (those with positive weight relaxed out of the way).
     p = feasible_point(rows, base + 1e12 * (w > 0), tol, hints=0.5 * (rows.lo + rows.hi))
     if p is None:
-        raise ValueError("the box, the always-on rows and the rows of zero weight cannot hold "
-                         "together at the first step")
+        raise ValueError(
+            "the box, the always-on rows and the rows of zero weight cannot hold together at the first step"
+        )
     viol = rows.b - base - rows.a @ p  # shape: (R,)
     with np.errstate(divide="ignore", invalid="ignore"):
         need = np.where(w > 0, viol / w, np.where(viol <= tol, 0.0, np.inf))

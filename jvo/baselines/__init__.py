@@ -23,8 +23,15 @@ from .pbmpc import PBMPCPlanner as PBMPCPlanner
 from .vo import VOPlanner as VOPlanner
 
 __all__ = [
-    "BASELINES", "Comparison", "ORCAPlanner", "PBMPCPlanner", "VOPlanner", "compare", "make",
-    "preferred_velocities", "table_markdown",
+    "BASELINES",
+    "Comparison",
+    "ORCAPlanner",
+    "PBMPCPlanner",
+    "VOPlanner",
+    "compare",
+    "make",
+    "preferred_velocities",
+    "table_markdown",
 ]
 
 BASELINES = {"vo": VOPlanner, "pbmpc": PBMPCPlanner, "orca": ORCAPlanner}
@@ -36,7 +43,5 @@ def make(name: str, params: Params, scenario: Scenario, **options):
     try:
         cls = BASELINES[name]
     except KeyError:
-        raise ParamsError(
-            f"unknown baseline {name!r}; choose one of {', '.join(BASELINES)}."
-        ) from None
+        raise ParamsError(f"unknown baseline {name!r}; choose one of {', '.join(BASELINES)}.") from None
     return cls(params, scenario, **options)

@@ -75,8 +75,16 @@ def preferred_velocities(positions, goals, v_max: float, tau: float, speed: str 
     return want * scale[:, None]
 
 
-def command_plan(params: Params, state: np.ndarray, command: np.ndarray, realise: str, *,
-                 objective: float, status: str, stats: PlanStats) -> Plan:
+def command_plan(
+    params: Params,
+    state: np.ndarray,
+    command: np.ndarray,
+    realise: str,
+    *,
+    objective: float,
+    status: str,
+    stats: PlanStats,
+) -> Plan:
     """The `jvo.Plan` of a velocity command ``command`` (2,) [m/s] from ``state`` (4,).
 
     ``u[0]`` realises the command (see the module docstring), ``u[1:] = 0``; ``x`` is the
@@ -94,5 +102,11 @@ def command_plan(params: Params, state: np.ndarray, command: np.ndarray, realise
     k = np.arange(1, N + 1)[:, None]
     pos = p + tau * 0.5 * (v + v1) + (k - 1) * tau * v1
     x = np.concatenate([pos, np.broadcast_to(v1, (N, 2))], axis=1)
-    return Plan(u=u, x=x, objective=float(objective), status=status, stats=stats,
-                command=np.array(command, dtype=np.float64))
+    return Plan(
+        u=u,
+        x=x,
+        objective=float(objective),
+        status=status,
+        stats=stats,
+        command=np.array(command, dtype=np.float64),
+    )

@@ -59,9 +59,15 @@ class Comparison:
         return {label: self.runs[label][0] for label in self.labels}
 
 
-def compare(scenario: Scenario, planners: Sequence[str], params: Params | Mapping[str, Params],
-            seeds: Sequence[int] = (0,), steps: int | None = None, *,
-            progress: bool = False) -> Comparison:
+def compare(
+    scenario: Scenario,
+    planners: Sequence[str],
+    params: Params | Mapping[str, Params],
+    seeds: Sequence[int] = (0,),
+    steps: int | None = None,
+    *,
+    progress: bool = False,
+) -> Comparison:
     """Run every planner spec on ``scenario`` for every seed.
 
     Args:
@@ -88,8 +94,7 @@ def compare(scenario: Scenario, planners: Sequence[str], params: Params | Mappin
             run.info["planner_spec"] = label
             runs[label].append(run)
             metrics[label].append(summarize(run, scenario))
-    return Comparison(labels=labels, seeds=tuple(int(s) for s in seeds), runs=runs,
-                      metrics=metrics)
+    return Comparison(labels=labels, seeds=tuple(int(s) for s in seeds), runs=runs, metrics=metrics)
 
 
 def _pool(values, how):
@@ -112,23 +117,24 @@ def table_rows(comparison: Comparison) -> list[dict]:
         runs: list[Run] = comparison.runs[label]
         cs = [m["command_smoothness"] for m in ms]
         times = 1e3 * np.concatenate([np.ravel(r.solve_time) for r in runs])
-        rows.append({
-            "planner": label,
-            "runs": len(ms),
-            "safe": sum(m["safe"] for m in ms),
-            "reached": sum(m["reached"] for m in ms),
-            "success": sum(m["success"] for m in ms),
-            "min_distance": _pool([m["min_distance"] for m in ms], min),
-            "min_distance_mean": _pool([m["min_distance"] for m in ms], np.mean),
-            "mean_squared_jerk": _pool([m["mean_squared_jerk"] for m in ms], np.mean),
-            "msj_commands_raw": _pool([c["raw"]["mean_squared_jerk"] for c in cs if c], np.mean),
-            "msj_commands_tracked": _pool(
-                [c["tracked"]["mean_squared_jerk"] for c in cs if c], np.mean),
-            "path_length_ratio": _pool([m["path_length_ratio"] for m in ms], np.mean),
-            "soft_steps": float(np.mean([m["soft_steps"] for m in ms])),
-            "time_ms_median": float(np.median(times)) if times.size else None,
-            "time_ms_p90": float(np.percentile(times, 90)) if times.size else None,
-        })
+        rows.append(
+            {
+                "planner": label,
+                "runs": len(ms),
+                "safe": sum(m["safe"] for m in ms),
+                "reached": sum(m["reached"] for m in ms),
+                "success": sum(m["success"] for m in ms),
+                "min_distance": _pool([m["min_distance"] for m in ms], min),
+                "min_distance_mean": _pool([m["min_distance"] for m in ms], np.mean),
+                "mean_squared_jerk": _pool([m["mean_squared_jerk"] for m in ms], np.mean),
+                "msj_commands_raw": _pool([c["raw"]["mean_squared_jerk"] for c in cs if c], np.mean),
+                "msj_commands_tracked": _pool([c["tracked"]["mean_squared_jerk"] for c in cs if c], np.mean),
+                "path_length_ratio": _pool([m["path_length_ratio"] for m in ms], np.mean),
+                "soft_steps": float(np.mean([m["soft_steps"] for m in ms])),
+                "time_ms_median": float(np.median(times)) if times.size else None,
+                "time_ms_p90": float(np.percentile(times, 90)) if times.size else None,
+            }
+        )
     return rows
 
 

@@ -32,9 +32,7 @@ def _import_pyrvo():
     try:
         import pyrvo
     except ImportError as exc:  # pragma: no cover - depends on the installed extras
-        raise JvoError(
-            "the ORCA baseline needs the pyrvo package (RVO2): pip install 'jvo[orca]'"
-        ) from exc
+        raise JvoError("the ORCA baseline needs the pyrvo package (RVO2): pip install 'jvo[orca]'") from exc
     return pyrvo
 
 
@@ -61,24 +59,33 @@ class ORCAPlanner:
 
     name = "orca"
 
-    def __init__(self, params: Params, scenario: Scenario, *, time_horizon: float | None = None,
-                 time_horizon_obst: float | None = None, neighbor_dist: float = 100.0,
-                 max_neighbors: int | None = None, max_speed: float | None = None,
-                 perturb: float = 0.0, seed: int = 0, realise: str = "instant",
-                 inflation: float | None = None):
+    def __init__(
+        self,
+        params: Params,
+        scenario: Scenario,
+        *,
+        time_horizon: float | None = None,
+        time_horizon_obst: float | None = None,
+        neighbor_dist: float = 100.0,
+        max_neighbors: int | None = None,
+        max_speed: float | None = None,
+        perturb: float = 0.0,
+        seed: int = 0,
+        realise: str = "instant",
+        inflation: float | None = None,
+    ):
         check_option("realise", realise, REALISATIONS)
         self._pyrvo = _import_pyrvo()
         self.params, self.scenario = params, scenario
         n = scenario.n_agents
-        self.time_horizon = float(time_horizon if time_horizon is not None
-                                  else params.horizon * params.tau)
-        self.time_horizon_obst = float(time_horizon_obst if time_horizon_obst is not None
-                                       else self.time_horizon)
+        self.time_horizon = float(time_horizon if time_horizon is not None else params.horizon * params.tau)
+        self.time_horizon_obst = float(
+            time_horizon_obst if time_horizon_obst is not None else self.time_horizon
+        )
         self.neighbor_dist = float(neighbor_dist)
         self.max_neighbors = int(max_neighbors if max_neighbors is not None else max(n - 1, 1))
         self.max_speed = float(max_speed if max_speed is not None else params.v_max)
-        if not (self.time_horizon > 0 and self.time_horizon_obst > 0 and self.max_speed > 0
-                and perturb >= 0):
+        if not (self.time_horizon > 0 and self.time_horizon_obst > 0 and self.max_speed > 0 and perturb >= 0):
             raise JvoError(
                 f"ORCA needs time horizons > 0 s, max_speed > 0 m/s and perturb >= 0, got "
                 f"{self.time_horizon}, {self.time_horizon_obst}, {self.max_speed}, {perturb}."
@@ -94,10 +101,16 @@ class ORCAPlanner:
         sim = rvo.RVOSimulator()
         sim.set_time_step(float(self.params.tau))
         for i in range(sc.n_agents):
-            sim.add_agent(tuple(map(float, sc.starts[i])), self.neighbor_dist, self.max_neighbors,
-                          self.time_horizon, self.time_horizon_obst,
-                          float(sc.radii[i] + 0.5 * self.inflation),
-                          self.max_speed, (0.0, 0.0))
+            sim.add_agent(
+                tuple(map(float, sc.starts[i])),
+                self.neighbor_dist,
+                self.max_neighbors,
+                self.time_horizon,
+                self.time_horizon_obst,
+                float(sc.radii[i] + 0.5 * self.inflation),
+                self.max_speed,
+                (0.0, 0.0),
+            )
         for poly in sc.obstacles:
             sim.add_obstacle([tuple(map(float, v)) for v in poly])
         if sc.obstacles:
@@ -125,19 +138,33 @@ class ORCAPlanner:
             sim.set_agent_velocity(i, (float(states[i, 2]), float(states[i, 3])))
             sim.set_agent_pref_velocity(i, (float(prefs[i, 0]), float(prefs[i, 1])))
         sim.do_step()
-        commands = np.array([sim.get_agent_velocity(i).to_tuple() for i in range(n)],
-                            dtype=np.float64)
+        commands = np.array([sim.get_agent_velocity(i).to_tuple() for i in range(n)], dtype=np.float64)
         per_agent = (time.perf_counter() - t0) / n
         d = np.linalg.norm(states[:, None, :2] - states[None, :, :2], axis=-1)
         overlaps = (d < sc.radii[:, None] + sc.radii[None]).sum(axis=1) - 1
         plans = []
         for i in range(n):
             stats = PlanStats(
-                time=per_agent, nodes=0, qp_solves=0, soft=False, max_slack=0.0, gap=0.0,
+                time=per_agent,
+                nodes=0,
+                qp_solves=0,
+                soft=False,
+                max_slack=0.0,
+                gap=0.0,
                 n_neighbours=int(sim.get_agent_num_agent_neighbors(i)),
-                n_groups=int(sim.get_agent_num_orca_lines(i)), overlaps=int(overlaps[i]),
+                n_groups=int(sim.get_agent_num_orca_lines(i)),
+                overlaps=int(overlaps[i]),
             )
             objective = float(np.sum((commands[i] - prefs[i]) ** 2))
-            plans.append(command_plan(p, states[i], commands[i], self.realise,
-                                      objective=objective, status="optimal", stats=stats))
+            plans.append(
+                command_plan(
+                    p,
+                    states[i],
+                    commands[i],
+                    self.realise,
+                    objective=objective,
+                    status="optimal",
+                    stats=stats,
+                )
+            )
         return plans

@@ -44,8 +44,7 @@ from ._common import check_option, check_states, no_obstacles
 __all__ = ["PBMPCPlanner", "linearised_rows"]
 
 
-def linearised_rows(states, LpSu, LpSx, d_safe, mask, backoff_scale=None, SigmaP=None,
-                    tau: float = 0.05):
+def linearised_rows(states, LpSu, LpSx, d_safe, mask, backoff_scale=None, SigmaP=None, tau: float = 0.05):
     """The linearised collision rows of every agent: ``a · U ≥ b`` per (neighbour, step).
 
     Args:
@@ -82,8 +81,12 @@ def linearised_rows(states, LpSu, LpSx, d_safe, mask, backoff_scale=None, SigmaP
         var = np.einsum("ijkd,kde,ijke->ijk", normals, SigmaP, normals)
         backoff = np.asarray(backoff_scale)[:, None, None] * np.sqrt(np.maximum(var, 0.0))
     d_safe = np.broadcast_to(np.asarray(d_safe, dtype=np.float64), (n, n))[:, :, None]
-    lower = (np.einsum("ijkd,jkd->ijk", normals, pbar) + d_safe + backoff
-             - np.einsum("ijkd,ikd->ijk", normals, free))
+    lower = (
+        np.einsum("ijkd,jkd->ijk", normals, pbar)
+        + d_safe
+        + backoff
+        - np.einsum("ijkd,ikd->ijk", normals, free)
+    )
     lower = np.where(mask[:, :, None], lower, -np.inf)
     return normals, rows, lower, backoff
 
@@ -102,8 +105,16 @@ class PBMPCPlanner:
 
     name = "pbmpc"
 
-    def __init__(self, params: Params, scenario: Scenario, *, d_safe: float | None = 0.4,
-                 chance: bool = False, neighbours: str = "all", sensing_radius: float = 4.0):
+    def __init__(
+        self,
+        params: Params,
+        scenario: Scenario,
+        *,
+        d_safe: float | None = 0.4,
+        chance: bool = False,
+        neighbours: str = "all",
+        sensing_radius: float = 4.0,
+    ):
         no_obstacles(scenario, "pbmpc")
         check_option("neighbours", neighbours, ("all", "radius"))
         self.params, self.scenario = params, scenario
@@ -157,8 +168,9 @@ class PBMPCPlanner:
             count = np.maximum(mask.sum(axis=1), 1)
             scale = np.asarray(quantile(p.delta / count))
         d_pair = self._pair_d_safe()
-        _, rows, lower, _ = linearised_rows(states, self._LpSu, self._LpSx, d_pair, mask, scale,
-                                            self._SigmaP, p.tau)
+        _, rows, lower, _ = linearised_rows(
+            states, self._LpSu, self._LpSx, d_pair, mask, scale, self._SigmaP, p.tau
+        )
         share = (time.perf_counter() - t0) / n
         vel_rows = self._LvSu.reshape(2 * N, self._nU)
         plans = []
@@ -167,18 +179,22 @@ class PBMPCPlanner:
             js = np.flatnonzero(mask[i])
             A = rows[i, js].reshape(-1, self._nU)
             b = lower[i, js].reshape(-1)
-            U, status, soft, slack = self._solve(i, q[i], vel_rows, vel_lower[i], vel_upper[i], A, b,
-                                                 js.size)
+            U, status, soft, slack = self._solve(i, q[i], vel_rows, vel_lower[i], vel_upper[i], A, b, js.size)
             objective = float(0.5 * U @ self._H @ U + q[i] @ U + const[i])
             self._prev[i] = U
             x = self._Sx @ states[i] + self._Su @ U
             stats = PlanStats(
-                time=time.perf_counter() - t1 + share, nodes=0, qp_solves=1 + int(soft),
-                soft=soft, max_slack=slack, gap=0.0, n_neighbours=int(js.size),
-                n_groups=int(b.size), overlaps=0,
+                time=time.perf_counter() - t1 + share,
+                nodes=0,
+                qp_solves=1 + int(soft),
+                soft=soft,
+                max_slack=slack,
+                gap=0.0,
+                n_neighbours=int(js.size),
+                n_groups=int(b.size),
+                overlaps=0,
             )
-            plans.append(Plan(u=U.reshape(N, -1), x=x, objective=objective, status=status,
-                              stats=stats))
+            plans.append(Plan(u=U.reshape(N, -1), x=x, objective=objective, status=status, stats=stats))
         return plans
 
     def _solve(self, i, q, vel_rows, vel_lower, vel_upper, A, b, n_neighbours):
@@ -212,7 +228,7 @@ class PBMPCPlanner:
         qs = np.concatenate([np.zeros(nU), np.ones(m)])
         Gs = np.zeros((G.shape[0], nU + m))
         Gs[:, :nU] = G
-        Gs[G.shape[0] - b.size:, nU:] = -E
+        Gs[G.shape[0] - b.size :, nU:] = -E
         lbs = np.concatenate([lb, np.zeros(m)])
         ubs = np.concatenate([ub, np.full(m, np.inf)])
         x = self._qp(Ps, qs, Gs, h, lbs, ubs, None, compute_preconditioner=False, max_iter=4000)
@@ -229,8 +245,9 @@ class PBMPCPlanner:
     def _qp(P, q, G, h, lb, ub, init, **options) -> np.ndarray | None:
         """ProxQP (dense, through qpsolvers): the solution, or None when none was found."""
         kw = {"eps_abs": 1e-7, "max_iter": 2000, **options}
-        sol = qpsolvers.solve_problem(qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub), solver="proxqp",
-                                      initvals=init, backend="dense", **kw)
+        sol = qpsolvers.solve_problem(
+            qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub), solver="proxqp", initvals=init, backend="dense", **kw
+        )
         if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
             return np.clip(sol.x, lb, ub)
         return None

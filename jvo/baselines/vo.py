@@ -68,8 +68,7 @@ def team_velocity_obstacles(states, radii, inflation: float = 0.0):
             the diagonal (the diagonal's rows are meaningless and never used).
     """
     states = np.asarray(states, dtype=np.float64)
-    out = _team_vos(states[:, :2], states[:, 2:4], np.asarray(radii, dtype=np.float64),
-                    float(inflation))
+    out = _team_vos(states[:, :2], states[:, 2:4], np.asarray(radii, dtype=np.float64), float(inflation))
     normals, offsets, overlap = (np.asarray(a) for a in jax.device_get(out))
     overlap = overlap & ~np.eye(len(overlap), dtype=bool)
     if normals.dtype != np.float64:
@@ -84,8 +83,16 @@ def _speed_rows(v_max: float, speed: str, sides: int):
     return np.stack([np.cos(ang), np.sin(ang)], axis=1), np.full(sides, v_max * np.cos(np.pi / sides))
 
 
-def vo_problem(v_pref, normals, offsets, v_max: float, *, speed: str = "box", disc_sides: int = 16,
-               soft_weight: float | None = None) -> bnb.DisjunctiveQP:
+def vo_problem(
+    v_pref,
+    normals,
+    offsets,
+    v_max: float,
+    *,
+    speed: str = "box",
+    disc_sides: int = 16,
+    soft_weight: float | None = None,
+) -> bnb.DisjunctiveQP:
     """The pure-VO command problem of one agent as a `bnb.DisjunctiveQP`.
 
     Decision ``x = v`` (2,) [m/s], or ``[v, s]`` with one slack ``s_g ≥ 0`` [m/s] per group when
@@ -154,9 +161,19 @@ class VOPlanner:
 
     name = "vo"
 
-    def __init__(self, params: Params, scenario: Scenario, *, neighbours: str = "all",
-                 sensing_radius: float = 2.0, inflation: float | None = None, speed: str = "box",
-                 disc_sides: int = 16, realise: str = "instant", pass_right: float = 0.05):
+    def __init__(
+        self,
+        params: Params,
+        scenario: Scenario,
+        *,
+        neighbours: str = "all",
+        sensing_radius: float = 2.0,
+        inflation: float | None = None,
+        speed: str = "box",
+        disc_sides: int = 16,
+        realise: str = "instant",
+        pass_right: float = 0.05,
+    ):
         no_obstacles(scenario, "vo")
         check_option("neighbours", neighbours, ("all", "radius"))
         check_option("speed", speed, SPEEDS)
@@ -186,8 +203,7 @@ class VOPlanner:
         n = self.scenario.n_agents
         t0 = time.perf_counter()
         states = check_states(states, n)
-        normals, offsets, overlap = team_velocity_obstacles(states, self.scenario.radii,
-                                                            self.inflation)
+        normals, offsets, overlap = team_velocity_obstacles(states, self.scenario.radii, self.inflation)
         pos = states[:, :2]
         prefs = preferred_velocities(pos, self.scenario.goals, p.v_max, p.tau, self.speed)
         prefs = prefs @ self._turn.T
@@ -195,25 +211,34 @@ class VOPlanner:
         if self.neighbours == "radius":
             mask &= np.linalg.norm(pos[:, None] - pos[None], axis=-1) <= self.sensing_radius
         share = (time.perf_counter() - t0) / n
-        return [self._plan_one(i, states[i], prefs[i], normals[i], offsets[i], overlap[i],
-                               mask[i], share) for i in range(n)]
+        return [
+            self._plan_one(i, states[i], prefs[i], normals[i], offsets[i], overlap[i], mask[i], share)
+            for i in range(n)
+        ]
 
     def _plan_one(self, i, state, v_pref, normals, offsets, overlap, mask, share):
         p = self.params
         t0 = time.perf_counter()
         js = np.flatnonzero(mask)
-        prob = vo_problem(v_pref, normals[js], offsets[js], p.v_max, speed=self.speed,
-                          disc_sides=self.disc_sides)
+        prob = vo_problem(
+            v_pref, normals[js], offsets[js], p.v_max, speed=self.speed, disc_sides=self.disc_sides
+        )
         warm = self._prev_sides[i, js]
         sol = bnb.solve(prob, warm_sides=warm, node_limit=p.node_limit, time_limit=p.time_limit)
         nodes, qp_solves, soft, max_slack = sol.nodes, sol.qp_solves, False, 0.0
         status = sol.status.name.lower()
         if sol.x is None:
-            sprob = vo_problem(v_pref, normals[js], offsets[js], p.v_max, speed=self.speed,
-                               disc_sides=self.disc_sides, soft_weight=p.soft_weight)
+            sprob = vo_problem(
+                v_pref,
+                normals[js],
+                offsets[js],
+                p.v_max,
+                speed=self.speed,
+                disc_sides=self.disc_sides,
+                soft_weight=p.soft_weight,
+            )
             full = np.where(warm >= 0, warm, 0)
-            ssol = bnb.solve(sprob, warm_sides=full, node_limit=p.soft_node_limit,
-                             time_limit=p.time_limit)
+            ssol = bnb.solve(sprob, warm_sides=full, node_limit=p.soft_node_limit, time_limit=p.time_limit)
             nodes, qp_solves, soft = nodes + ssol.nodes, qp_solves + ssol.qp_solves, True
             status = "soft:" + ssol.status.name.lower()
             if ssol.x is not None:
@@ -229,9 +254,14 @@ class VOPlanner:
             self._prev_sides[i, js] = sol.sides
         objective = float(np.sum((command - v_pref) ** 2))
         stats = PlanStats(
-            time=time.perf_counter() - t0 + share, nodes=int(nodes), qp_solves=int(qp_solves),
-            soft=soft, max_slack=max_slack, gap=float(sol.gap if sol.x is not None else np.inf),
-            n_neighbours=int(js.size), n_groups=int(js.size), overlaps=int(overlap[js].sum()),
+            time=time.perf_counter() - t0 + share,
+            nodes=int(nodes),
+            qp_solves=int(qp_solves),
+            soft=soft,
+            max_slack=max_slack,
+            gap=float(sol.gap if sol.x is not None else np.inf),
+            n_neighbours=int(js.size),
+            n_groups=int(js.size),
+            overlaps=int(overlap[js].sum()),
         )
-        return command_plan(p, state, command, self.realise, objective=objective, status=status,
-                            stats=stats)
+        return command_plan(p, state, command, self.realise, objective=objective, status=status, stats=stats)

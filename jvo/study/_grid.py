@@ -28,10 +28,14 @@ def _digest(text: str, n: int = 12) -> str:
 def scenario_file(spec: str) -> Path | None:
     """The scenario file ``spec`` names (see `resolve_scenario`), or None for a built-in name."""
     path = Path(spec)
-    candidates = [path] if path.suffix == ".toml" else [
-        Path.cwd() / "scenarios" / f"{spec}.toml",
-        Path(__file__).resolve().parents[2] / "scenarios" / f"{spec}.toml",
-    ]
+    candidates = (
+        [path]
+        if path.suffix == ".toml"
+        else [
+            Path.cwd() / "scenarios" / f"{spec}.toml",
+            Path(__file__).resolve().parents[2] / "scenarios" / f"{spec}.toml",
+        ]
+    )
     return next((c for c in candidates if c.is_file()), None)
 
 
@@ -82,9 +86,16 @@ class Config:
     @property
     def key(self) -> str:
         """Canonical JSON of the configuration (what makes two runs comparable)."""
-        return json.dumps({"scenario": self.scenario, "planner": self.planner,
-                           "noise": float(self.noise), "params": [list(p) for p in self.params],
-                           "steps": self.steps}, sort_keys=True)
+        return json.dumps(
+            {
+                "scenario": self.scenario,
+                "planner": self.planner,
+                "noise": float(self.noise),
+                "params": [list(p) for p in self.params],
+                "steps": self.steps,
+            },
+            sort_keys=True,
+        )
 
     @property
     def id(self) -> str:
@@ -115,8 +126,7 @@ class Config:
 
 def run_seed(study_seed: int, config: Config, run_index: int) -> int:
     """The noise seed of run ``run_index`` of ``config``: common to planners and parameters."""
-    text = json.dumps([int(study_seed), config.scenario, float(config.noise), config.steps,
-                       int(run_index)])
+    text = json.dumps([int(study_seed), config.scenario, float(config.noise), config.steps, int(run_index)])
     return int(hashlib.sha256(text.encode()).hexdigest()[:8], 16) & 0x7FFFFFFF
 
 
@@ -186,8 +196,7 @@ class StudySpec:
         names = [name for name, _ in self.grid]
         cells = list(itertools.product(*(values for _, values in self.grid))) or [()]
         out = []
-        for scen, planner, noise, cell in itertools.product(
-                self.scenarios, self.planners, self.noise, cells):
+        for scen, planner, noise, cell in itertools.product(self.scenarios, self.planners, self.noise, cells):
             params = dict(self.fixed)
             params.update(zip(names, cell, strict=True))
             out.append(Config(scen, planner, float(noise), tuple(sorted(params.items())), self.steps))

@@ -94,10 +94,14 @@ def _processes(payloads, workers: int, retries: int, **_):
     pending = {p["task"].name: p for p in payloads}
     attempt = 0
     while pending:
-        with _worker_env(), ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-            initializer=init_worker,
-        ) as pool:
+        with (
+            _worker_env(),
+            ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=init_worker,
+            ) as pool,
+        ):
             futures = [pool.submit(run_task, {**p, "configure_jax": True}) for p in pending.values()]
             try:
                 for fut in as_completed(futures):
@@ -108,16 +112,21 @@ def _processes(payloads, workers: int, retries: int, **_):
                 attempt += 1
                 if attempt > retries:
                     raise
-                log.warning("a worker process died; restarting the pool for %d tasks (retry %d/%d)",
-                            len(pending), attempt, retries)
+                log.warning(
+                    "a worker process died; restarting the pool for %d tasks (retry %d/%d)",
+                    len(pending),
+                    attempt,
+                    retries,
+                )
             except BaseException:
                 for fut in futures:
                     fut.cancel()
                 raise
 
 
-def _dask(payloads, workers: int | None, scheduler: str | None, retries: int,
-          dashboard_address: str, security, **_):
+def _dask(
+    payloads, workers: int | None, scheduler: str | None, retries: int, dashboard_address: str, security, **_
+):
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -126,16 +135,30 @@ def _dask(payloads, workers: int | None, scheduler: str | None, retries: int,
     else:
         with _worker_env() as env:
             # port 0, a free port: a second study (or any cluster on 8787) must not collide
-            cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=dashboard_address,
-                                   silence_logs=logging.ERROR, env=env, security=security)
+            cluster = LocalCluster(
+                n_workers=workers or 1,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=dashboard_address,
+                silence_logs=logging.ERROR,
+                env=env,
+                security=security,
+            )
         client = Client(cluster, security=security)
         log.info("Dask dashboard: %s", client.dashboard_link)
     try:
         token = uuid.uuid4().hex[:8]
-        futures = [client.submit(run_task, {**p, "configure_jax": True}, pure=False,
-                                 retries=retries, key=f"jvo-study-{p['task'].name}-{token}")
-                   for p in payloads]
+        futures = [
+            client.submit(
+                run_task,
+                {**p, "configure_jax": True},
+                pure=False,
+                retries=retries,
+                key=f"jvo-study-{p['task'].name}-{token}",
+            )
+            for p in payloads
+        ]
         for fut in as_completed(futures):
             result = fut.result()
             fut.release()
@@ -146,10 +169,20 @@ def _dask(payloads, workers: int | None, scheduler: str | None, retries: int,
             cluster.close()
 
 
-def run_study(spec: StudySpec, out, *, executor: str = "inprocess", workers: int | None = None,
-              scheduler: str | None = None, trajectories: bool = False, progress: bool = True,
-              retries: int = 2, force: bool = False, dashboard_address: str = "127.0.0.1:0",
-              security=None) -> StudyResult:
+def run_study(
+    spec: StudySpec,
+    out,
+    *,
+    executor: str = "inprocess",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    trajectories: bool = False,
+    progress: bool = True,
+    retries: int = 2,
+    force: bool = False,
+    dashboard_address: str = "127.0.0.1:0",
+    security=None,
+) -> StudyResult:
     """Run (or resume) a study into directory ``out``.
 
     Finished runs of the same resolved specification (their rows in ``out/parts``) are skipped;
@@ -193,17 +226,34 @@ def run_study(spec: StudySpec, out, *, executor: str = "inprocess", workers: int
         store.quarantine()
         done = store.done()
         tasks = resolved.tasks(done)
-        n_new = _run_tasks(store, resolved, tasks, out, executor, workers=workers,
-                           scheduler=scheduler, trajectories=trajectories, progress=progress,
-                           retries=retries, dashboard_address=dashboard_address, security=security)
+        n_new = _run_tasks(
+            store,
+            resolved,
+            tasks,
+            out,
+            executor,
+            workers=workers,
+            scheduler=scheduler,
+            trajectories=trajectories,
+            progress=progress,
+            retries=retries,
+            dashboard_address=dashboard_address,
+            security=security,
+        )
         store.write_merged()
         table = store.table()
     import pyarrow.compute as pc
 
     table = table.filter(pc.equal(table.column("study_config_id"), resolved.id))
     n_skipped = spec.runs * len(resolved.cells) - sum(len(t.run_indices) for t in tasks)
-    return StudyResult(out=Path(out), table=table, n_new=n_new, n_skipped=n_skipped,
-                       wall_s=time.perf_counter() - t0, study_config_id=resolved.id)
+    return StudyResult(
+        out=Path(out),
+        table=table,
+        n_new=n_new,
+        n_skipped=n_skipped,
+        wall_s=time.perf_counter() - t0,
+        study_config_id=resolved.id,
+    )
 
 
 def _run_tasks(store, resolved, tasks, out, executor, *, trajectories, progress, **kw) -> int:
@@ -215,10 +265,26 @@ def _run_tasks(store, resolved, tasks, out, executor, *, trajectories, progress,
     payloads = []
     for task in tasks:
         cell = cells[task.config_id]
-        payloads.append({"task": task, "scenario": cell.scenario, "params": cell.params,
-                         "steps": cell.steps, "code_version": version, "keep_runs": trajectories})
-    log.info("study %s (configuration %s): %d runs, %d finished, %d to run in %d tasks (%s)", out,
-             resolved.id, n_total, n_total - n_todo, n_todo, len(tasks), executor)
+        payloads.append(
+            {
+                "task": task,
+                "scenario": cell.scenario,
+                "params": cell.params,
+                "steps": cell.steps,
+                "code_version": version,
+                "keep_runs": trajectories,
+            }
+        )
+    log.info(
+        "study %s (configuration %s): %d runs, %d finished, %d to run in %d tasks (%s)",
+        out,
+        resolved.id,
+        n_total,
+        n_total - n_todo,
+        n_todo,
+        len(tasks),
+        executor,
+    )
     bar = None
     if progress and n_todo:
         from tqdm.auto import tqdm
@@ -233,8 +299,11 @@ def _run_tasks(store, resolved, tasks, out, executor, *, trajectories, progress,
             if bar is not None:
                 bar.update(len(result["rows"]))
     except KeyboardInterrupt:
-        log.warning("interrupted: %d of %d runs finished; rerun the same command to resume",
-                    n_total - n_todo + n_new, n_total)
+        log.warning(
+            "interrupted: %d of %d runs finished; rerun the same command to resume",
+            n_total - n_todo + n_new,
+            n_total,
+        )
         raise
     finally:
         if bar is not None:

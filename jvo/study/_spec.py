@@ -37,8 +37,12 @@ _RESULT_FREE = ("runs", "batch_size")
 """Spec fields that do not change any row (left out of the configuration id)."""
 
 _SPEC_LABELS = {
-    "seed": "study seed", "scenarios": "scenarios", "planners": "planners", "noise": "noise scales",
-    "grid": "swept parameters (--param)", "fixed": "fixed parameters (--set, --horizon)",
+    "seed": "study seed",
+    "scenarios": "scenarios",
+    "planners": "planners",
+    "noise": "noise scales",
+    "grid": "swept parameters (--param)",
+    "fixed": "fixed parameters (--set, --horizon)",
     "steps": "steps",
 }
 
@@ -149,12 +153,21 @@ class ResolvedSpec:
         per_cell = []
         for cell in self.cells:
             todo = [r for r in range(spec.runs) if f"{cell.id}-{r:05d}" not in done]
-            per_cell.append([
-                Task(cell.config, idx, tuple(run_seed(spec.seed, cell.config, r) for r in idx),
-                     int(spec.seed), cell.id, self.id)
-                for idx in (tuple(todo[a:a + spec.batch_size])
-                            for a in range(0, len(todo), spec.batch_size))
-            ])
+            per_cell.append(
+                [
+                    Task(
+                        cell.config,
+                        idx,
+                        tuple(run_seed(spec.seed, cell.config, r) for r in idx),
+                        int(spec.seed),
+                        cell.id,
+                        self.id,
+                    )
+                    for idx in (
+                        tuple(todo[a : a + spec.batch_size]) for a in range(0, len(todo), spec.batch_size)
+                    )
+                ]
+            )
         depth = max((len(t) for t in per_cell), default=0)
         return [tasks[b] for b in range(depth) for tasks in per_cell if b < len(tasks)]
 
@@ -170,20 +183,37 @@ def resolve(spec: StudySpec) -> ResolvedSpec:
     for config, scenario, _, _ in built:
         if config.scenario not in scenarios:
             scenarios[config.scenario] = _scenario_record(config.scenario, scenario)
-    cells = [{"scenario": c.scenario, "planner": c.planner, "noise": float(c.noise),
-              "params": dict(c.params), "steps": c.steps, "resolved_steps": int(steps),
-              "resolved_params": _jsonable(params)} for c, _, params, steps in built]
+    cells = [
+        {
+            "scenario": c.scenario,
+            "planner": c.planner,
+            "noise": float(c.noise),
+            "params": dict(c.params),
+            "steps": c.steps,
+            "resolved_steps": int(steps),
+            "resolved_params": _jsonable(params),
+        }
+        for c, _, params, steps in built
+    ]
     spec_dict = spec.to_dict()
-    body = json.loads(json.dumps({
-        "spec": {k: v for k, v in spec_dict.items() if k not in _RESULT_FREE},
-        "code_version": code_version(), "scenarios": scenarios, "cells": cells,
-    }))
-    config_id = _sha256(_canonical({**body, "scenarios": {
-        k: v["sha256"] for k, v in body["scenarios"].items()}}).encode())[:12]
+    body = json.loads(
+        json.dumps(
+            {
+                "spec": {k: v for k, v in spec_dict.items() if k not in _RESULT_FREE},
+                "code_version": code_version(),
+                "scenarios": scenarios,
+                "cells": cells,
+            }
+        )
+    )
+    config_id = _sha256(
+        _canonical({**body, "scenarios": {k: v["sha256"] for k, v in body["scenarios"].items()}}).encode()
+    )[:12]
     record = {"id": config_id, **body, "spec": json.loads(json.dumps(spec_dict))}
     resolved = tuple(
         Cell(config, _sha256(f"{config_id}\0{config.key}".encode())[:12], scenario, params, steps)
-        for config, scenario, params, steps in built)
+        for config, scenario, params, steps in built
+    )
     return ResolvedSpec(spec=spec, record=record, cells=resolved)
 
 

@@ -112,8 +112,9 @@ class ResultStore:
             data = json.loads(path.read_text())
             return list(data["configurations"]) if "configurations" in data else [dict(data)]
         except (ValueError, TypeError, KeyError) as exc:
-            raise StudyError(f"{path} is unreadable ({exc}): move it away to use {self.root} for "
-                             "a new study.") from exc
+            raise StudyError(
+                f"{path} is unreadable ({exc}): move it away to use {self.root} for a new study."
+            ) from exc
 
     def spec_dict(self) -> dict | None:
         """The `jvo.study.StudySpec` record of the latest configuration (None if none)."""
@@ -167,15 +168,30 @@ class ResultStore:
         from ._worker import COLUMNS
 
         types = {
-            "run_id": pa.string(), "config_id": pa.string(), "study_config_id": pa.string(),
-            "scenario": pa.string(), "planner": pa.string(), "params": pa.string(),
-            "code_version": pa.string(), "success": pa.bool_(), "safe": pa.bool_(),
+            "run_id": pa.string(),
+            "config_id": pa.string(),
+            "study_config_id": pa.string(),
+            "scenario": pa.string(),
+            "planner": pa.string(),
+            "params": pa.string(),
+            "code_version": pa.string(),
+            "success": pa.bool_(),
+            "safe": pa.bool_(),
             "reached": pa.bool_(),
         }
-        ints = {"steps", "run_index", "seed", "study_seed", "n_agents", "collisions", "soft_steps",
-                "nodes_max", "time_limited_steps", "n_deadlocked"}
-        return pa.schema([(c, types.get(c, pa.int64() if c in ints else pa.float64()))
-                          for c in COLUMNS])
+        ints = {
+            "steps",
+            "run_index",
+            "seed",
+            "study_seed",
+            "n_agents",
+            "collisions",
+            "soft_steps",
+            "nodes_max",
+            "time_limited_steps",
+            "n_deadlocked",
+        }
+        return pa.schema([(c, types.get(c, pa.int64() if c in ints else pa.float64())) for c in COLUMNS])
 
     def write_part(self, name: str, rows: list[dict], runs=None) -> Path:
         """Write one finished task: its trajectories (if any), then its rows (atomically)."""
@@ -205,8 +221,11 @@ class ResultStore:
             return None, f"{type(exc).__name__}: {exc}"
 
     def _skip(self, path: Path, reason: str) -> None:
-        then = ("resuming the study rewrites it" if path.parent == self.root else
-                f"resuming the study moves it to {self.quarantined}/ and redoes its runs")
+        then = (
+            "resuming the study rewrites it"
+            if path.parent == self.root
+            else f"resuming the study moves it to {self.quarantined}/ and redoes its runs"
+        )
         warnings.warn(f"{path}: unreadable, skipped ({reason}); {then}.", StudyWarning, stacklevel=3)
 
     def table(self):
@@ -246,8 +265,12 @@ class ResultStore:
         part = pq.read_table(path, columns=columns)
         if "run_id" not in part.column_names or part.column("run_id").null_count:
             raise KeyError("no run ids")
-        arrays = [part.column(f.name).cast(f.type) if f.name in part.column_names
-                  else pa.nulls(part.num_rows, f.type) for f in fields]
+        arrays = [
+            part.column(f.name).cast(f.type)
+            if f.name in part.column_names
+            else pa.nulls(part.num_rows, f.type)
+            for f in fields
+        ]
         return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
     def quarantine(self) -> list[Path]:
@@ -272,8 +295,11 @@ class ResultStore:
             os.replace(path, dest)
             _fsync_dir(self.quarantined)
             _fsync_dir(self.parts)
-            warnings.warn(f"{path}: unreadable part ({reason}); moved to {dest}, its runs will be "
-                          "redone.", StudyWarning, stacklevel=2)
+            warnings.warn(
+                f"{path}: unreadable part ({reason}); moved to {dest}, its runs will be redone.",
+                StudyWarning,
+                stacklevel=2,
+            )
             moved.append(dest)
         return moved
 

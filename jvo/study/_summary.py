@@ -49,9 +49,15 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
             lo, hi = wilson_interval(k, n, confidence)
             return k / n, float(lo), float(hi)
 
-        s = {"config_id": r0["config_id"], "study_config_id": r0.get("study_config_id"),
-             "scenario": r0["scenario"], "planner": r0["planner"], "noise": r0["noise"],
-             "params": r0["params"], "runs": n}
+        s = {
+            "config_id": r0["config_id"],
+            "study_config_id": r0.get("study_config_id"),
+            "scenario": r0["scenario"],
+            "planner": r0["planner"],
+            "noise": r0["noise"],
+            "params": r0["params"],
+            "runs": n,
+        }
         for key in ("success", "safe", "reached"):
             s[key], s[f"{key}_low"], s[f"{key}_high"] = rate(key)
         k = sum(r["collisions"] > 0 for r in runs)
@@ -78,8 +84,7 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
         s["deadlocked_runs"] = int(sum(x > 0 for x in stuck)) if stuck else None
         s["deadlocked_rate"] = s["deadlocked_runs"] / len(stuck) if stuck else None
         out.append(s)
-    out.sort(key=lambda s: (s["scenario"], s["params"], s["noise"], s["planner"],
-                            s["study_config_id"] or ""))
+    out.sort(key=lambda s: (s["scenario"], s["params"], s["noise"], s["planner"], s["study_config_id"] or ""))
     return out
 
 
@@ -146,8 +151,15 @@ def plot_success(summary: list[dict], ax=None):
     for key, ss in series.items():
         x = np.array([s["noise"] for s in ss])
         y = np.array([100 * s["success"] for s in ss])
-        err = np.maximum(0.0, np.array([[100 * (s["success"] - s["success_low"]) for s in ss],
-                                        [100 * (s["success_high"] - s["success"]) for s in ss]]))
+        err = np.maximum(
+            0.0,
+            np.array(
+                [
+                    [100 * (s["success"] - s["success_low"]) for s in ss],
+                    [100 * (s["success_high"] - s["success"]) for s in ss],
+                ]
+            ),
+        )
         ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=labels[key])
     ax.set_xscale("log")
     ax.set_xlabel("process noise [× W]")
@@ -170,10 +182,9 @@ def plot_min_distance(summary: list[dict], ax=None, safety: float | None = None)
         if all(s["min_distance_mean"] is None for s in ss):
             continue
         plotted = True
-        mean = np.array([np.nan if s["min_distance_mean"] is None else s["min_distance_mean"]
-                         for s in ss])
+        mean = np.array([np.nan if s["min_distance_mean"] is None else s["min_distance_mean"] for s in ss])
         low = np.array([np.nan if s["min_distance_min"] is None else s["min_distance_min"] for s in ss])
-        line, = ax.plot(x, mean, marker="o", label=f"{labels[key]} mean")
+        (line,) = ax.plot(x, mean, marker="o", label=f"{labels[key]} mean")
         ax.plot(x, low, marker="v", ls="--", color=line.get_color(), label=f"{labels[key]} min")
     if not plotted:
         ax.text(0.5, 0.5, "no successful runs", transform=ax.transAxes, ha="center")

@@ -14,20 +14,52 @@ TIMING_COLUMNS = ("solve_ms_median", "solve_ms_p90", "solve_ms_max", "solve_ms_m
 """Wall-clock measurements: the only columns that differ between repeats of the same run."""
 
 COLUMNS = (
-    "run_id", "config_id", "study_config_id", "scenario", "planner", "noise", "params", "steps",
-    "run_index", "seed", "study_seed", "n_agents", "success", "safe", "reached", "collisions",
-    "min_distance", "min_obstacle_clearance", "time_to_goal_max_s", "time_to_goal_mean_s",
-    "settle_error_max_m", "mean_squared_jerk", "total_variation", "path_length_ratio", "soft_steps",
-    "soft_fraction", "max_slack", "max_first_step_slack", "nodes_mean", "nodes_max",
-    "qp_solves_mean", "time_limited_steps", "n_deadlocked", *TIMING_COLUMNS, "code_version",
+    "run_id",
+    "config_id",
+    "study_config_id",
+    "scenario",
+    "planner",
+    "noise",
+    "params",
+    "steps",
+    "run_index",
+    "seed",
+    "study_seed",
+    "n_agents",
+    "success",
+    "safe",
+    "reached",
+    "collisions",
+    "min_distance",
+    "min_obstacle_clearance",
+    "time_to_goal_max_s",
+    "time_to_goal_mean_s",
+    "settle_error_max_m",
+    "mean_squared_jerk",
+    "total_variation",
+    "path_length_ratio",
+    "soft_steps",
+    "soft_fraction",
+    "max_slack",
+    "max_first_step_slack",
+    "nodes_mean",
+    "nodes_max",
+    "qp_solves_mean",
+    "time_limited_steps",
+    "n_deadlocked",
+    *TIMING_COLUMNS,
+    "code_version",
 )
 """The columns of a study's result table (one row per run). ``config_id`` (the prefix of
 ``run_id``) and ``study_config_id`` name the resolved configuration (``jvo.study._spec``)."""
 
 _WORKER_ENV = {
-    "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
-    "JAX_PLATFORMS": "cpu", "JAX_ENABLE_X64": "1",
+    "JAX_PLATFORMS": "cpu",
+    "JAX_ENABLE_X64": "1",
 }
 """Environment of worker processes: one BLAS/OpenMP/XLA thread each, float64 JAX on CPU."""
 
@@ -46,14 +78,23 @@ def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
     ms = 1e3 * np.asarray(run.solve_time, dtype=np.float64).ravel()
     status = np.asarray(run.status).astype(str)
     return {
-        "run_id": task.run_ids[b], "config_id": task.config_id,
-        "study_config_id": task.study_config_id, "scenario": config.scenario,
-        "planner": config.planner, "noise": float(config.noise),
-        "params": json.dumps(dict(config.params), sort_keys=True), "steps": int(run.n_steps),
-        "run_index": int(task.run_indices[b]), "seed": int(task.seeds[b]),
-        "study_seed": int(task.study_seed), "n_agents": int(m["n_agents"]),
-        "success": bool(m["success"]), "safe": bool(m["safe"]), "reached": bool(m["reached"]),
-        "collisions": int(m["collisions"]), "min_distance": _num(m["min_distance"]),
+        "run_id": task.run_ids[b],
+        "config_id": task.config_id,
+        "study_config_id": task.study_config_id,
+        "scenario": config.scenario,
+        "planner": config.planner,
+        "noise": float(config.noise),
+        "params": json.dumps(dict(config.params), sort_keys=True),
+        "steps": int(run.n_steps),
+        "run_index": int(task.run_indices[b]),
+        "seed": int(task.seeds[b]),
+        "study_seed": int(task.study_seed),
+        "n_agents": int(m["n_agents"]),
+        "success": bool(m["success"]),
+        "safe": bool(m["safe"]),
+        "reached": bool(m["reached"]),
+        "collisions": int(m["collisions"]),
+        "min_distance": _num(m["min_distance"]),
         "min_obstacle_clearance": _num(m["min_obstacle_clearance"]),
         "time_to_goal_max_s": max(ttg) if len(ttg) == m["n_agents"] else None,
         "time_to_goal_mean_s": float(np.mean(ttg)) if ttg else None,
@@ -61,20 +102,26 @@ def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
         "mean_squared_jerk": _num(m["mean_squared_jerk"]),
         "total_variation": _num(m["total_variation"]),
         "path_length_ratio": _num(m["path_length_ratio"]),
-        "soft_steps": int(m["soft_steps"]), "soft_fraction": _num(m["soft_fraction"]),
+        "soft_steps": int(m["soft_steps"]),
+        "soft_fraction": _num(m["soft_fraction"]),
         "max_slack": _num(m["max_slack"]),
-        "max_first_step_slack": (None if m.get("max_first_step_slack") is None
-                                 else float(m["max_first_step_slack"])),  # inf: braked
+        "max_first_step_slack": (
+            None if m.get("max_first_step_slack") is None else float(m["max_first_step_slack"])
+        ),  # inf: braked
         "nodes_mean": _num(m["nodes"]["mean"]),
-        "nodes_max": int(m["nodes"]["max"] or 0), "qp_solves_mean": _num(m["qp_solves"]["mean"]),
+        "nodes_max": int(m["nodes"]["max"] or 0),
+        "qp_solves_mean": _num(m["qp_solves"]["mean"]),
         # agent-steps a limit (the time budget or a node limit) ended early: a hard plan that is
         # not proven optimal, the previous plan shifted, or the fallback without an infeasibility
         # proof (`jvo.planner.Ending` BUDGET, SHIFTED, LIMIT); baselines' "time_limit" statuses.
-        "time_limited_steps": int(np.sum(
-            np.isin(status, ["budget", "shifted"]) | (np.char.find(status, "limit") >= 0))),
+        "time_limited_steps": int(
+            np.sum(np.isin(status, ["budget", "shifted"]) | (np.char.find(status, "limit") >= 0))
+        ),
         "n_deadlocked": int(m["n_deadlocked"]),  # agents stuck away from their goals
-        "solve_ms_median": _num(np.median(ms)), "solve_ms_p90": _num(np.percentile(ms, 90)),
-        "solve_ms_max": _num(ms.max()), "solve_ms_mean": _num(ms.mean()),
+        "solve_ms_median": _num(np.median(ms)),
+        "solve_ms_p90": _num(np.percentile(ms, 90)),
+        "solve_ms_max": _num(ms.max()),
+        "solve_ms_mean": _num(ms.mean()),
         "wall_s": float(run.info.get("wall_time_s", math.nan)),
         "code_version": code_version,
     }
@@ -127,8 +174,12 @@ def run_task(payload: dict) -> dict:
         lockstep_teams(planners, np.stack([scen.initial_states] * len(planners)))
     runs = simulate_batch(scen, planners, steps, task.seeds)
     rows = [run_row(run, scen, task, config, b, payload["code_version"]) for b, run in enumerate(runs)]
-    return {"name": task.name, "rows": rows, "runs": runs if payload.get("keep_runs") else None,
-            "pid": os.getpid()}
+    return {
+        "name": task.name,
+        "rows": rows,
+        "runs": runs if payload.get("keep_runs") else None,
+        "pid": os.getpid(),
+    }
 
 
 def init_worker() -> None:

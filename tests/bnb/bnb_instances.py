@@ -138,8 +138,15 @@ def mpc_instance(
     return bnb.DisjunctiveQP(P, q, A, l, u, groups, lb, ub, const)
 
 
-def random_small(rng: np.random.Generator, n: int, n_groups: int, rows_per_group: int,
-                 n_always: int, box: float | None = 2.0, psd: bool = False) -> bnb.DisjunctiveQP:
+def random_small(
+    rng: np.random.Generator,
+    n: int,
+    n_groups: int,
+    rows_per_group: int,
+    n_always: int,
+    box: float | None = 2.0,
+    psd: bool = False,
+) -> bnb.DisjunctiveQP:
     """A small random disjunctive QP (for brute-force comparison).
 
     Most grouped rows are violated at the unconstrained minimiser, so the search has to branch;
@@ -154,15 +161,15 @@ def random_small(rng: np.random.Generator, n: int, n_groups: int, rows_per_group
     A = rng.standard_normal((m, n))
     x_ref = np.clip(-np.linalg.pinv(P) @ q, -(box or 3.0), box or 3.0)
     a_ref = A @ x_ref
-    l = np.where(rng.random(m) < 0.7, a_ref + rng.uniform(0.05, 1.5, m),
-                 a_ref - rng.uniform(0, 1, m))
+    l = np.where(rng.random(m) < 0.7, a_ref + rng.uniform(0.05, 1.5, m), a_ref - rng.uniform(0, 1, m))
     u = np.where(rng.random(m) < 0.6, np.inf, l + rng.uniform(0.2, 2.0, m))
     flip = rng.random(m) < 0.2  # some rows with only an upper bound
     l, u = np.where(flip, -np.inf, l), np.where(flip, a_ref - rng.uniform(0.05, 1.5, m), u)
     l[:n_always] = a_ref[:n_always] - rng.uniform(0.5, 2.0, n_always)
     u[:n_always] = np.where(rng.random(n_always) < 0.5, np.inf, a_ref[:n_always] + 1.0)
-    groups = [np.arange(n_always + g * rows_per_group, n_always + (g + 1) * rows_per_group)
-              for g in range(n_groups)]
+    groups = [
+        np.arange(n_always + g * rows_per_group, n_always + (g + 1) * rows_per_group) for g in range(n_groups)
+    ]
     lb = None if box is None else np.full(n, -box)
     ub = None if box is None else np.full(n, box)
     return bnb.DisjunctiveQP(P, q, A, l, u, groups, lb, ub, rng.normal())

@@ -57,8 +57,14 @@ def fixed_sides_qp(prob: bnb.DisjunctiveQP, rows: np.ndarray) -> Reference:
     lb = np.where(np.isfinite(prob.lb), prob.lb, -1e20)
     ub = np.where(np.isfinite(prob.ub), prob.ub, 1e20)
     x = qpsolvers.solve_qp(
-        prob.P.copy(), prob.q.copy(), G if G.size else None, h if G.size else None,
-        lb=lb, ub=ub, solver=QP_SOLVER, **kwargs,
+        prob.P.copy(),
+        prob.q.copy(),
+        G if G.size else None,
+        h if G.size else None,
+        lb=lb,
+        ub=ub,
+        solver=QP_SOLVER,
+        **kwargs,
     )
     if x is None or prob.violation(x) > 1e-6:
         return Reference(math.inf, None, None)
@@ -81,16 +87,16 @@ def _sides_from_binaries(big: bnb.BigM, y: np.ndarray) -> np.ndarray:
 
 
 def _polished(prob, big, y, seconds, nodes, status):
-    """Re-solve the QP at the sides the MIQP solver chose (removes its tolerances from the value).
-    """
+    """Re-solve the QP at the sides the MIQP solver chose (removes its tolerances from the value)."""
     sides = _sides_from_binaries(big, y)
     rows = np.array([g[s] for g, s in zip(prob.groups, sides, strict=True)], dtype=np.int64)
     ref = fixed_sides_qp(prob, rows)
     return Reference(ref.objective, ref.x, sides, seconds, nodes, status)
 
 
-def scip_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, time_limit: float = 600.0,
-               threads: int = 1) -> Reference:
+def scip_big_m(
+    prob: bnb.DisjunctiveQP, M: float = 1e4, time_limit: float = 600.0, threads: int = 1
+) -> Reference:
     """SCIP on the big-M MIQP (quadratic objective through an epigraph variable)."""
     from pyscipopt import Model, quicksum
 
@@ -103,9 +109,11 @@ def scip_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, time_limit: float = 600.
     nv = big.q.size
     inf = model.infinity()
     ys = [
-        model.addVar(lb=big.lb[i] if np.isfinite(big.lb[i]) else -inf,
-                     ub=big.ub[i] if np.isfinite(big.ub[i]) else inf,
-                     vtype="B" if big.integer[i] else "C")
+        model.addVar(
+            lb=big.lb[i] if np.isfinite(big.lb[i]) else -inf,
+            ub=big.ub[i] if np.isfinite(big.ub[i]) else inf,
+            vtype="B" if big.integer[i] else "C",
+        )
         for i in range(nv)
     ]
     for r in range(big.A.shape[0]):
@@ -143,17 +151,14 @@ def scip_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, time_limit: float = 600.
 
 
 def gurobi_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, time_limit: float = 600.0) -> Reference:
-    """Gurobi on the big-M MIQP; raises gurobipy.GurobiError when its size-limited licence refuses.
-    """
+    """Gurobi on the big-M MIQP; raises gurobipy.GurobiError when its size-limited licence refuses."""
     import gurobipy as gp
 
     big = prob.to_big_m(M)
-    env = gp.Env(params={"OutputFlag": 0, "Threads": 1, "TimeLimit": time_limit,
-                         "MIPGap": 1e-9})
+    env = gp.Env(params={"OutputFlag": 0, "Threads": 1, "TimeLimit": time_limit, "MIPGap": 1e-9})
     model = gp.Model(env=env)
     nv = big.q.size
-    y = model.addMVar(nv, lb=big.lb, ub=big.ub,
-                      vtype=np.where(big.integer, gp.GRB.BINARY, gp.GRB.CONTINUOUS))
+    y = model.addMVar(nv, lb=big.lb, ub=big.ub, vtype=np.where(big.integer, gp.GRB.BINARY, gp.GRB.CONTINUOUS))
     lo, hi = np.isfinite(big.l), np.isfinite(big.u)
     if lo.any():
         model.addMConstr(big.A[lo], y, ">=", big.l[lo])
@@ -195,8 +200,9 @@ def daqp_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, ridge: float = 1e-9) -> 
     sense = np.zeros(bu.size, dtype=np.int32)
     sense[:nv][big.integer] = 16
     t0 = time.perf_counter()
-    x, _, exitflag, info = daqp.solve(np.ascontiguousarray(H), big.q.copy(),
-                                      np.ascontiguousarray(big.A), bu, bl, sense)
+    x, _, exitflag, info = daqp.solve(
+        np.ascontiguousarray(H), big.q.copy(), np.ascontiguousarray(big.A), bu, bl, sense
+    )
     seconds = time.perf_counter() - t0
     nodes = int(info.get("nodes", 0)) if isinstance(info, dict) else None
     if exitflag == -1:

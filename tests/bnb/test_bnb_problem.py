@@ -10,13 +10,29 @@ import bnb
 def _data(n=3, m=4):
     rng = np.random.default_rng(0)
     Lm = rng.standard_normal((n, n))
-    return dict(P=Lm @ Lm.T + np.eye(n), q=rng.standard_normal(n), A=rng.standard_normal((m, n)),
-                l=-np.ones(m), u=np.ones(m), groups=[np.array([0, 1]), np.array([2])])
+    return dict(
+        P=Lm @ Lm.T + np.eye(n),
+        q=rng.standard_normal(n),
+        A=rng.standard_normal((m, n)),
+        l=-np.ones(m),
+        u=np.ones(m),
+        groups=[np.array([0, 1]), np.array([2])],
+    )
 
 
 def test_public_api():
-    for name in ("DisjunctiveQP", "solve", "Solution", "Status", "BigM", "BnBError", "Stats",
-                 "PresolveReport", "Groups", "__version__"):
+    for name in (
+        "DisjunctiveQP",
+        "solve",
+        "Solution",
+        "Status",
+        "BigM",
+        "BnBError",
+        "Stats",
+        "PresolveReport",
+        "Groups",
+        "__version__",
+    ):
         assert hasattr(bnb, name)
         assert name in bnb.__all__
     assert isinstance(bnb.__version__, str)
@@ -61,8 +77,9 @@ def test_box_and_const_validation():
 
 
 def test_accepts_psd_lists_and_no_groups():
-    prob = bnb.DisjunctiveQP([[1.0, 0], [0, 0]], [0, 1], [[1.0, 1.0]], [0.0], [np.inf], [],
-                             lb=[-1, -1], ub=[1, 1])
+    prob = bnb.DisjunctiveQP(
+        [[1.0, 0], [0, 0]], [0, 1], [[1.0, 1.0]], [0.0], [np.inf], [], lb=[-1, -1], ub=[1, 1]
+    )
     assert prob.n_groups == 0 and prob.always_on.tolist() == [0]
     assert prob.lambda_min == 0.0
     sol = bnb.solve(prob)
@@ -75,8 +92,7 @@ def test_save_load_roundtrip(tmp_path):
     path = tmp_path / "inst.npz"
     prob.save(path)
     with np.load(path, allow_pickle=False) as f:
-        assert set(f.files) == {"P", "q", "A", "l", "u", "lb", "ub", "const", "group_rows",
-                                "group_ptr"}
+        assert set(f.files) == {"P", "q", "A", "l", "u", "lb", "ub", "const", "group_rows", "group_ptr"}
     back = bnb.DisjunctiveQP.load(path)
     for name in ("P", "q", "A", "l", "u", "lb", "ub", "group_rows", "group_ptr"):
         np.testing.assert_array_equal(getattr(back, name), getattr(prob, name))

@@ -8,8 +8,9 @@ import bnb
 
 def _prob(l0, u0, **box):
     """min ½|x|² with one group {row 0: l0 ≤ x_0 ≤ u0, row 1: 1 ≤ x_1 ≤ 2}: optimum (0, 1)."""
-    return bnb.DisjunctiveQP(np.eye(2), np.zeros(2), np.eye(2), [l0, 1.0], [u0, 2.0],
-                             [np.array([0, 1])], **box)
+    return bnb.DisjunctiveQP(
+        np.eye(2), np.zeros(2), np.eye(2), [l0, 1.0], [u0, 2.0], [np.array([0, 1])], **box
+    )
 
 
 def test_violation_of_a_nan_point_is_inf():
@@ -32,8 +33,9 @@ def test_a_grouped_row_that_can_never_hold_leaves_the_others(bounds, box, presol
 
 
 def test_a_group_whose_rows_never_hold_is_infeasible():
-    prob = bnb.DisjunctiveQP(np.eye(1), np.zeros(1), np.ones((2, 1)), [np.inf, np.inf],
-                             [np.inf, np.inf], [np.array([0, 1])])
+    prob = bnb.DisjunctiveQP(
+        np.eye(1), np.zeros(1), np.ones((2, 1)), [np.inf, np.inf], [np.inf, np.inf], [np.array([0, 1])]
+    )
     for presolve in (True, False):
         assert bnb.solve(prob, presolve=presolve).status is bnb.Status.INFEASIBLE
 
@@ -42,8 +44,16 @@ def test_load_refuses_pickled_arrays(tmp_path):
     path = tmp_path / "pickled.npz"
     P = np.empty(1, dtype=object)
     P[0] = {"not": "an array"}
-    np.savez(path, P=P, q=np.zeros(1), A=np.zeros((0, 1)), l=np.zeros(0), u=np.zeros(0),
-             group_rows=np.zeros(0, np.int64), group_ptr=np.zeros(1, np.int64))
+    np.savez(
+        path,
+        P=P,
+        q=np.zeros(1),
+        A=np.zeros((0, 1)),
+        l=np.zeros(0),
+        u=np.zeros(0),
+        group_rows=np.zeros(0, np.int64),
+        group_ptr=np.zeros(1, np.int64),
+    )
     with pytest.raises(bnb.BnBError, match="pickle"):
         bnb.DisjunctiveQP.load(path)
 

@@ -18,7 +18,9 @@ def _compare(prob):
     sol = bnb.solve(prob)
     assert sol.status is bnb.Status.OPTIMAL
     assert abs(sol.objective - ref.objective) <= REL * max(1.0, abs(ref.objective)), (
-        sol.objective, ref.objective)
+        sol.objective,
+        ref.objective,
+    )
     assert prob.violation(sol.x) <= 1e-6
     # warm sides (SCIP's choice, then a shifted one) never change the optimum
     for warm in (ref.sides, np.roll(ref.sides, 1)):
@@ -28,8 +30,7 @@ def _compare(prob):
 
 
 FAST = [(10, 10, 0), (10, 10, 1), (12, 9, 2)]
-SLOW = [(N, nn, seed) for seed, (N, nn) in enumerate(
-    [(10, 10), (10, 12), (12, 9), (15, 7), (20, 5)] * 4)]
+SLOW = [(N, nn, seed) for seed, (N, nn) in enumerate([(10, 10), (10, 12), (12, 9), (15, 7), (20, 5)] * 4)]
 
 
 @pytest.mark.parametrize("N, n_neighbours, seed", FAST)

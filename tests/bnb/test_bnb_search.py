@@ -41,8 +41,12 @@ def _small(seed: int, box: float, psd: bool) -> bnb.DisjunctiveQP:
     # sizes from the seed rather than from hypothesis, which favours the trivial corner (n = 1, no
     # groups) when shrinking is not needed
     rng = np.random.default_rng(seed)
-    n, ng, rpg, na = (int(rng.integers(1, 6)), int(rng.integers(1, 5)), int(rng.integers(1, 4)),
-                      int(rng.integers(0, 4)))
+    n, ng, rpg, na = (
+        int(rng.integers(1, 6)),
+        int(rng.integers(1, 5)),
+        int(rng.integers(1, 4)),
+        int(rng.integers(0, 4)),
+    )
     return random_small(rng, n, ng, rpg, na, box=box, psd=psd)
 
 
@@ -70,11 +74,19 @@ def test_warm_sides_presolve_and_selection_never_change_the_optimum(prob, data):
     sizes = np.diff(prob.group_ptr)
     warm = np.array([data.draw(st.integers(-1, int(s) - 1)) for s in sizes], dtype=np.int64)
     prio = np.array([data.draw(st.integers(0, 3)) for _ in sizes], dtype=np.int64)
-    for kw in (dict(warm_sides=warm), dict(priorities=prio), dict(warm_sides=warm, priorities=prio),
-               dict(presolve=False, priorities=prio), dict(presolve=False), dict(node_selection="best_bound"),
-               dict(node_selection="depth_first"), dict(node_selection="hybrid"),
-               dict(branching="most_violated"), dict(heuristics=False),
-               dict(warm_sides=warm, presolve=False, node_selection="depth_first")):
+    for kw in (
+        dict(warm_sides=warm),
+        dict(priorities=prio),
+        dict(warm_sides=warm, priorities=prio),
+        dict(presolve=False, priorities=prio),
+        dict(presolve=False),
+        dict(node_selection="best_bound"),
+        dict(node_selection="depth_first"),
+        dict(node_selection="hybrid"),
+        dict(branching="most_violated"),
+        dict(heuristics=False),
+        dict(warm_sides=warm, presolve=False, node_selection="depth_first"),
+    ):
         sol = bnb.solve(prob, **kw)
         assert sol.status is ref.status, kw
         if ref.x is not None:
@@ -92,8 +104,7 @@ def test_infeasible_by_presolve_and_by_search():
     # x in [-1, 1]; group: x ≥ 2 or x ≤ -2 → every row holds nowhere (presolve proves it)
     P, q = np.eye(1), np.zeros(1)
     A = np.array([[1.0], [1.0]])
-    prob = bnb.DisjunctiveQP(P, q, A, [2.0, -np.inf], [np.inf, -2.0], [np.array([0, 1])],
-                             lb=[-1.0], ub=[1.0])
+    prob = bnb.DisjunctiveQP(P, q, A, [2.0, -np.inf], [np.inf, -2.0], [np.array([0, 1])], lb=[-1.0], ub=[1.0])
     sol = bnb.solve(prob)
     assert sol.status is bnb.Status.INFEASIBLE and sol.x is None
     assert sol.stats.presolve.infeasible
@@ -101,11 +112,27 @@ def test_infeasible_by_presolve_and_by_search():
     assert sol.status is bnb.Status.INFEASIBLE
     # each side alone is possible in the box, but not together with the always-on rows
     A = np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
-    prob = bnb.DisjunctiveQP(np.eye(2), np.zeros(2), A, [1.5, 0.9, 0.9], [1.6, np.inf, np.inf],
-                             [np.array([1, 2])], lb=[-1, -1], ub=[1, 1])
+    prob = bnb.DisjunctiveQP(
+        np.eye(2),
+        np.zeros(2),
+        A,
+        [1.5, 0.9, 0.9],
+        [1.6, np.inf, np.inf],
+        [np.array([1, 2])],
+        lb=[-1, -1],
+        ub=[1, 1],
+    )
     # x1 + x2 ∈ [1.5, 1.6] and (x1 ≥ 0.9 or x2 ≥ 0.9) is feasible; tighten to make it not
-    prob2 = bnb.DisjunctiveQP(np.eye(2), np.zeros(2), A, [1.5, 0.9, 0.9], [1.55, np.inf, np.inf],
-                              [np.array([1, 2])], lb=[-0.7, -0.7], ub=[0.7, 0.7])
+    prob2 = bnb.DisjunctiveQP(
+        np.eye(2),
+        np.zeros(2),
+        A,
+        [1.5, 0.9, 0.9],
+        [1.55, np.inf, np.inf],
+        [np.array([1, 2])],
+        lb=[-0.7, -0.7],
+        ub=[0.7, 0.7],
+    )
     assert bnb.solve(prob).status is bnb.Status.OPTIMAL
     for pre in (True, False):
         sol = bnb.solve(prob2, presolve=pre)
@@ -127,14 +154,16 @@ def test_unbounded():
     # minimise -x2 with x2 free above, one group (x1 ≥ 1 or x1 ≤ -1): unbounded along +x2
     P = np.diag([1.0, 0.0])
     A = np.array([[1.0, 0.0], [1.0, 0.0]])
-    prob = bnb.DisjunctiveQP(P, [0.0, -1.0], A, [1.0, -np.inf], [np.inf, -1.0],
-                             [np.array([0, 1])], lb=[-5, 0], ub=[5, np.inf])
+    prob = bnb.DisjunctiveQP(
+        P, [0.0, -1.0], A, [1.0, -np.inf], [np.inf, -1.0], [np.array([0, 1])], lb=[-5, 0], ub=[5, np.inf]
+    )
     sol = bnb.solve(prob)
     assert sol.status is bnb.Status.UNBOUNDED
     assert sol.bound == -math.inf
     # bounded once x2 ≤ 3: optimum x = (±1, 3)
-    prob = bnb.DisjunctiveQP(P, [0.0, -1.0], A, [1.0, -np.inf], [np.inf, -1.0],
-                             [np.array([0, 1])], lb=[-5, 0], ub=[5, 3])
+    prob = bnb.DisjunctiveQP(
+        P, [0.0, -1.0], A, [1.0, -np.inf], [np.inf, -1.0], [np.array([0, 1])], lb=[-5, 0], ub=[5, 3]
+    )
     sol = bnb.solve(prob)
     assert sol.status is bnb.Status.OPTIMAL and sol.objective == pytest.approx(-2.5)
 
@@ -190,8 +219,7 @@ def test_statistics_are_consistent():
     assert sol.gap <= 1e-7 and sol.bound <= sol.objective
     rep = s.presolve
     assert rep.n_groups_before == prob.n_groups
-    assert rep.n_groups_after == prob.n_groups - len(rep.groups_always_hold) - len(
-        rep.groups_made_always_on)
+    assert rep.n_groups_after == prob.n_groups - len(rep.groups_always_hold) - len(rep.groups_made_always_on)
     assert "presolve:" in rep.summary()
     assert "OPTIMAL" in repr(sol)
 
@@ -225,8 +253,9 @@ def test_step_priorities_prove_an_infeasible_planner_problem_in_a_few_nodes():
     earliest step first proves it in a handful of nodes; the default order does not in 150."""
     d = np.load(DATA / "circle6_infeasible_step.npz", allow_pickle=False)
     groups = bnb.Groups(d["group_rows"], d["group_ptr"])
-    prob = bnb.DisjunctiveQP(d["P"], d["q"], d["A"], d["l"], d["u"], groups, d["lb"], d["ub"],
-                             float(d["const"]))
+    prob = bnb.DisjunctiveQP(
+        d["P"], d["q"], d["A"], d["l"], d["u"], groups, d["lb"], d["ub"], float(d["const"])
+    )
     fast = bnb.solve(prob, warm_sides=d["warm_sides"], priorities=d["step"], node_limit=150)
     assert fast.status is bnb.Status.INFEASIBLE and fast.nodes <= 20
     slow = bnb.solve(prob, warm_sides=d["warm_sides"], node_limit=150)

@@ -20,8 +20,9 @@ def _stuck(monkeypatch, seconds=0.0):
         calls.append(max_iter)
         if seconds:
             time.sleep(seconds)
-        return relaxation.QPResult(relaxation.QPStatus.UNKNOWN, np.zeros(self.n),
-                                   np.zeros(self.m + self.n), 1, max(seconds, 1e-4))
+        return relaxation.QPResult(
+            relaxation.QPStatus.UNKNOWN, np.zeros(self.n), np.zeros(self.m + self.n), 1, max(seconds, 1e-4)
+        )
 
     monkeypatch.setattr(relaxation.Relaxation, "solve", solve)
     return calls
@@ -30,9 +31,16 @@ def _stuck(monkeypatch, seconds=0.0):
 def _qp(l0):
     """x0 + x1 ≥ l0 always on, and one group "x0 − x1 ≥ 0.5 or x1 − x0 ≥ 0.5", in [-1, 1]²."""
     A = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0]])
-    return bnb.DisjunctiveQP(np.eye(2), np.zeros(2), A, np.array([l0, 0.5, 0.5]),
-                             np.full(3, np.inf), bnb.Groups(np.array([1, 2]), np.array([0, 2])),
-                             lb=-np.ones(2), ub=np.ones(2))
+    return bnb.DisjunctiveQP(
+        np.eye(2),
+        np.zeros(2),
+        A,
+        np.array([l0, 0.5, 0.5]),
+        np.full(3, np.inf),
+        bnb.Groups(np.array([1, 2]), np.array([0, 2])),
+        lb=-np.ones(2),
+        ub=np.ones(2),
+    )
 
 
 def test_an_lp_infeasible_root_costs_two_runs(monkeypatch):

@@ -71,7 +71,8 @@ def test_vo_command_is_outside_every_vo_and_optimal(seed):
         assert np.all(np.abs(v) <= v_max + 1e-9)
         for j in js:  # outside VO_ij, by the ray–disc test (not the half-planes)
             assert _ray_clearance(states[i, :2], v, states[j, :2], states[j, 2:4]) >= (
-                radii[i] + radii[j] - 1e-5)
+                radii[i] + radii[j] - 1e-5
+            )
         d_opt = float(np.linalg.norm(v - v_pref))
         assert sol.objective == pytest.approx(d_opt**2, abs=1e-7)
         h = 0.01
@@ -83,8 +84,9 @@ def test_vo_command_is_outside_every_vo_and_optimal(seed):
 def test_vo_soft_fallback_when_every_velocity_is_blocked():
     # Agent 0 boxed in by four touching-close neighbours moving at it: no exact VO-free command
     # inside a small speed box, so the soft problem answers with a slack and the step is soft.
-    states = np.array([[0, 0, 0, 0], [0.45, 0, -1, 0], [-0.45, 0, 1, 0], [0, 0.45, 0, -1],
-                       [0, -0.45, 0, 1]], float)
+    states = np.array(
+        [[0, 0, 0, 0], [0.45, 0, -1, 0], [-0.45, 0, 1, 0], [0, 0.45, 0, -1], [0, -0.45, 0, 1]], float
+    )
     scen = jvo.Scenario(starts=states[:, :2], goals=states[:, :2] + 1, radii=0.2)
     planner = VOPlanner(jvo.Params(v_max=0.5), scen, inflation=0.0)
     plan = planner.plan_all(states)[0]
@@ -127,8 +129,15 @@ def test_pbmpc_linearisation_is_an_inner_approximation(seed, chance):
     pbar = states[:, None, :2] + k * tau * states[:, None, 2:4]  # neighbours' predictions
     mask = ~np.eye(n, dtype=bool)
     _, rows, lower, backoff = linearised_rows(
-        states, planner._LpSu, planner._LpSx, d_safe, mask,
-        np.full(n, 1.5) if chance else None, planner._SigmaP, tau)
+        states,
+        planner._LpSu,
+        planner._LpSx,
+        d_safe,
+        mask,
+        np.full(n, 1.5) if chance else None,
+        planner._SigmaP,
+        tau,
+    )
     rng = np.random.default_rng(seed)
     checked = 0
     for i, plan in enumerate(plans):
@@ -173,12 +182,18 @@ def _swap(planner_name, **options):
     return jvo.metrics.summarize(run, scen), run
 
 
-@pytest.mark.parametrize("name, options", [
-    ("vo", {}), ("orca", {}), ("orca", {"perturb": 0.05}),
-    # PB-MPC keeps d_safe = r_i + r_j by default (the paper's 0.4 m) and so grazes under noise;
-    # with the 0.1 m margin every other planner has (VO inflation) it is safe.
-    ("pbmpc", {"d_safe": 0.5}), ("pbmpc", {"chance": True}),
-])
+@pytest.mark.parametrize(
+    "name, options",
+    [
+        ("vo", {}),
+        ("orca", {}),
+        ("orca", {"perturb": 0.05}),
+        # PB-MPC keeps d_safe = r_i + r_j by default (the paper's 0.4 m) and so grazes under noise;
+        # with the 0.1 m margin every other planner has (VO inflation) it is safe.
+        ("pbmpc", {"d_safe": 0.5}),
+        ("pbmpc", {"chance": True}),
+    ],
+)
 def test_head_on_swap_is_safe_and_reaches(name, options):
     m, run = _swap(name, **options)
     assert m["safe"], m["min_distance"]
@@ -198,8 +213,12 @@ def test_make_and_errors(monkeypatch):
         baselines.make("rvo", params, scen)
     with pytest.raises(jvo.ParamsError, match="realise"):
         VOPlanner(params, scen, realise="teleport")
-    boxed = jvo.Scenario(starts=scen.starts, goals=scen.goals, radii=0.2,
-                         obstacles=[np.array([[-0.5, 1.0], [0.5, 1.0], [0.5, 2.0], [-0.5, 2.0]])])
+    boxed = jvo.Scenario(
+        starts=scen.starts,
+        goals=scen.goals,
+        radii=0.2,
+        obstacles=[np.array([[-0.5, 1.0], [0.5, 1.0], [0.5, 2.0], [-0.5, 2.0]])],
+    )
     for cls in (VOPlanner, PBMPCPlanner):
         with pytest.raises(jvo.ScenarioError, match="ignores static obstacles"):
             cls(params, boxed)

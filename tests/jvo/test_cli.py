@@ -6,14 +6,39 @@ import bnb
 import jvo
 from jvo.cli import main
 
-DESIGN_KEYS = {"safe", "reached", "success", "min_distance", "min_obstacle_clearance",
-               "mean_squared_jerk", "soft_steps", "solve_time_ms"}
+DESIGN_KEYS = {
+    "safe",
+    "reached",
+    "success",
+    "min_distance",
+    "min_obstacle_clearance",
+    "mean_squared_jerk",
+    "soft_steps",
+    "solve_time_ms",
+}
 
 
 def test_run_circle_writes_outputs_and_plot_redraws(tmp_path, capsys):
     out = tmp_path / "c2"
-    rc = main(["run", "circle", "--agents", "2", "--radius", "1.5", "--horizon", "5",
-               "--duration", "0.5", "--seed", "3", "--out", str(out), "--dump-problems"])
+    rc = main(
+        [
+            "run",
+            "circle",
+            "--agents",
+            "2",
+            "--radius",
+            "1.5",
+            "--horizon",
+            "5",
+            "--duration",
+            "0.5",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--dump-problems",
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr().out
     assert "min distance" in text and str(out) in text
@@ -33,8 +58,21 @@ def test_run_circle_writes_outputs_and_plot_redraws(tmp_path, capsys):
 
 
 def test_run_reports_library_errors_in_one_line(tmp_path, capsys):
-    rc = main(["run", "circle", "--agents", "2", "--delta", "0.7", "--duration", "0.1",
-               "--out", str(tmp_path / "x"), "--no-figures"])
+    rc = main(
+        [
+            "run",
+            "circle",
+            "--agents",
+            "2",
+            "--delta",
+            "0.7",
+            "--duration",
+            "0.1",
+            "--out",
+            str(tmp_path / "x"),
+            "--no-figures",
+        ]
+    )
     assert rc == 2
     assert "delta must be a number in (0, 0.5)" in capsys.readouterr().err
 
@@ -44,8 +82,20 @@ def test_run_scenario_file_and_epsilon_sweep(tmp_path, capsys):
 
     corridor = Path(__file__).resolve().parents[2] / "scenarios" / "corridor.toml"
     out = tmp_path / "sweep"
-    rc = main(["run", str(corridor), "--epsilon", "0.1,0.001", "--duration", "0.3", "--horizon", "8",
-               "--out", str(out)])
+    rc = main(
+        [
+            "run",
+            str(corridor),
+            "--epsilon",
+            "0.1,0.001",
+            "--duration",
+            "0.3",
+            "--horizon",
+            "8",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     table = (out / "epsilon_sweep.md").read_text()
     assert "| 0.1 |" in table and "| 0.001 |" in table
@@ -67,7 +117,22 @@ def test_run_scenario_file_and_epsilon_sweep(tmp_path, capsys):
 def test_run_named_scenarios(tmp_path):
     for name, extra in (("corridor", []), ("random", ["--agents", "3"])):
         out = tmp_path / name
-        assert main(["run", name, *extra, "--duration", "0.2", "--horizon", "5", "--out", str(out),
-                     "--no-figures"]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    name,
+                    *extra,
+                    "--duration",
+                    "0.2",
+                    "--horizon",
+                    "5",
+                    "--out",
+                    str(out),
+                    "--no-figures",
+                ]
+            )
+            == 0
+        )
         run = jvo.Run.load(out / "run.npz")
         assert run.n_steps == 4 and run.info["scenario"].startswith(name)

@@ -71,8 +71,19 @@ def no_planning(monkeypatch):
     monkeypatch.delenv("JVO_MEMORY_LIMIT_GB", raising=False)
 
 
-STUDY = ["study", "noise", "--scenario", "circle2", "--runs", "1", "--steps", "2", "--no-progress",
-         "--out", "{D}/study"]
+STUDY = [
+    "study",
+    "noise",
+    "--scenario",
+    "circle2",
+    "--runs",
+    "1",
+    "--steps",
+    "2",
+    "--no-progress",
+    "--out",
+    "{D}/study",
+]
 
 # (argv with {D} for the folder of `files`, text that stderr must contain)
 CASES = [
@@ -183,7 +194,7 @@ def test_at_least_forty_cases():
 
 
 def _case_id(argv) -> str:
-    return " ".join(["study noise …", *argv[len(STUDY):]] if argv[:len(STUDY)] == STUDY else argv)
+    return " ".join(["study noise …", *argv[len(STUDY) :]] if argv[: len(STUDY)] == STUDY else argv)
 
 
 @pytest.mark.parametrize("argv, names", CASES, ids=[_case_id(a) for a, _ in CASES])
@@ -248,14 +259,18 @@ def test_memory_limit_is_configurable(monkeypatch, capsys):
     assert "JVO_MEMORY_LIMIT_GB must be a positive number" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv, names", [
-    (["run", "circle", "--horizon", "0"], "--horizon"),
-    (["plot", "{D}/random"], "run.npz"),
-])
+@pytest.mark.parametrize(
+    "argv, names",
+    [
+        (["run", "circle", "--horizon", "0"], "--horizon"),
+        (["plot", "{D}/random"], "run.npz"),
+    ],
+)
 def test_end_to_end_exit_status_and_no_traceback(argv, names, files):
     argv = [a.format(**files) for a in argv]
-    proc = subprocess.run([sys.executable, "-m", "jvo.cli", *argv], capture_output=True, text=True,
-                          cwd=ROOT, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "jvo.cli", *argv], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
     assert proc.returncode == 2
     assert len(proc.stderr.splitlines()) == 1 and names in proc.stderr
     assert "Traceback" not in proc.stderr

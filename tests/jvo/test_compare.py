@@ -12,8 +12,7 @@ from jvo.cli import main
 
 def test_parse_spec():
     assert comparison.parse_spec("vo") == ("vo", {})
-    assert comparison.parse_spec("pbmpc:d_safe=0.5;chance=True") == (
-        "pbmpc", {"d_safe": 0.5, "chance": True})
+    assert comparison.parse_spec("pbmpc:d_safe=0.5;chance=True") == ("pbmpc", {"d_safe": 0.5, "chance": True})
     assert comparison.parse_spec("vo:speed=disc") == ("vo", {"speed": "disc"})
     with pytest.raises(jvo.ParamsError, match="unknown planner"):
         comparison.parse_spec("rrt")
@@ -41,9 +40,26 @@ def test_compare_runs_every_planner_on_the_same_noise():
 
 def test_compare_command_writes_table_runs_and_figures(tmp_path, capsys):
     out = tmp_path / "cmp"
-    rc = main(["compare", "circle", "--agents", "2", "--radius", "1.5", "--horizon", "5",
-               "--duration", "0.3", "--planners", "ours,vo,pbmpc,orca", "--seeds", "0",
-               "--out", str(out)])
+    rc = main(
+        [
+            "compare",
+            "circle",
+            "--agents",
+            "2",
+            "--radius",
+            "1.5",
+            "--horizon",
+            "5",
+            "--duration",
+            "0.3",
+            "--planners",
+            "ours,vo,pbmpc,orca",
+            "--seeds",
+            "0",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     assert "| orca |" in capsys.readouterr().out
     table = json.loads((out / "table.json").read_text())
@@ -60,7 +76,26 @@ def test_compare_command_writes_table_runs_and_figures(tmp_path, capsys):
 def test_run_accepts_every_baseline(tmp_path):
     for name in ("vo", "pbmpc", "orca"):
         out = tmp_path / name
-        assert main(["run", "circle", "--agents", "2", "--radius", "1.5", "--horizon", "5",
-                     "--duration", "0.2", "--planner", name, "--out", str(out),
-                     "--no-figures"]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    "circle",
+                    "--agents",
+                    "2",
+                    "--radius",
+                    "1.5",
+                    "--horizon",
+                    "5",
+                    "--duration",
+                    "0.2",
+                    "--planner",
+                    name,
+                    "--out",
+                    str(out),
+                    "--no-figures",
+                ]
+            )
+            == 0
+        )
         assert json.loads((out / "metrics.json").read_text())["n_steps"] == 4

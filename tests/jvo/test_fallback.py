@@ -25,8 +25,12 @@ def _problems(with_block: bool, seed: int, want: int):
     rng = np.random.default_rng(seed)
     n = 4
     obstacles = (_BLOCK,) if with_block else ()
-    scen = jvo.Scenario(starts=[[-3, 0], [3, 0], [0, -3], [0, 3]], goals=[[3, 0], [-3, 0], [0, 3],
-                        [0, -3]], radii=0.2, obstacles=obstacles)
+    scen = jvo.Scenario(
+        starts=[[-3, 0], [3, 0], [0, -3], [0, 3]],
+        goals=[[3, 0], [-3, 0], [0, 3], [0, -3]],
+        radii=0.2,
+        obstacles=obstacles,
+    )
     planner = jvo.Planner(jvo.Params(horizon=N), scen)
     out = []
     for _ in range(400):
@@ -34,11 +38,11 @@ def _problems(with_block: bool, seed: int, want: int):
         vel = rng.normal(0, 3.0, (n, 2))
         if with_block:  # near the block, some heading into it
             pos = np.sign(pos) * (0.75 + 0.5 * np.abs(pos) / 1.6)
-            vel[:2] = -pos[:2] / np.linalg.norm(pos[:2], axis=1, keepdims=True) * rng.uniform(
-                3.0, 8.0, (2, 1))
+            vel[:2] = (
+                -pos[:2] / np.linalg.norm(pos[:2], axis=1, keepdims=True) * rng.uniform(3.0, 8.0, (2, 1))
+            )
         d = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + 9 * np.eye(n)
-        if d.min() < 0.45 or (with_block and np.any(
-                jvo.obstacles.signed_distance(pos, _BLOCK) < 0.25)):
+        if d.min() < 0.45 or (with_block and np.any(jvo.obstacles.signed_distance(pos, _BLOCK) < 0.25)):
             continue
         states = np.concatenate([pos, vel], 1)
         team = planner.team(states)
@@ -70,10 +74,17 @@ def _prefix_qp(prob, K1, K3, K4p, K4v, shift):
     keep_group = np.where(prob.group_obstacle >= 0, prob.group_step < K1, prob.group_step < K3)
     rows = np.flatnonzero(keep_group[owner])
     groups = [na + np.flatnonzero(owner[rows] == g) for g in np.flatnonzero(keep_group)]
-    return bnb.DisjunctiveQP(qp.P, qp.q, np.concatenate([qp.A[:na], qp.A[na + rows]]),
-                             np.concatenate([qp.l[:na], lower[rows]]),
-                             np.concatenate([qp.u[:na], qp.u[na + rows]]), groups, lb=qp.lb,
-                             ub=qp.ub, const=qp.const)
+    return bnb.DisjunctiveQP(
+        qp.P,
+        qp.q,
+        np.concatenate([qp.A[:na], qp.A[na + rows]]),
+        np.concatenate([qp.l[:na], lower[rows]]),
+        np.concatenate([qp.u[:na], qp.u[na + rows]]),
+        groups,
+        lb=qp.lb,
+        ub=qp.ub,
+        const=qp.const,
+    )
 
 
 def _feasible(qp) -> bool:
@@ -107,13 +118,21 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
     for prob, _ in cases:
         G = prob.group_step.size
         first_ok = feasible_point(first_step_rows(prob, 2)) is not None
-        fb = fallback(prob, 2, N, np.full(G, -1), time.perf_counter() + 600.0, 5000,
-                      brake=np.zeros(2 * N), tight_first_feasible=first_ok)
+        fb = fallback(
+            prob,
+            2,
+            N,
+            np.full(G, -1),
+            time.perf_counter() + 600.0,
+            5000,
+            brake=np.zeros(2 * N),
+            tight_first_feasible=first_ok,
+        )
         rep = fb.report
         assert not rep.budget_out
         seen_poly += bool((prob.group_obstacle >= 0).any())
         owner, step, poly = _rows(prob)
-        geom = np.where(poly & (step == 0), 0.0, -prob.backoff) + prob.qp.l[prob.n_always:]
+        geom = np.where(poly & (step == 0), 0.0, -prob.backoff) + prob.qp.l[prob.n_always :]
         group_poly = prob.group_obstacle >= 0
         # Levels 1-2 at the first step: the least penetrations, against a grid (the grid's
         # resolution bounds the difference).
@@ -124,14 +143,17 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
             assert rep.polygon_penetration <= t1_grid + 1e-6
             assert t1_grid <= rep.polygon_penetration + res
         if stop.any():  # the stop points' least penetration, the positions held at t1
-            ts_grid, res = _grid_penetration(prob, geom, stop, held=first_pos,
-                                             base=rep.polygon_penetration)
+            ts_grid, res = _grid_penetration(prob, geom, stop, held=first_pos, base=rep.polygon_penetration)
             assert rep.stop_penetration <= ts_grid + 1e-6
             assert ts_grid <= rep.stop_penetration + res
             seen_stop += 1
-        shift = np.where(step == 0, np.where(poly, np.where(stop[owner], rep.stop_penetration,
-                                                            rep.polygon_penetration),
-                                             rep.vo_penetration), 0.0)
+        shift = np.where(
+            step == 0,
+            np.where(
+                poly, np.where(stop[owner], rep.stop_penetration, rep.polygon_penetration), rep.vo_penetration
+            ),
+            0.0,
+        )
         # Each prefix holds, and one step more does not (the levels above unchanged).
         K1, K3 = rep.polygon_steps, rep.vo_steps
         K4p, K4v = rep.polygon_tightened_steps, rep.vo_tightened_steps
@@ -177,8 +199,9 @@ def test_the_planner_applies_the_fallback_with_the_reason_and_level():
 
 def test_an_expired_budget_still_gives_the_exact_first_step():
     prob, _ = _problems(False, seed=3, want=1)[0]
-    fb = fallback(prob, 2, N, np.full(prob.group_step.size, -1), time.perf_counter() - 1.0, 100,
-                  brake=np.zeros(2 * N))
+    fb = fallback(
+        prob, 2, N, np.full(prob.group_step.size, -1), time.perf_counter() - 1.0, 100, brake=np.zeros(2 * N)
+    )
     assert fb.report.budget_out and fb.report.checks == 0
-    rows = first_step_rows(prob, 2, lower=prob.qp.l[prob.n_always:] - prob.backoff)
+    rows = first_step_rows(prob, 2, lower=prob.qp.l[prob.n_always :] - prob.backoff)
     assert rows.group_margin(fb.U[None, :2], fb.report.vo_penetration + 1e-6).min() >= -1e-9

@@ -52,11 +52,14 @@ def scenes(draw, horizons=(3, 4, 5, 6), truncated_vo=True) -> Scene:
     n = draw(st.integers(2, 4))
     point = st.tuples(_COORD, _COORD).map(list)
     return Scene(
-        starts=[draw(point) for _ in range(n)], goals=[draw(point) for _ in range(n)],
+        starts=[draw(point) for _ in range(n)],
+        goals=[draw(point) for _ in range(n)],
         radii=[draw(st.floats(0.1, 0.3)) for _ in range(n)],
         obstacle=_polygon(draw) if draw(st.integers(0, 2)) == 0 else None,
-        horizon=draw(st.sampled_from(horizons)), steps=draw(st.integers(1, 4)),
-        seed=draw(st.integers(0, 2**31 - 1)), delta=draw(st.floats(0.01, 0.4)),
+        horizon=draw(st.sampled_from(horizons)),
+        steps=draw(st.integers(1, 4)),
+        seed=draw(st.integers(0, 2**31 - 1)),
+        delta=draw(st.floats(0.01, 0.4)),
         epsilon=draw(st.floats(0.001, 0.4)),
         vo_horizon=draw(st.sampled_from([None, 1.0])) if truncated_vo else None,
     )
@@ -65,14 +68,20 @@ def scenes(draw, horizons=(3, 4, 5, 6), truncated_vo=True) -> Scene:
 def check_scene(scene: Scene) -> None:
     """Run ``scene`` closed loop; only documented errors, and no NaN in what comes out."""
     try:
-        scen = jvo.Scenario(starts=scene.starts, goals=scene.goals, radii=scene.radii,
-                            obstacles=() if scene.obstacle is None else (scene.obstacle,),
-                            name="fuzz", duration=scene.steps * 0.05)
+        scen = jvo.Scenario(
+            starts=scene.starts,
+            goals=scene.goals,
+            radii=scene.radii,
+            obstacles=() if scene.obstacle is None else (scene.obstacle,),
+            name="fuzz",
+            duration=scene.steps * 0.05,
+        )
     except jvo.ScenarioError:
         event("invalid scenario (refused)")
         assume(False)
-    params = jvo.Params(horizon=scene.horizon, delta=scene.delta, epsilon=scene.epsilon,
-                        vo_horizon=scene.vo_horizon)
+    params = jvo.Params(
+        horizon=scene.horizon, delta=scene.delta, epsilon=scene.epsilon, vo_horizon=scene.vo_horizon
+    )
     planner = jvo.registry.make_planner("ours", params, scen)
     try:
         run = jvo.simulate(scen, planner, steps=scene.steps, seed=scene.seed)

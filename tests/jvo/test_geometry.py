@@ -19,8 +19,7 @@ def _ray_hits_disc(p_rel, w, r, t_max=np.inf):
 
 
 @settings(deadline=None, max_examples=400)
-@given(px=coords, py=coords, vjx=coords, vjy=coords, vx=coords, vy=coords,
-       r=st.floats(0.05, 2.0))
+@given(px=coords, py=coords, vjx=coords, vjy=coords, vx=coords, vy=coords, r=st.floats(0.05, 2.0))
 def test_vo_cone_equals_ray_disc_intersection(px, py, vjx, vjy, vx, vy, r):
     p_rel = np.array([px, py])
     assume(np.linalg.norm(p_rel) > r * 1.001)
@@ -40,8 +39,16 @@ def test_vo_cone_equals_ray_disc_intersection(px, py, vjx, vjy, vx, vy, r):
 
 
 @settings(deadline=None, max_examples=300)
-@given(px=coords, py=coords, vjx=coords, vjy=coords, vx=coords, vy=coords,
-       r=st.floats(0.05, 2.0), T=st.floats(0.1, 5.0))
+@given(
+    px=coords,
+    py=coords,
+    vjx=coords,
+    vjy=coords,
+    vx=coords,
+    vy=coords,
+    r=st.floats(0.05, 2.0),
+    T=st.floats(0.1, 5.0),
+)
 def test_truncated_vo_third_row_is_collision_free_for_T(px, py, vjx, vjy, vx, vy, r, T):
     p_rel = np.array([px, py])
     assume(np.linalg.norm(p_rel) > r * 1.001)
@@ -63,8 +70,11 @@ def test_overlap_and_coincidence_give_finite_separating_rows():
         )
         assert bool(overlap)
         assert np.all(np.isfinite(normals)) and np.all(np.isfinite(offsets))
-        p_hat = np.asarray(p_rel) / np.linalg.norm(p_rel) if np.linalg.norm(p_rel) > 1e-9 else (
-            np.array([-1.0, 0.0]))
+        p_hat = (
+            np.asarray(p_rel) / np.linalg.norm(p_rel)
+            if np.linalg.norm(p_rel) > 1e-9
+            else (np.array([-1.0, 0.0]))
+        )
         # Both cone rows collapse onto "separate": p̂ · (v_i − v_j) ≥ 0.
         np.testing.assert_allclose(np.asarray(normals[:2]), np.stack([p_hat, p_hat]), atol=1e-4)
 
@@ -86,8 +96,15 @@ def test_ttc_filter_keeps_threats_and_drops_far_agents():
     vel = np.array([[1.0, 0.0], [-1.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
     radii = np.full(4, 0.2)
     mask, ttc = geometry.neighbour_mask(
-        pos, vel, radii, "ttc", horizon_time=3.0, sensing_radius=1.0, k_nearest=2,
-        ttc_margin=0.1, near_radius=1.0,
+        pos,
+        vel,
+        radii,
+        "ttc",
+        horizon_time=3.0,
+        sensing_radius=1.0,
+        k_nearest=2,
+        ttc_margin=0.1,
+        near_radius=1.0,
     )
     mask = np.asarray(mask)
     assert mask[0, 1] and mask[1, 0]  # head-on, meet at t = 2.5 s < 3 s
@@ -96,7 +113,14 @@ def test_ttc_filter_keeps_threats_and_drops_far_agents():
     np.testing.assert_allclose(np.asarray(ttc)[0, 1], 2.5)
     assert not mask.diagonal().any()
     mask_k, _ = geometry.neighbour_mask(
-        pos, vel, radii, "knn", horizon_time=3.0, sensing_radius=1.0, k_nearest=2,
-        ttc_margin=0.1, near_radius=1.0,
+        pos,
+        vel,
+        radii,
+        "knn",
+        horizon_time=3.0,
+        sensing_radius=1.0,
+        k_nearest=2,
+        ttc_margin=0.1,
+        near_radius=1.0,
     )
     assert np.asarray(mask_k).sum(axis=1).tolist() == [2, 2, 2, 2]

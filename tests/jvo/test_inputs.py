@@ -7,21 +7,24 @@ import jvo
 from jvo import limits
 
 
-@pytest.mark.parametrize("change, match", [
-    (dict(horizon="ten"), r"horizon must be an integer >= 1, got 'ten'"),
-    (dict(horizon=True), r"horizon must be an integer >= 1, got True"),
-    (dict(horizon=2.5), r"horizon must be an integer >= 1"),
-    (dict(node_limit=False), r"node_limit must be an integer >= 1"),
-    (dict(delta="abc"), r"delta must be a number in \(0, 0.5\), got 'abc'"),
-    (dict(delta=np.nan), r"delta must be a number in \(0, 0.5\)"),
-    (dict(tau=True), r"tau must be a positive finite number"),
-    (dict(vo_horizon="1"), r"vo_horizon must be None or a positive finite number"),
-    (dict(tightening_steps=0), r"tightening_steps must be None or an integer >= 1"),
-    (dict(neighbours=3), r"neighbours must be one of 'all', 'radius', 'knn', 'ttc'"),
-    (dict(guide=1), r"guide must be True or False"),
-    (dict(Q="abc"), r"Q must be a \(4, 4\) matrix or a diagonal of 4 numbers"),
-    (dict(Q=[[1, 2], [3]]), r"Q must be a \(4, 4\) matrix"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(horizon="ten"), r"horizon must be an integer >= 1, got 'ten'"),
+        (dict(horizon=True), r"horizon must be an integer >= 1, got True"),
+        (dict(horizon=2.5), r"horizon must be an integer >= 1"),
+        (dict(node_limit=False), r"node_limit must be an integer >= 1"),
+        (dict(delta="abc"), r"delta must be a number in \(0, 0.5\), got 'abc'"),
+        (dict(delta=np.nan), r"delta must be a number in \(0, 0.5\)"),
+        (dict(tau=True), r"tau must be a positive finite number"),
+        (dict(vo_horizon="1"), r"vo_horizon must be None or a positive finite number"),
+        (dict(tightening_steps=0), r"tightening_steps must be None or an integer >= 1"),
+        (dict(neighbours=3), r"neighbours must be one of 'all', 'radius', 'knn', 'ttc'"),
+        (dict(guide=1), r"guide must be True or False"),
+        (dict(Q="abc"), r"Q must be a \(4, 4\) matrix or a diagonal of 4 numbers"),
+        (dict(Q=[[1, 2], [3]]), r"Q must be a \(4, 4\) matrix"),
+    ],
+)
 def test_params_refuse_values_of_the_wrong_type(change, match):
     with pytest.raises(jvo.ParamsError, match=match):
         jvo.Params(**change)
@@ -33,11 +36,19 @@ def test_params_keep_accepting_numbers_of_any_numeric_type():
     assert p.delta == pytest.approx(0.25)
 
 
-@pytest.mark.parametrize("name, text, value", [
-    ("horizon", "12", 12), ("delta", "0.05", 0.05), ("guide", "false", False), ("guide", "1", True),
-    ("vo_horizon", "none", None), ("neighbours", "knn", "knn"), ("Q", "[10,10,0.1,0.1]", (10, 10, 0.1, 0.1)),
-    ("R", "[[1,0],[0,2]]", ((1, 0), (0, 2))),
-])
+@pytest.mark.parametrize(
+    "name, text, value",
+    [
+        ("horizon", "12", 12),
+        ("delta", "0.05", 0.05),
+        ("guide", "false", False),
+        ("guide", "1", True),
+        ("vo_horizon", "none", None),
+        ("neighbours", "knn", "knn"),
+        ("Q", "[10,10,0.1,0.1]", (10, 10, 0.1, 0.1)),
+        ("R", "[[1,0],[0,2]]", ((1, 0), (0, 2))),
+    ],
+)
 def test_parse_field_uses_the_field_types(name, text, value):
     parsed = jvo.Params.parse_field(name, text)
     assert parsed == value and type(parsed) is type(value)
@@ -45,26 +56,35 @@ def test_parse_field_uses_the_field_types(name, text, value):
     jvo.Params().replace(**{name: parsed})
 
 
-@pytest.mark.parametrize("name, text, match", [
-    ("horizon", "ten", "horizon must be an integer >= 1, got 'ten'"),
-    ("horizon", "true", "horizon must be an integer"), ("horizon", "0", "horizon must be"),
-    ("delta", "abc", r"delta must be a number in \(0, 0.5\), got 'abc'"),
-    ("guide", "maybe", "guide must be true or false"), ("Q", "[1, true]", "numbers only"),
-    ("Q", "{}", "JSON list"), ("model", "x", "unknown Params field 'model'"),
-    ("colour", "red", "unknown Params field 'colour'"),
-])
+@pytest.mark.parametrize(
+    "name, text, match",
+    [
+        ("horizon", "ten", "horizon must be an integer >= 1, got 'ten'"),
+        ("horizon", "true", "horizon must be an integer"),
+        ("horizon", "0", "horizon must be"),
+        ("delta", "abc", r"delta must be a number in \(0, 0.5\), got 'abc'"),
+        ("guide", "maybe", "guide must be true or false"),
+        ("Q", "[1, true]", "numbers only"),
+        ("Q", "{}", "JSON list"),
+        ("model", "x", "unknown Params field 'model'"),
+        ("colour", "red", "unknown Params field 'colour'"),
+    ],
+)
 def test_parse_field_names_the_field_and_what_it_accepts(name, text, match):
     with pytest.raises(jvo.ParamsError, match=match):
         jvo.Params.parse_field(name, text)
 
 
-@pytest.mark.parametrize("change, match", [
-    (dict(starts=[[1e300, 0.0], [0.0, 1.0]]), r"starts\[0, 0\] = 1e\+300 m is out of range"),
-    (dict(goals=[[0.0, 0.0], [0.0, -2e6]]), r"goals\[1, 1\]"),
-    (dict(radii=[0.2, 5e6]), r"radii\[1\]"),
-    (dict(duration=True), "duration must be a positive number"),
-    (dict(noise="2"), "noise"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(starts=[[1e300, 0.0], [0.0, 1.0]]), r"starts\[0, 0\] = 1e\+300 m is out of range"),
+        (dict(goals=[[0.0, 0.0], [0.0, -2e6]]), r"goals\[1, 1\]"),
+        (dict(radii=[0.2, 5e6]), r"radii\[1\]"),
+        (dict(duration=True), "duration must be a positive number"),
+        (dict(noise="2"), "noise"),
+    ],
+)
 def test_scenario_ranges(change, match):
     base = dict(starts=[[0.0, 0.0], [0.0, 1.0]], goals=[[1.0, 0.0], [1.0, 1.0]], radii=[0.2, 0.2])
     with pytest.raises(jvo.ScenarioError, match=match):

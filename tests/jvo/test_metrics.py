@@ -17,8 +17,16 @@ from tests.jvo.helpers import make_run, swap_run
 
 coord = st.floats(-5.0, 5.0, allow_nan=False, allow_infinity=False)
 point = st.tuples(coord, coord).map(np.array)
-DESIGN_KEYS = ("safe", "reached", "success", "min_distance", "min_obstacle_clearance",
-               "mean_squared_jerk", "soft_steps", "solve_time_ms")
+DESIGN_KEYS = (
+    "safe",
+    "reached",
+    "success",
+    "min_distance",
+    "min_obstacle_clearance",
+    "mean_squared_jerk",
+    "soft_steps",
+    "solve_time_ms",
+)
 SAMPLES = 4001
 
 
@@ -205,9 +213,15 @@ def test_arrival_on_constructed_run():
 
 def test_summarize_is_json_and_has_design_keys():
     rng = np.random.default_rng(3)
-    run = swap_run(n=4, steps=30, solve_time=rng.uniform(1e-3, 3e-3, (30, 4)),
-                   nodes=rng.integers(1, 9, (30, 4)), soft=np.eye(30, 4, dtype=bool),
-                   max_slack=np.eye(30, 4) * 0.2, overlaps=np.eye(30, 4, dtype=int))
+    run = swap_run(
+        n=4,
+        steps=30,
+        solve_time=rng.uniform(1e-3, 3e-3, (30, 4)),
+        nodes=rng.integers(1, 9, (30, 4)),
+        soft=np.eye(30, 4, dtype=bool),
+        max_slack=np.eye(30, 4) * 0.2,
+        overlaps=np.eye(30, 4, dtype=int),
+    )
     m = json.loads(json.dumps(metrics.summarize(run), allow_nan=False))
     for key in DESIGN_KEYS:
         assert key in m
@@ -327,8 +341,11 @@ def brute_deadlocks(pos, goals, tau, window=1.0, speed=0.1, far=0.5, progress=0.
         covered = set()
         for t in range(T - w + 1):
             d = [math.dist(pos[s, i], goals[i]) for s in range(t, t + w + 1)]
-            if (math.dist(pos[t + w, i], pos[t, i]) / (w * tau) < speed and min(d) > far
-                    and d[0] - d[-1] < progress):
+            if (
+                math.dist(pos[t + w, i], pos[t, i]) / (w * tau) < speed
+                and min(d) > far
+                and d[0] - d[-1] < progress
+            ):
                 covered.update(range(t, t + w))
                 first[i] = t * tau if np.isnan(first[i]) else first[i]
         time[i] = tau * len(covered)
@@ -377,8 +394,9 @@ def test_deadlocks_ignore_sampling_noise_of_a_parked_agent():
 def test_summarize_reports_deadlocks():
     tau = 0.05
     pos, goals = deadlock_positions(tau)
-    m = json.loads(json.dumps(metrics.summarize(make_run(pos, tau=tau, goals=goals, radii=0.1)),
-                              allow_nan=False))
+    m = json.loads(
+        json.dumps(metrics.summarize(make_run(pos, tau=tau, goals=goals, radii=0.1)), allow_nan=False)
+    )
     assert m["deadlocked_agents"] == [True, False, False, False] and m["n_deadlocked"] == 1
     assert m["deadlock_time_s"] == pytest.approx([2.0, 0.0, 0.0, 0.0])
     assert "deadlocked: 1/4 agents" in metrics.format_summary(m)

@@ -29,9 +29,18 @@ def _still_team(points, poly, radius, epsilon=0.01, W=1e-16):
     starts = np.array(points)
     scen = jvo.Scenario.__new__(jvo.Scenario)  # positions may lie inside: bypass start validation
     object.__setattr__(scen, "starts", starts)
-    for name, value in dict(goals=starts + 50.0, radii=np.full(n, radius), obstacles=(poly,),
-                            deltas=None, epsilons=None, planner={}, noise=1.0, name="t",
-                            duration=1.0, description="").items():
+    for name, value in dict(
+        goals=starts + 50.0,
+        radii=np.full(n, radius),
+        obstacles=(poly,),
+        deltas=None,
+        epsilons=None,
+        planner={},
+        noise=1.0,
+        name="t",
+        duration=1.0,
+        description="",
+    ).items():
         object.__setattr__(scen, name, value)
     planner = jvo.Planner(params, scen)
     states = np.concatenate([starts, np.zeros_like(starts)], axis=1)
@@ -265,8 +274,12 @@ def test_tightening_is_zero_without_noise_and_grows_as_epsilon_falls():
 def test_inactive_groups_hold_for_every_input_in_the_box():
     rng = np.random.default_rng(3)
     params = jvo.Params(horizon=8)
-    scen = jvo.Scenario(starts=[[-6.0, 0.0], [0.0, -1.6], [3.0, 3.0]], goals=[[6, 0], [0, 5], [-3, -3]],
-                        radii=0.2, obstacles=(SQUARE,))
+    scen = jvo.Scenario(
+        starts=[[-6.0, 0.0], [0.0, -1.6], [3.0, 3.0]],
+        goals=[[6, 0], [0, 5], [-3, -3]],
+        radii=0.2,
+        obstacles=(SQUARE,),
+    )
     planner = jvo.Planner(params, scen)
     states = np.concatenate([scen.starts, rng.normal(0, 2.0, (3, 2))], axis=1)
     team = planner.team(states)
@@ -289,8 +302,12 @@ def test_plan_with_obstacles_is_optimal_against_scip():
     params = jvo.Params(horizon=6)
     wall = np.array([[0.5, -0.3], [1.5, -0.3], [1.5, 0.3], [0.5, 0.3]])
     tri = np.array([[-1.0, 0.8], [0.0, 0.8], [-0.5, 1.6]])
-    scen = jvo.Scenario(starts=[[-0.5, 0.0], [2.5, 0.5], [0.0, -1.5]],
-                        goals=[[2.5, 0.0], [-1.0, 0.0], [0.0, 2.5]], radii=0.2, obstacles=(wall, tri))
+    scen = jvo.Scenario(
+        starts=[[-0.5, 0.0], [2.5, 0.5], [0.0, -1.5]],
+        goals=[[2.5, 0.0], [-1.0, 0.0], [0.0, 2.5]],
+        radii=0.2,
+        obstacles=(wall, tri),
+    )
     planner = jvo.Planner(params, scen)
     rng = np.random.default_rng(1)
     checked = 0
@@ -373,8 +390,8 @@ def test_fallback_keeps_polygon_geometry_and_only_drops_its_tightening():
     assert s.soft and s.level == jvo.fallback.Level.GEOMETRY
     assert s.fallback.polygon_steps == params.horizon and s.fallback.polygon_penetration == 0.0
     U = plan.u.ravel()
-    rows = prob.qp.A[prob.n_always:] @ U
-    lower = prob.qp.l[prob.n_always:] - prob.backoff
+    rows = prob.qp.A[prob.n_always :] @ U
+    lower = prob.qp.l[prob.n_always :] - prob.backoff
     for g in range(prob.group_step.size):
         sl = slice(prob.group_ptr[g], prob.group_ptr[g + 1])
         assert np.any(rows[sl] >= lower[sl] - 1e-6), g
@@ -425,8 +442,15 @@ def test_stop_point_rows_brake_before_the_wall_is_unavoidable(y, speed):
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(-10, 10), st.floats(-10, 10), st.floats(-10, 10), st.floats(-10, 10),
-       st.floats(0, 2 * np.pi), st.floats(0.0, 3.0), st.floats(0.5, 20.0))
+@given(
+    st.floats(-10, 10),
+    st.floats(-10, 10),
+    st.floats(-10, 10),
+    st.floats(-10, 10),
+    st.floats(0, 2 * np.pi),
+    st.floats(0.0, 3.0),
+    st.floats(0.5, 20.0),
+)
 def test_stop_point_certifies_a_braking_manoeuvre(vx, vy, ux, uy, angle, offset, u_max):
     """`jvo.problem.stop_gain`'s claim, checked on the double integrator in closed form: if p_1
     and s_1 = p_1 + c v_1 clear a half-plane H, the braking law u = −v/(c̃ + τ/2),

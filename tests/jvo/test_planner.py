@@ -30,9 +30,11 @@ def _crossing_states(rng, n, speed=(0.5, 3.0), radius=(0.8, 2.0)):
 
 @pytest.mark.parametrize(
     "params",
-    [jvo.Params(horizon=6, time_budget=60.0, time_limit=30.0),
-     jvo.Params.paper(horizon=6, time_budget=60.0, time_limit=30.0),
-     jvo.Params(horizon=6, vo_horizon=0.5, time_budget=60.0, time_limit=30.0)],
+    [
+        jvo.Params(horizon=6, time_budget=60.0, time_limit=30.0),
+        jvo.Params.paper(horizon=6, time_budget=60.0, time_limit=30.0),
+        jvo.Params(horizon=6, vo_horizon=0.5, time_budget=60.0, time_limit=30.0),
+    ],
     ids=["default", "paper", "truncated"],
 )
 def test_plan_is_optimal_against_scip(params):
@@ -116,13 +118,18 @@ hostile = st.lists(
         st.sampled_from([0.0, 10.0, -10.0, 1e-12, 0.2, 0.4]),
         st.floats(-14, 14),
     ),
-    min_size=4 * _FUZZ_N, max_size=4 * _FUZZ_N,
+    min_size=4 * _FUZZ_N,
+    max_size=4 * _FUZZ_N,
 )
 
 
 @settings(deadline=None, max_examples=1000, suppress_health_check=[HealthCheck.too_slow])
-@given(values=hostile, kind=st.sampled_from(["default", "paper", "truncated"]),
-       copy_from=st.integers(-1, _FUZZ_N - 1), at_goal=st.booleans())
+@given(
+    values=hostile,
+    kind=st.sampled_from(["default", "paper", "truncated"]),
+    copy_from=st.integers(-1, _FUZZ_N - 1),
+    at_goal=st.booleans(),
+)
 def test_fuzz_plan_all_never_crashes_or_returns_nan(values, kind, copy_from, at_goal):
     planner = _fuzz_planner(kind)
     states = np.array(values, dtype=float).reshape(_FUZZ_N, 4)
@@ -162,8 +169,9 @@ def test_without_any_b_and_b_answer_the_plan_is_the_exact_first_step_then_brakin
     scen = jvo.scenarios.antipodal_circle(3, 1.5, 0.2)
     params = jvo.Params(horizon=6)
     planner = jvo.Planner(params, scen)
-    nothing = types.SimpleNamespace(x=None, status=bnb.Status.TIME_LIMIT, nodes=1, qp_solves=1,
-                                    sides=None, gap=np.inf, stats=None)
+    nothing = types.SimpleNamespace(
+        x=None, status=bnb.Status.TIME_LIMIT, nodes=1, qp_solves=1, sides=None, gap=np.inf, stats=None
+    )
     monkeypatch.setattr(jvo.planner.bnb, "solve", lambda *a, **k: nothing)
     monkeypatch.setattr(jvo.fallback.bnb, "solve", lambda *a, **k: nothing)
     states = scen.initial_states.copy()
@@ -173,7 +181,7 @@ def test_without_any_b_and_b_answer_the_plan_is_the_exact_first_step_then_brakin
         assert plan.status.startswith("fallback:limit") and plan.stats.soft
         assert plan.stats.ending is jvo.planner.Ending.LIMIT
         prob = planner.agent_problem(team, i)
-        geom = prob.qp.l[prob.n_always:] - prob.backoff
+        geom = prob.qp.l[prob.n_always :] - prob.backoff
         t, _ = least_penetration(first_step_rows(prob, 2, lower=geom))
         assert plan.stats.fallback.vo_penetration == pytest.approx(t, abs=1e-5)
         rows = first_step_rows(prob, 2, lower=geom)
@@ -199,9 +207,12 @@ def test_branch_by_step_is_validated_and_never_changes_an_optimum():
     states = scen.initial_states.copy()
     states[:, :2] *= 0.35  # a crowded ring: several neighbours in every agent's B_i
     states[:, 2:] = rng.normal(scale=2.0, size=(6, 2))
-    plans = {flag: jvo.Planner(jvo.Params(branch_by_step=flag, time_budget=60.0, time_limit=30.0),
-                               scen).plan_all(states)
-             for flag in (True, False)}
+    plans = {
+        flag: jvo.Planner(jvo.Params(branch_by_step=flag, time_budget=60.0, time_limit=30.0), scen).plan_all(
+            states
+        )
+        for flag in (True, False)
+    }
     for a, b in zip(plans[True], plans[False], strict=True):
         assert a.stats.soft == b.stats.soft
         assert a.objective == pytest.approx(b.objective, rel=1e-6, abs=1e-9)
@@ -221,9 +232,11 @@ def test_warm_sides_go_by_row_id_when_a_group_holds_a_subset_of_its_rows():
         prob = planner.agent_problem(team, 0)
         warm = planner._warm_sides(0, prob)
         held = warm >= 0
-        ids = np.where(prob.group_stop, planner._prev_stop_sides[0, prob.group_obstacle],
-                       planner._prev_obs_sides[0, prob.group_obstacle,
-                                               np.minimum(prob.group_step + 1, 9)])
+        ids = np.where(
+            prob.group_stop,
+            planner._prev_stop_sides[0, prob.group_obstacle],
+            planner._prev_obs_sides[0, prob.group_obstacle, np.minimum(prob.group_step + 1, 9)],
+        )
         assert np.array_equal(prob.row_side[prob.group_ptr[:-1][held] + warm[held]], ids[held])
         sizes = np.diff(prob.group_ptr)
         assert np.all(warm < sizes)

@@ -29,8 +29,11 @@ def _close_figures():
 
 def test_axes_functions_take_and_return_ax(run, tmp_path):
     fig, axes = plt.subplots(2, 2)
-    for ax, draw in zip(axes.ravel(), (plot.trajectories, plot.velocity_profile,
-                                       plot.input_profile, plot.solve_times), strict=True):
+    for ax, draw in zip(
+        axes.ravel(),
+        (plot.trajectories, plot.velocity_profile, plot.input_profile, plot.solve_times),
+        strict=True,
+    ):
         assert draw(run, ax=ax) is ax
         assert ax.has_data()
     traj = axes[0, 0]
@@ -57,8 +60,7 @@ def test_commands_are_drawn_on_the_velocity_profile(run):
 def test_snapshots_panels(run):
     axes = plot.snapshots(run, [0.0, 0.5, 1.0, 0.27])
     assert axes.size == 6 and sum(ax.get_visible() for ax in axes) == 4
-    assert [ax.get_title() for ax in axes[:4]] == ["t = 0.00 s", "t = 0.50 s", "t = 1.00 s",
-                                                    "t = 0.25 s"]
+    assert [ax.get_title() for ax in axes[:4]] == ["t = 0.00 s", "t = 0.50 s", "t = 1.00 s", "t = 0.25 s"]
     assert all(len(ax.patches) == 3 for ax in axes[:4])
     fig, given = plt.subplots(1, 2)
     assert plot.snapshots(run, [0.1, 0.2], given)[1] is given[1]
@@ -105,8 +107,12 @@ def test_comparison_figures(tmp_path):
         plot.compare_profile(runs, kind="jerk")
     plt.close("all")
     paths = plot.save_comparison(runs, tmp_path)
-    assert [p.name for p in paths] == ["compare_trajectories.png", "compare_velocity.png",
-                                       "compare_input.png", "compare_solve_times.png"]
+    assert [p.name for p in paths] == [
+        "compare_trajectories.png",
+        "compare_velocity.png",
+        "compare_input.png",
+        "compare_solve_times.png",
+    ]
     assert all(p.stat().st_size > 1000 for p in paths)
     assert plt.get_fignums() == []
 

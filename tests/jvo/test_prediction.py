@@ -47,9 +47,10 @@ def test_covariance_recursion_equals_closed_form():
     N = 30
     Sigma = np.asarray(covariances(A, W, P, N))
     for k in range(1, N + 1):
-        closed = sum(
-            np.linalg.matrix_power(A, l) @ W @ np.linalg.matrix_power(A, l).T for l in range(k)
-        ) + np.linalg.matrix_power(A, k) @ P @ np.linalg.matrix_power(A, k).T
+        closed = (
+            sum(np.linalg.matrix_power(A, l) @ W @ np.linalg.matrix_power(A, l).T for l in range(k))
+            + np.linalg.matrix_power(A, k) @ P @ np.linalg.matrix_power(A, k).T
+        )
         np.testing.assert_allclose(Sigma[k - 1], closed, rtol=1e-12, atol=1e-15)
     # SPEC §3: the velocity standard deviation grows as 0.1·sqrt(k) (plus the tiny P term).
     sv = np.sqrt(Sigma[:, 2, 2])

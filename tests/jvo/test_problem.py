@@ -9,8 +9,19 @@ from jvo import _numpy_reference as ref
 from jvo.problem import qp_matrices, team_problems
 from jvo.risk import tightening
 
-FIELDS = ("q", "const", "vel_lower", "vel_upper", "vo_normals", "vo_lower", "vo_backoff", "mask",
-          "overlap", "ttc", "row_risk")
+FIELDS = (
+    "q",
+    "const",
+    "vel_lower",
+    "vel_upper",
+    "vo_normals",
+    "vo_lower",
+    "vo_backoff",
+    "mask",
+    "overlap",
+    "ttc",
+    "row_risk",
+)
 
 
 def _team_inputs(rng, n, spread=3.0, speed=3.0):
@@ -26,8 +37,14 @@ def _team_inputs(rng, n, spread=3.0, speed=3.0):
     [
         jvo.Params(horizon=6),
         jvo.Params.paper(horizon=5),
-        jvo.Params(horizon=4, neighbours="knn", k_nearest=2, vo_horizon=1.5,
-                   risk_allocation="neighbour", tightening_steps=2),
+        jvo.Params(
+            horizon=4,
+            neighbours="knn",
+            k_nearest=2,
+            vo_horizon=1.5,
+            risk_allocation="neighbour",
+            tightening_steps=2,
+        ),
         jvo.Params(horizon=3, neighbours="radius", sensing_radius=2.5),
     ],
     ids=["default", "paper", "knn-truncated", "radius"],
@@ -53,8 +70,7 @@ def test_batched_step_equals_per_agent_loop(params):
             if got.dtype == bool:
                 np.testing.assert_array_equal(got, want, err_msg=f"{name} of agent {i}")
             else:
-                np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9,
-                                           err_msg=f"{name} of agent {i}")
+                np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9, err_msg=f"{name} of agent {i}")
 
 
 def test_vmap_over_runs_equals_stacking():
@@ -67,8 +83,12 @@ def test_vmap_over_runs_equals_stacking():
     for b, run in enumerate(runs):
         single = team_problems(*run, mats, params)
         for name in FIELDS:
-            np.testing.assert_allclose(np.asarray(getattr(batched, name))[b],
-                                       np.asarray(getattr(single, name)), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(
+                np.asarray(getattr(batched, name))[b],
+                np.asarray(getattr(single, name)),
+                rtol=1e-12,
+                atol=1e-12,
+            )
 
 
 def test_tightening_equals_normal_quantile_times_sigma():
@@ -105,5 +125,4 @@ def test_cost_data_reproduces_the_true_cost():
         e = x - refs[0]
         J += e @ (params.Q if k < 6 else params.QN) @ e
     u = U.ravel()
-    np.testing.assert_allclose(0.5 * u @ H @ u + np.asarray(team.q)[0] @ u + team.const[0], J,
-                               rtol=1e-11)
+    np.testing.assert_allclose(0.5 * u @ H @ u + np.asarray(team.q)[0] @ u + team.const[0], J, rtol=1e-11)

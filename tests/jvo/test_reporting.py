@@ -24,15 +24,17 @@ class _NaNPlanner:
         self.t = 0
 
     def plan_all(self, states):
-        stats = types.SimpleNamespace(time=0.0, max_slack=0.0, first_slack=0.0, nodes=0, qp_solves=0,
-                                      overlaps=0, soft=False)
+        stats = types.SimpleNamespace(
+            time=0.0, max_slack=0.0, first_slack=0.0, nodes=0, qp_solves=0, overlaps=0, soft=False
+        )
         plans = []
         for i in range(self.n):
             u = np.zeros((3, 2))
             if self.t == 2 and i == 1:
                 u[0, 1] = np.nan
-            plans.append(types.SimpleNamespace(u=u, x=np.zeros((3, 4)), objective=0.0, status="optimal",
-                                               stats=stats))
+            plans.append(
+                types.SimpleNamespace(u=u, x=np.zeros((3, 4)), objective=0.0, status="optimal", stats=stats)
+            )
         self.t += 1
         return plans
 
@@ -83,8 +85,13 @@ def test_run_load_reports_unreadable_files(tmp_path):
 
 
 def _head_on(tmp_path):
-    scen = jvo.Scenario(starts=[[-0.45, 0.0], [0.45, 0.0]], goals=[[1.0, 0.0], [-1.0, 0.0]],
-                        radii=[0.2, 0.2], name="head_on", duration=0.2)
+    scen = jvo.Scenario(
+        starts=[[-0.45, 0.0], [0.45, 0.0]],
+        goals=[[1.0, 0.0], [-1.0, 0.0]],
+        radii=[0.2, 0.2],
+        name="head_on",
+        duration=0.2,
+    )
     return scen, jvo.scenarios.save(scen, tmp_path / "head_on.toml")
 
 
@@ -98,8 +105,14 @@ def test_a_time_limited_braking_step_keeps_its_cause_and_is_counted(tmp_path):
         assert plan.status == "fallback:limit"
         assert plan.stats.soft and plan.stats.ending is jvo.planner.Ending.LIMIT
         assert plan.stats.fallback.budget_out
-    spec = study.StudySpec(scenarios=(str(path),), noise=(1.0,), runs=1, steps=4, batch_size=1,
-                           fixed=(("horizon", 6), ("time_budget", 1e-9)))
+    spec = study.StudySpec(
+        scenarios=(str(path),),
+        noise=(1.0,),
+        runs=1,
+        steps=4,
+        batch_size=1,
+        fixed=(("horizon", 6), ("time_budget", 1e-9)),
+    )
     result = study.run_study(spec, tmp_path / "study", progress=False, trajectories=True)
     [row] = result.table.to_pylist()
     [traj] = sorted((tmp_path / "study" / "trajectories").rglob("*.npz"))

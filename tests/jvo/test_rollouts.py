@@ -43,16 +43,18 @@ def test_rollout_mean_and_covariance_match_the_prediction():
     mean, cov = _closed_form(params, x0, us)
     Sx, Su = (np.asarray(a) for a in prediction_matrices(params.model.A, params.model.B, 6))
     np.testing.assert_allclose(mean, Sx @ x0 + Su @ us.ravel(), atol=1e-12)
-    np.testing.assert_allclose(cov, np.asarray(covariances(params.model.A, params.W, params.P, 6)),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        cov, np.asarray(covariances(params.model.A, params.W, params.P, 6)), atol=1e-12
+    )
     se = np.sqrt(np.diagonal(cov, axis1=1, axis2=2) / xs.shape[0])
     assert np.all(np.abs(xs.mean(0) - mean) < 5 * se)
     emp = np.einsum("ski,skj->kij", xs - mean, xs - mean) / xs.shape[0]
     d = np.diagonal(cov, axis1=1, axis2=2)
     sd_emp = np.sqrt((d[:, :, None] * d[:, None, :] + cov**2) / xs.shape[0])
     assert np.all(np.abs(emp - cov) < 5 * sd_emp)
-    team = np.asarray(rollouts.rollout(np.stack([x0, x0]), np.stack([us, -us]), params,
-                                       jax.random.key(0), 100))
+    team = np.asarray(
+        rollouts.rollout(np.stack([x0, x0]), np.stack([us, -us]), params, jax.random.key(0), 100)
+    )
     assert team.shape == (100, 2, 6, 4)
 
 
@@ -90,10 +92,17 @@ def test_empirical_violation_of_tightened_rows_matches_the_closed_form(output):
     # row 0: the mean sits exactly on the tightened bound (probability δ); rows 1, 2: arbitrary
     bounds = np.einsum("ga,ga->g", normals, y) - np.array([g[0], 0.3 * sd[1], -0.5 * sd[2]])
     block = rollouts.RowBlock(
-        kind="test", output=output, normals=normals[None, :, None], bounds=bounds[None, :, None],
-        steps=steps[None], others=np.zeros((1, 3), int), sides=np.zeros((1, 3, 1), int),
-        risk=np.full((1, 3, 1), delta), active=np.ones((1, 3, 1), bool),
-        valid=np.ones((1, 3, 1), bool), budget=np.array([0.1]),
+        kind="test",
+        output=output,
+        normals=normals[None, :, None],
+        bounds=bounds[None, :, None],
+        steps=steps[None],
+        others=np.zeros((1, 3), int),
+        sides=np.zeros((1, 3, 1), int),
+        risk=np.full((1, 3, 1), delta),
+        active=np.ones((1, 3, 1), bool),
+        valid=np.ones((1, 3, 1), bool),
+        budget=np.array([0.1]),
     )
     counts = rollouts.violation_counts(block, x0[None], us[None], params, jax.random.key(7), 100_000)
     S = counts["n_samples"]
@@ -114,9 +123,14 @@ def _team_at(n, t, seed=0):
     return planner, run.observed[t]
 
 
-@pytest.mark.parametrize(("n", "t"), [
-    (6, 9), pytest.param(4, 12, marks=pytest.mark.slow), pytest.param(6, 15, marks=pytest.mark.slow),
-])
+@pytest.mark.parametrize(
+    ("n", "t"),
+    [
+        (6, 9),
+        pytest.param(4, 12, marks=pytest.mark.slow),
+        pytest.param(6, 15, marks=pytest.mark.slow),
+    ],
+)
 def test_circle_plans_keep_every_row_within_its_allocated_risk(n, t):
     """10^5 rollouts of every agent's plan: each active row of a hard plan, and each agent's
     per-step joint risk, is not significantly above its bound (Bonferroni over the rows)."""
@@ -132,8 +146,9 @@ def test_circle_plans_keep_every_row_within_its_allocated_risk(n, t):
     assert np.all(lo <= r["allocated"][hard]), np.sort(ratio)[-5:]
     j = report.joint
     hard_agents = ~j["soft"]
-    lo_j, _ = rollouts.wilson_interval(j["frequency"][hard_agents] * report.n_samples,
-                                       report.n_samples, 1 - 0.01 / j["frequency"].size)
+    lo_j, _ = rollouts.wilson_interval(
+        j["frequency"][hard_agents] * report.n_samples, report.n_samples, 1 - 0.01 / j["frequency"].size
+    )
     assert np.all(lo_j <= j["budget"][hard_agents])
     assert np.all(j["inside"] <= j["frequency"] + 1e-12)  # inside VO ⊂ an active row violated
     assert report.to_markdown(3).count("\n") == 4

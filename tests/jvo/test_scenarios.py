@@ -42,7 +42,7 @@ def _write(tmp_path, text):
     return path
 
 
-AGENT = '[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\n'
+AGENT = "[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\n"
 
 
 @pytest.mark.parametrize(
@@ -50,24 +50,35 @@ AGENT = '[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\n'
     [
         ("nme = 'x'\n" + AGENT, r"bad.toml: nme: unknown key"),
         ("name = 'x'\n", r"bad.toml: agents: give either"),
-        ('[[agents]]\nstart = [0, 0]\n', r"agents\[0\].goal: missing"),
-        ('[[agents]]\nstart = [0]\ngoal = [1, 1]\n', r"agents\[0\].start: expected a list"),
+        ("[[agents]]\nstart = [0, 0]\n", r"agents\[0\].goal: missing"),
+        ("[[agents]]\nstart = [0]\ngoal = [1, 1]\n", r"agents\[0\].start: expected a list"),
         (AGENT + "radius = -1\n", r"agents\[0\].radius: must be > 0"),
         (AGENT + "tau = 3\n", r"agents\[0\].tau: planner parameters are team-wide"),
         (AGENT + "u_max = -3\n", r"agents\[0\].u_max: must be > 0"),
         (AGENT + "[planner]\nhorizn = 3\n", r"planner.horizn: unknown key"),
         (AGENT + "[planner]\nhorizon = -3\n", r"invalid planner parameters: horizon"),
         (AGENT + "[noise]\nscale = 0\n", r"noise.scale: must be > 0"),
-        (AGENT + "[[obstacles]]\nvertices = [[2, -1], [2, 1], [3, 1], [3, -1]]\n",
-         r"obstacles\[0\].vertices is clockwise"),
-        (AGENT + "[[obstacles]]\nvertices = [[2, -1], [3, -1], [3, 1], [2.9, 0], [2, 1]]\n",
-         r"not strictly convex"),
-        (AGENT + "[[obstacles]]\nvertices = [[-1, -1], [1, -1], [1, 1], [-1, 1]]\n",
-         r"agent 0's start \[0.0, 0.0\] is inside obstacles\[0\]"),
-        (AGENT + "[[obstacles]]\nvertices = [[4, -1], [6, -1], [6, 1], [4, 1]]\n",
-         r"agent 0's goal .* is inside obstacles\[0\]"),
-        ("[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\ndelta = 0.1\n"
-         "[[agents]]\nstart = [0, 2]\ngoal = [5, 2]\n", r"agents\[1\].delta: give it for every"),
+        (
+            AGENT + "[[obstacles]]\nvertices = [[2, -1], [2, 1], [3, 1], [3, -1]]\n",
+            r"obstacles\[0\].vertices is clockwise",
+        ),
+        (
+            AGENT + "[[obstacles]]\nvertices = [[2, -1], [3, -1], [3, 1], [2.9, 0], [2, 1]]\n",
+            r"not strictly convex",
+        ),
+        (
+            AGENT + "[[obstacles]]\nvertices = [[-1, -1], [1, -1], [1, 1], [-1, 1]]\n",
+            r"agent 0's start \[0.0, 0.0\] is inside obstacles\[0\]",
+        ),
+        (
+            AGENT + "[[obstacles]]\nvertices = [[4, -1], [6, -1], [6, 1], [4, 1]]\n",
+            r"agent 0's goal .* is inside obstacles\[0\]",
+        ),
+        (
+            "[[agents]]\nstart = [0, 0]\ngoal = [5, 0]\ndelta = 0.1\n"
+            "[[agents]]\nstart = [0, 2]\ngoal = [5, 2]\n",
+            r"agents\[1\].delta: give it for every",
+        ),
         ("x = [1,\n", r"not valid TOML"),
     ],
 )

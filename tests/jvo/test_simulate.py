@@ -63,8 +63,7 @@ def test_simulate_batch_falls_back_to_plan_all_for_baselines():
     runs = simulate_batch(scen, planners, 10, seeds)
     assert not runs[0].info["lockstep"]
     for run, seed in zip(runs, seeds, strict=True):
-        assert_same_run(run, jvo.simulate(scen, jvo.registry.make_planner("pbmpc", params, scen),
-                                          10, seed))
+        assert_same_run(run, jvo.simulate(scen, jvo.registry.make_planner("pbmpc", params, scen), 10, seed))
 
 
 def test_simulate_batch_rejects_shared_planners_and_bad_lengths():

@@ -31,9 +31,14 @@ def planar_rows(draw):
     C = np.stack([np.cos(c_angles), np.sin(c_angles)], 1).reshape(K, 2)
     cl = np.array(draw(st.lists(st.floats(-1.0, 0.3), min_size=K, max_size=K)))
     return PlanarRows(
-        a=np.stack([np.cos(angles), np.sin(angles)], 1), b=b,
+        a=np.stack([np.cos(angles), np.sin(angles)], 1),
+        b=b,
         ptr=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-        C=C, cl=cl, cu=np.full(K, np.inf), lo=-np.ones(2), hi=np.ones(2),
+        C=C,
+        cl=cl,
+        cu=np.full(K, np.inf),
+        lo=-np.ones(2),
+        hi=np.ones(2),
     )
 
 
@@ -99,8 +104,9 @@ def _dense_problems(seed: int, n: int = 5, count: int = 12, horizon: int = 6):
 def test_first_step_rows_depend_on_the_first_input_only():
     prob = _dense_problems(1, count=1)[0]
     first = prob.group_step == 0
-    rows = np.concatenate([np.arange(prob.group_ptr[g], prob.group_ptr[g + 1])
-                           for g in np.flatnonzero(first)])
+    rows = np.concatenate(
+        [np.arange(prob.group_ptr[g], prob.group_ptr[g + 1]) for g in np.flatnonzero(first)]
+    )
     assert np.all(prob.qp.A[prob.n_always + rows, 2:] == 0.0)
 
 
@@ -129,8 +135,9 @@ def test_least_penetration_keeps_the_rows_of_zero_weight(rows):
     h = _GRID[1] - _GRID[0]
     margin0 = (_POINTS @ rows.a[first].T - rows.b[first]).max(axis=1)
     pen = np.where(margin0 >= 0, _worst_penetration(rows, _POINTS), np.inf)
-    near = np.where(margin0 >= -h / np.sqrt(2),
-                    _worst_penetration(rows, _POINTS, slack=h / np.sqrt(2)), np.inf)
+    near = np.where(
+        margin0 >= -h / np.sqrt(2), _worst_penetration(rows, _POINTS, slack=h / np.sqrt(2)), np.inf
+    )
     try:
         t, u = least_penetration(rows, weights=w, t_tol=1e-7)
     except ValueError:

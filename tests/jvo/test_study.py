@@ -18,8 +18,15 @@ from jvo.cli import main
 ROOT = Path(__file__).resolve().parents[2]
 
 # A generous time budget: rows are compared bitwise, and a wall-clock stop would make them differ.
-TINY = dict(scenarios=("circle2",), planners=("ours",), noise=(1.0, 4.0), runs=3, steps=12,
-            fixed=(("horizon", 6), ("time_budget", 60.0)), seed=7)
+TINY = dict(
+    scenarios=("circle2",),
+    planners=("ours",),
+    noise=(1.0, 4.0),
+    runs=3,
+    steps=12,
+    fixed=(("horizon", 6), ("time_budget", 60.0)),
+    seed=7,
+)
 
 
 def comparable(table):
@@ -29,8 +36,14 @@ def comparable(table):
 
 
 def test_grid_seeds_are_deterministic_and_common_to_planners():
-    spec = study.StudySpec(scenarios=("circle2",), planners=("ours", "pbmpc"), noise=(1.0, 4.0),
-                           grid=(("delta", (0.05, 0.1)),), runs=5, batch_size=2)
+    spec = study.StudySpec(
+        scenarios=("circle2",),
+        planners=("ours", "pbmpc"),
+        noise=(1.0, 4.0),
+        grid=(("delta", (0.05, 0.1)),),
+        runs=5,
+        batch_size=2,
+    )
     configs = spec.configs()
     assert len(configs) == 2 * 2 * 2 and len({c.id for c in configs}) == 8
     a, b = (c for c in configs if c.noise == 1.0 and dict(c.params)["delta"] == 0.05)
@@ -117,9 +130,16 @@ def test_resume_after_kill_gives_the_rows_of_an_uninterrupted_study(tmp_path):
     torn = parts / ".torn.parquet.123-0a1b2c.tmp"  # a write cut by a kill over an hour ago
     torn.write_bytes(b"PAR1 half a write")
     os.utime(torn, (time.time() - 7200, time.time() - 7200))
-    spec = study.StudySpec(scenarios=("circle2",), planners=("ours",), noise=(1.0,), runs=runs,
-                           steps=40, fixed=(("horizon", 6), ("time_budget", 60.0)), seed=3,
-                           batch_size=1)
+    spec = study.StudySpec(
+        scenarios=("circle2",),
+        planners=("ours",),
+        noise=(1.0,),
+        runs=runs,
+        steps=40,
+        fixed=(("horizon", 6), ("time_budget", 60.0)),
+        seed=3,
+        batch_size=1,
+    )
     resumed = study.run_study(spec, out, progress=False)
     assert resumed.n_skipped == n_parts and resumed.n_new == runs - n_parts
     assert not torn.exists()  # stale temporary files go; recent ones may be another writer's
@@ -168,13 +188,15 @@ def test_dask_study_survives_a_worker_killed_mid_task(tmp_path):
 
     spec = study.StudySpec(**{**TINY, "noise": (1.0,)}, batch_size=1)
     marker = tmp_path / "killed"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         client.register_plugin(KillFirstExecuting(marker), name="kill-first")
         pids = set(client.run(os.getpid).values())
-        dask = study.run_study(spec, tmp_path / "b", scheduler=cluster.scheduler_address,
-                               progress=False)
+        dask = study.run_study(spec, tmp_path / "b", scheduler=cluster.scheduler_address, progress=False)
         after = set(client.run(os.getpid).values())
     assert marker.exists(), "no worker was killed: the test did not test worker loss"
     assert after != pids  # the nanny replaced the killed worker
@@ -185,8 +207,27 @@ def test_dask_study_survives_a_worker_killed_mid_task(tmp_path):
 
 def test_cli_study_noise_and_summary(tmp_path, capsys):
     out = tmp_path / "cli"
-    rc = main(["study", "noise", "--scenario", "circle2", "--noise", "1", "--runs", "2", "--steps", "8",
-               "--horizon", "5", "--param", "delta=0.05,0.1", "--out", str(out), "--no-progress"])
+    rc = main(
+        [
+            "study",
+            "noise",
+            "--scenario",
+            "circle2",
+            "--noise",
+            "1",
+            "--runs",
+            "2",
+            "--steps",
+            "8",
+            "--horizon",
+            "5",
+            "--param",
+            "delta=0.05,0.1",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr().out
     assert "4 runs done" in text and "| circle2 | ours | 1W | delta=0.05, horizon=5 | 2 |" in text

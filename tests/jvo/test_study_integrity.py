@@ -13,8 +13,16 @@ from jvo import study
 from jvo.cli import main
 
 # A generous time budget: rows are compared bitwise, and a wall-clock stop would make them differ.
-TINY = dict(scenarios=("circle2",), planners=("ours",), noise=(1.0,), runs=1, steps=6,
-            fixed=(("horizon", 4), ("time_budget", 60.0)), seed=7, batch_size=1)
+TINY = dict(
+    scenarios=("circle2",),
+    planners=("ours",),
+    noise=(1.0,),
+    runs=1,
+    steps=6,
+    fixed=(("horizon", 4), ("time_budget", 60.0)),
+    seed=7,
+    batch_size=1,
+)
 
 PAIR = """
 name = "pair"
@@ -42,8 +50,11 @@ def comparable(table):
 
 def snapshot(out):
     """Every file's bytes under ``out`` but the lock file."""
-    return {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*"))
-            if p.is_file() and p.name != ".lock"}
+    return {
+        p.relative_to(out): p.read_bytes()
+        for p in sorted(out.rglob("*"))
+        if p.is_file() and p.name != ".lock"
+    }
 
 
 def assert_never_pooled(out, n_configurations):
@@ -102,22 +113,31 @@ def test_another_code_version_is_refused_and_force_keeps_the_two_apart(tmp_path,
     real = jvo.study._spec.code_version()
     assert real.startswith(f"{jvo.__version__}+src.")
     monkeypatch.setattr(jvo.study._spec, "code_version", lambda: "0.1.0+src.000000000000")
-    with pytest.raises(study.StudyError,
-                       match=rf'code version: "{re.escape(real)}" in .*, "0\.1\.0\+src\.0{{12}}" requested'):
+    with pytest.raises(
+        study.StudyError, match=rf'code version: "{re.escape(real)}" in .*, "0\.1\.0\+src\.0{{12}}" requested'
+    ):
         study.run_study(spec, out, progress=False)
     forced = study.run_study(spec, out, progress=False, force=True)
-    assert forced.n_new == 1 and forced.table.column("code_version").to_pylist() == [
-        "0.1.0+src.000000000000"]
+    assert forced.n_new == 1 and forced.table.column("code_version").to_pylist() == ["0.1.0+src.000000000000"]
     assert_never_pooled(out, 2)
 
 
 def test_a_worker_running_other_code_refuses_the_task():
     resolved = study.StudySpec(**TINY).resolve()
     (cell,) = resolved.cells
-    payload = {"task": resolved.tasks()[0], "scenario": cell.scenario, "params": cell.params,
-               "steps": cell.steps, "code_version": "0.1.0+src.000000000000", "keep_runs": False}
-    with pytest.raises(study.StudyError, match=r"this worker runs jvo .*, the study was specified "
-                       r"with 0\.1\.0\+src\.0{12}: install the same jvo"):
+    payload = {
+        "task": resolved.tasks()[0],
+        "scenario": cell.scenario,
+        "params": cell.params,
+        "steps": cell.steps,
+        "code_version": "0.1.0+src.000000000000",
+        "keep_runs": False,
+    }
+    with pytest.raises(
+        study.StudyError,
+        match=r"this worker runs jvo .*, the study was specified "
+        r"with 0\.1\.0\+src\.0{12}: install the same jvo",
+    ):
         study.run_task(payload)
 
 
@@ -172,8 +192,9 @@ def test_a_second_writer_is_refused_and_the_first_loses_nothing(tmp_path):
         before = snapshot(out)
         for second in (spec, study.StudySpec(**{**TINY, "runs": 2})):
             for force in (False, True):
-                with pytest.raises(study.StudyError,
-                                   match=rf"{out} is in use by another study \(pid {os.getpid()}\)"):
+                with pytest.raises(
+                    study.StudyError, match=rf"{out} is in use by another study \(pid {os.getpid()}\)"
+                ):
                     study.run_study(second, out, progress=False, force=force)
         assert snapshot(out) == before
     again = study.run_study(study.StudySpec(**{**TINY, "runs": 2}), out, progress=False)
@@ -218,13 +239,32 @@ def test_the_dask_dashboard_binds_to_localhost_unless_exposed(tmp_path, monkeypa
 
     monkeypatch.setattr(distributed, "LocalCluster", cluster)
     with pytest.raises(Stop):
-        study.run_study(study.StudySpec(**TINY), tmp_path / "a", executor="dask", workers=1,
-                        progress=False)
+        study.run_study(study.StudySpec(**TINY), tmp_path / "a", executor="dask", workers=1, progress=False)
     assert seen[-1]["dashboard_address"] == "127.0.0.1:0" and seen[-1]["host"] == "127.0.0.1"
     with contextlib.suppress(Stop):  # the CLI may report it as an internal error instead
-        main(["study", "noise", "--scenario", "circle2", "--noise", "1", "--runs", "1", "--steps",
-              "4", "--horizon", "4", "--workers", "1", "--dashboard-address", ":0", "--out",
-              str(tmp_path / "b"), "--no-progress"])
+        main(
+            [
+                "study",
+                "noise",
+                "--scenario",
+                "circle2",
+                "--noise",
+                "1",
+                "--runs",
+                "1",
+                "--steps",
+                "4",
+                "--horizon",
+                "4",
+                "--workers",
+                "1",
+                "--dashboard-address",
+                ":0",
+                "--out",
+                str(tmp_path / "b"),
+                "--no-progress",
+            ]
+        )
     assert len(seen) == 2 and seen[-1]["dashboard_address"] == ":0"
     with contextlib.suppress(SystemExit):
         main(["study", "noise", "--help"])
@@ -234,8 +274,23 @@ def test_the_dask_dashboard_binds_to_localhost_unless_exposed(tmp_path, monkeypa
 
 def test_cli_refuses_another_seed_in_one_line_and_force_adds_a_configuration(tmp_path, capsys):
     out = tmp_path / "s"
-    args = ["study", "noise", "--scenario", "circle2", "--noise", "1", "--runs", "1", "--steps", "4",
-            "--horizon", "4", "--out", str(out), "--no-progress"]
+    args = [
+        "study",
+        "noise",
+        "--scenario",
+        "circle2",
+        "--noise",
+        "1",
+        "--runs",
+        "1",
+        "--steps",
+        "4",
+        "--horizon",
+        "4",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     assert main(args) == 0
     capsys.readouterr()
     assert main([*args, "--seed", "1"]) == 2
