@@ -153,6 +153,11 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="also save every agent-step problem in bnb's npz form under OUT/problems",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument(
+        "--animate",
+        action="store_true",
+        help="also record the plans and write OUT/run.gif, an animation of the run (see jvo animate)",
+    )
 
 
 def _params(args, horizon, scenario=None):
@@ -250,13 +255,20 @@ def _run_one(args, scen, params, out: Path, figures: bool = True):
     planner = jvo.registry.make_planner(args.planner, params, scen)
     if args.dump_problems:
         planner.dump_dir = out / "problems"
-    run = jvo.simulate(scen, planner, steps=_steps(scen, params), seed=args.seed, progress=True)
+    animate = getattr(args, "animate", False)
+    run = jvo.simulate(
+        scen, planner, steps=_steps(scen, params), seed=args.seed, progress=True, record_plans=animate
+    )
     run.save(out / "run.npz")
     summary = metrics.summarize(run, scen)
     (out / "metrics.json").write_text(json.dumps(summary, indent=2))
     if figures:
         for path in plot.save_figures(run, out):
             log.info("wrote %s", path)
+    if animate:
+        from jvo.animate import animate as write_animation
+
+        log.info("wrote %s", write_animation(run, out / "run.gif"))
     return run, summary
 
 

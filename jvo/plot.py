@@ -24,6 +24,7 @@ __all__ = [
     "compare_solve_times",
     "compare_trajectories",
     "input_profile",
+    "interaction_times",
     "obstacles",
     "paths_by_parameter",
     "save_figures",
@@ -207,6 +208,59 @@ def save_paths_by_parameter(
     return path
 
 
+def interaction_times(run, k: int = 6) -> np.ndarray:
+    """``k`` sample times [s] where the agents interact: start, end, and the closest approach.
+
+    The closest approach is the sample ``t*`` of the smallest pairwise gap ``g(t) = min_{i<j}
+    |p_i(t) - p_j(t)| - r_i - r_j`` [m]. The interaction window is the stretch of samples around
+    ``t*`` where ``g`` stays below the midpoint of its minimum and its smaller end value,
+    ``(g(t*) + min(g(0), g(T))) / 2``; the other ``k - 3`` times spread evenly over that window
+    (its ends included). Times that fall on one sample are replaced by evenly spaced ones of the
+    whole run. A run of one agent has no pairs: its times are evenly spaced.
+
+    Args:
+        run: a `jvo.simulate.Run`; positions ``states[:, :, :2]`` (T+1, n, 2) [m], radii (n,) [m].
+        k: number of times, >= 3.
+
+    Returns:
+        (min(k, T+1),) float64 increasing sample times [s], ``0`` and ``T·tau`` included, and the
+        time of the closest approach when ``n >= 2``.
+    """
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 3:
+        raise JvoError(f"interaction_times needs k >= 3 (start, closest approach, end), got {k!r}.")
+    pos = np.asarray(run.states)[:, :, :2]  # shape: (T+1, n, 2)
+    last = pos.shape[0] - 1
+    chosen = {0, last}
+    if run.n_agents >= 2:
+        radii = np.asarray(run.radii, dtype=np.float64)
+        i, j = np.triu_indices(run.n_agents, 1)
+        gaps = np.linalg.norm(pos[:, i] - pos[:, j], axis=-1) - (radii[i] + radii[j])  # shape: (T+1, P)
+        g = gaps.min(axis=1)  # shape: (T+1,)
+        t_star = int(np.argmin(g))
+        level = 0.5 * (g[t_star] + min(g[0], g[-1]))
+        below = g <= level
+        a = t_star
+        while a > 0 and below[a - 1]:
+            a -= 1
+        b = t_star
+        while b < last and below[b + 1]:
+            b += 1
+        chosen.add(t_star)
+        window = np.rint(np.linspace(a, b, k - 2)).astype(int)
+        window[np.argmin(np.abs(window - t_star))] = t_star
+        for w in window:
+            if len(chosen) < k:
+                chosen.add(int(w))
+    for w in np.rint(np.linspace(0, last, k)).astype(int):
+        if len(chosen) < k:
+            chosen.add(int(w))
+    for w in range(last + 1):  # short runs: every sample until k
+        if len(chosen) >= k:
+            break
+        chosen.add(w)
+    return run.tau * np.array(sorted(chosen), dtype=np.float64)
+
+
 def _index(run, t: float) -> int:
     return int(np.clip(np.rint(t / run.tau), 0, run.states.shape[0] - 1))
 
@@ -327,7 +381,8 @@ def solve_times(run, ax=None):
 
 
 def save_figures(run, out_dir: str | Path, agent: int = 0, dpi: int = 120) -> list[Path]:
-    """Write trajectories, snapshots (6 evenly spaced times), velocity, input and solve-time PNGs.
+    """Write trajectories, snapshots (6 times around the closest approach, `interaction_times`),
+    velocity, input and solve-time PNGs.
 
     Figures are `matplotlib.figure.Figure` objects, not pyplot ones: nothing is left open and no
     window pops up whatever the backend.
@@ -337,7 +392,6 @@ def save_figures(run, out_dir: str | Path, agent: int = 0, dpi: int = 120) -> li
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    duration = run.n_steps * run.tau
     paths = []
 
     def save(fig: Figure, name: str) -> None:
@@ -350,7 +404,7 @@ def save_figures(run, out_dir: str | Path, agent: int = 0, dpi: int = 120) -> li
     save(fig, "trajectories.png")
     fig = Figure(figsize=(9.6, 6.4), layout="constrained")
     axes = fig.subplots(2, 3, sharex=True, sharey=True)
-    snapshots(run, np.linspace(0.0, duration, 6), axes)
+    snapshots(run, interaction_times(run, 6), axes)
     save(fig, "snapshots.png")
     for name, draw in (("velocity.png", velocity_profile), ("input.png", input_profile)):
         fig = Figure(figsize=(7, 3.5), layout="constrained")

@@ -48,6 +48,9 @@ class Run:
         goals: (n, 2) float64 [m]; radii: (n,) float64 [m].
         obstacles: tuple of (m_o, 2) CCW vertex arrays [m].
         commands: (T, n, 2) float64 [m/s] velocity commands of velocity-command planners, else None.
+        plans: (T, n, N, 2) float64 [m] the predicted positions of each step's plan, ``plans[t, i,
+            k]`` agent i's planned position at sample t+k+1 (``Lp`` of the plan's ``x``); recorded by
+            ``simulate(..., record_plans=True)``, else None (and None in runs saved before it was).
         info: JSON-able dict (planner name, parameters, seed, scenario name, versions).
     """
 
@@ -68,6 +71,7 @@ class Run:
     obstacles: tuple = ()
     commands: np.ndarray | None = None
     first_slack: np.ndarray | None = None
+    plans: np.ndarray | None = None
     info: dict = dataclasses.field(default_factory=dict)
 
     @property
@@ -100,7 +104,7 @@ class Run:
         arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         obstacles = arrays.pop("obstacles")
         info = arrays.pop("info")
-        for optional in ("commands", "first_slack"):
+        for optional in ("commands", "first_slack", "plans"):
             value = arrays.pop(optional)
             if value is not None:
                 arrays[optional] = value
@@ -190,6 +194,10 @@ def _check_shapes(run: Run) -> None:
             f"goals and radii must have shapes ({n}, 2) and ({n},), got "
             f"{run.goals.shape} and {run.radii.shape}"
         )
+    if run.plans is not None and (
+        run.plans.ndim != 4 or run.plans.shape[:2] != (T, n) or run.plans.shape[3] != 2
+    ):
+        raise DataFileError(f"plans must have shape ({T}, {n}, N, 2) like states, got {run.plans.shape}")
     if not (np.isfinite(run.tau) and run.tau > 0):
         raise DataFileError(f"tau must be a positive number of seconds, got {run.tau}")
 
@@ -236,9 +244,9 @@ def noise_samples(seed: int, steps: int, n: int, W: np.ndarray, P: np.ndarray):
 class _Recorder:
     """The arrays of one run being recorded, step by step (shared by `simulate` and `simulate_batch`)."""
 
-    def __init__(self, scenario: Scenario, steps: int, model):
+    def __init__(self, scenario: Scenario, steps: int, model, record_plans: bool = False):
         n, nx = scenario.n_agents, model.nx
-        self.scenario = scenario
+        self.scenario, self.Lp, self.record_plans = scenario, model.Lp, record_plans
         self.states = np.zeros((steps + 1, n, nx))
         self.states[0, :, :4] = scenario.initial_states
         self.observed = np.zeros((steps, n, nx))
@@ -250,6 +258,7 @@ class _Recorder:
         self.soft = np.zeros((steps, n), dtype=bool)
         self.status = np.empty((steps, n), dtype=object)
         self.commands = None
+        self.plans = None
 
     def record(self, t: int, plans) -> None:
         """Store step ``t``'s plans: applied inputs ``u_0`` and the solver statistics."""
@@ -277,6 +286,11 @@ class _Recorder:
                 if self.commands is None:
                     self.commands = np.zeros((steps, n, 2))
                 self.commands[t, i] = command
+            if self.record_plans:
+                xs = np.asarray(plan.x, dtype=np.float64)  # shape: (N, nx)
+                if self.plans is None:
+                    self.plans = np.full((steps, n, xs.shape[0], 2), np.nan)
+                self.plans[t, i] = xs @ self.Lp.T
 
     def finish(self, planner, seed: int, wall_time: float, **extra_info) -> Run:
         params, scenario = planner.params, self.scenario
@@ -306,6 +320,7 @@ class _Recorder:
             radii=scenario.radii,
             obstacles=scenario.obstacles,
             commands=self.commands,
+            plans=self.plans,
             first_slack=self.floats["first_slack"],
             info=info,
         )
@@ -320,6 +335,7 @@ def simulate(
     W: np.ndarray | None = None,
     P: np.ndarray | None = None,
     progress: bool = False,
+    record_plans: bool = False,
 ) -> Run:
     """Closed-loop run: observe with noise P, plan every agent, apply ``u_0``, step with noise W.
 
@@ -331,6 +347,8 @@ def simulate(
         seed: the run's seed; all noise derives from it (see `noise_samples`).
         W, P: plant process / observation noise covariances (default: the planner's).
         progress: show a progress bar over steps (tqdm).
+        record_plans: also record every plan's predicted positions (``Run.plans``, (T, n, N, 2)
+            [m]; 8·T·n·N·2 bytes), which `jvo.animate` draws.
 
     Returns:
         The `Run` record.
@@ -349,7 +367,7 @@ def simulate(
     check_scenario(scenario, params, steps)
     w, e = noise_samples(seed, steps, n, W, P)
     planner.reset()
-    rec = _Recorder(scenario, steps, model)
+    rec = _Recorder(scenario, steps, model, record_plans)
     iterator = range(steps)
     if progress:
         from tqdm.auto import tqdm
