@@ -2,13 +2,24 @@
 
     python bench/bnb.py --small                 # CI smoke run (< 60 s)
     python bench/bnb.py                         # the full grid (N = 10…50, 3–19 neighbours)
-    python bench/bnb.py --instances DIR         # replay DIR/*.npz (bnb.DisjunctiveQP.save format)
+    python bench/bnb.py --instances DIR         # replay DIR/**/*.npz (bnb.DisjunctiveQP.save format)
+    python bench/bnb.py --instances out/bnb-dense --grid 20x5,30x9   # dumped and generated, one run
 
-Prints a Markdown table (median / p90 time, shifted geometric mean of times normalised to the best
-solver, nodes, correct rate = objective within 1e-6 relative of the best known) and writes JSON
-under bench/results/. Every solver runs on one thread. Times are the solvers' own solve calls (model
-building excluded for SCIP, Gurobi and DAQP; everything included for bnb). MIQP solvers' objectives
-are re-solved as a QP at the sides they chose, so their tolerances do not count against them.
+Prints Markdown tables, per problem set and over all of them (median / p90 time, shifted geometric
+mean of times (shift 10 ms) and its ratio to the best solver, median / p90 nodes, correct rate =
+objective within 1e-6 relative of the best known, and bnb's speed-up over each reference by median
+and by shifted geometric mean), writes them to ``OUT/bnb-<tag>-<date>.md`` with the date, machine,
+versions and command, and the per-instance records to the ``.json`` next to it. Every solver runs
+on one thread, in an order that rotates from one instance to the next. Times are the solvers' own
+solve calls (model building excluded for SCIP, Gurobi and DAQP; everything included for bnb). MIQP
+solvers' objectives are re-solved as a QP at the sides they chose, so their tolerances do not count
+against them. A solve that is not correct counts as ``--time-limit`` in the time statistics.
+
+Problem sets: each folder holding ``.npz`` files under ``--instances`` is one set (named by its path
+relative to DIR), the generated instances another ("mpc"). Replayed problems recorded by
+`bnb.record` come with the planner's warm sides and branching priorities: "bnb+warm" solves them
+with those (no node or time limit beyond ``--time-limit``); on generated instances it uses the
+previous step's sides shifted, as the planner does.
 """
 
 from __future__ import annotations
@@ -50,11 +61,29 @@ def shifted_sides(sides: np.ndarray, n_neighbours: int, N: int) -> np.ndarray:
     return np.concatenate([s[:, 1:], s[:, -1:]], axis=1).ravel()
 
 
+def _problem_files(root: Path) -> list[Path]:
+    return sorted(p for p in root.rglob("*.npz") if not p.name.endswith(".options.npz"))
+
+
 def instances(args):
+    """Yield (set, name, problem, structure, options) for every instance of the run."""
     if args.instances:
-        for path in sorted(Path(args.instances).glob("*.npz")):
-            yield path.stem, bnb.DisjunctiveQP.load(path), None
-        return
+        root = Path(args.instances)
+        files = _problem_files(root)
+        if not files:
+            raise SystemExit(f"--instances {root}: no .npz problem files there")
+        by_set: dict[str, list[Path]] = {}
+        for path in files:
+            by_set.setdefault(str(path.parent.relative_to(root)) or root.name, []).append(path)
+        for name, paths in by_set.items():
+            if args.per_set and len(paths) > args.per_set:
+                pick = np.unique(np.linspace(0, len(paths) - 1, args.per_set).round().astype(int))
+                paths = [paths[i] for i in pick]
+            for path in paths:
+                opts = bnb.load_options(path)
+                yield name, f"{name}/{path.stem}", bnb.DisjunctiveQP.load(path), None, opts
+        if not args.grid:
+            return
     if args.grid:
         grid = [tuple(int(v) for v in cell.split("x")) for cell in args.grid.split(",")]
         seeds = range(args.seeds)
@@ -67,32 +96,33 @@ def instances(args):
     for N, nn in grid:
         for seed in seeds:
             prob = mpc_instance(N, nn, seed=1000 * N + 10 * nn + seed)
-            yield f"mpc-N{N}-nb{nn}-s{seed}", prob, (nn, N)
+            yield "mpc", f"mpc-N{N}-nb{nn}-s{seed}", prob, (nn, N), {}
 
 
-def run_bnb(prob, structure, args):
-    sol = bnb.solve(prob, time_limit=args.time_limit)
-    out = {
-        "bnb": dict(
-            time=sol.time,
-            objective=sol.objective,
-            nodes=sol.nodes,
-            status=sol.status.name.lower(),
-            qp_time=sol.stats.qp_time,
-        )
-    }
-    if sol.sides is not None and structure is not None and structure[0] * structure[1] == (prob.n_groups):
-        warm = shifted_sides(sol.sides, *structure)
-        ws = bnb.solve(prob, warm_sides=warm, time_limit=args.time_limit)
-        out["bnb+warm"] = dict(
-            time=ws.time,
-            objective=ws.objective,
-            nodes=ws.nodes,
-            status=ws.status.name.lower(),
-            qp_time=ws.stats.qp_time,
-            warm_optimal=ws.stats.warm_sides_optimal,
-        )
-    return out
+def _record(sol, **extra) -> dict:
+    return dict(
+        time=sol.time,
+        objective=sol.objective,
+        nodes=sol.nodes,
+        status=sol.status.name.lower(),
+        qp_time=sol.stats.qp_time,
+        **extra,
+    )
+
+
+def run_bnb(name, prob, structure, options, args) -> dict:
+    """bnb alone ("bnb") and with the planner's warm sides ("bnb+warm"), see module docstring."""
+    if name == "bnb":
+        return _record(bnb.solve(prob, time_limit=args.time_limit))
+    warm, priorities = options.get("warm_sides"), options.get("priorities")
+    if warm is None and structure is not None:
+        first = bnb.solve(prob, time_limit=args.time_limit)
+        if first.sides is not None and structure[0] * structure[1] == prob.n_groups:
+            warm = shifted_sides(first.sides, *structure)
+    if warm is None:
+        return dict(skipped="no warm sides (not recorded, or no plan to shift)")
+    ws = bnb.solve(prob, warm_sides=warm, priorities=priorities, time_limit=args.time_limit)
+    return _record(ws, warm_optimal=ws.stats.warm_sides_optimal)
 
 
 def run_reference(name, fn, prob, args):
@@ -106,7 +136,46 @@ def run_reference(name, fn, prob, args):
     return dict(time=ref.seconds, objective=ref.objective, nodes=ref.nodes, status=ref.status)
 
 
-def summarise(rows, solvers, time_limit):
+def _stats(rows: dict, best: dict, solver: str, time_limit: float) -> dict:
+    times, nodes, correct, ran, skipped = [], [], 0, 0, 0
+    for inst, res in rows.items():
+        r = res.get(solver)
+        if r is None or "skipped" in r:
+            skipped += 1
+            continue
+        ran += 1
+        ok = (math.isinf(best[inst]) and math.isinf(r["objective"])) or (
+            math.isfinite(r["objective"])
+            and abs(r["objective"] - best[inst]) <= REL * max(1.0, abs(best[inst]))
+        )
+        correct += ok
+        times.append(r["time"] if ok else max(r["time"], time_limit))
+        if r.get("nodes") is not None:
+            nodes.append(r["nodes"])
+    if not ran:
+        return dict(ran=0, skipped=skipped)
+    t = np.array(times)
+    return dict(
+        ran=ran,
+        skipped=skipped,
+        correct=correct / ran,
+        median_ms=float(np.median(t) * 1e3),
+        p90_ms=float(np.percentile(t, 90) * 1e3),
+        sgm_ms=float((np.exp(np.mean(np.log(t + SHIFT))) - SHIFT) * 1e3),
+        nodes=float(np.median(nodes)) if nodes else None,
+        nodes_p90=float(np.percentile(nodes, 90)) if nodes else None,
+    )
+
+
+def summarise(rows, solvers, time_limit, sets=None):
+    """Per solver: counts, correct rate, time statistics and nodes over `rows` ({instance: {solver:
+    record}}). With `sets` ({instance: set name}) a dict {set: table} plus "all"."""
+    if sets is not None:
+        out = {}
+        for name in dict.fromkeys(sets.values()):
+            out[name] = summarise({k: v for k, v in rows.items() if sets[k] == name}, solvers, time_limit)
+        out["all"] = summarise(rows, solvers, time_limit)
+        return out
     best = {}
     for inst, res in rows.items():
         objs = [
@@ -114,42 +183,35 @@ def summarise(rows, solvers, time_limit):
             for r in res.values()
             if "objective" in r and r["objective"] is not None and math.isfinite(r["objective"])
         ]
-        best[inst] = min(objs) if objs else math.inf
-    table = {}
-    for s in solvers:
-        times, nodes, correct, ran, skipped = [], [], 0, 0, 0
-        for inst, res in rows.items():
-            r = res.get(s)
-            if r is None or "skipped" in r:
-                skipped += 1
-                continue
-            ran += 1
-            ok = (math.isinf(best[inst]) and math.isinf(r["objective"])) or (
-                math.isfinite(r["objective"])
-                and abs(r["objective"] - best[inst]) <= REL * max(1.0, abs(best[inst]))
-            )
-            correct += ok
-            times.append(r["time"] if ok else max(r["time"], time_limit))
-            if r.get("nodes") is not None:
-                nodes.append(r["nodes"])
-        if not ran:
-            table[s] = dict(ran=0, skipped=skipped)
-            continue
-        t = np.array(times)
-        table[s] = dict(
-            ran=ran,
-            skipped=skipped,
-            correct=correct / ran,
-            median_ms=float(np.median(t) * 1e3),
-            p90_ms=float(np.percentile(t, 90) * 1e3),
-            sgm=float(np.exp(np.mean(np.log(t + SHIFT))) - SHIFT),
-            nodes=float(np.median(nodes)) if nodes else None,
-        )
-    finite = [v["sgm"] for v in table.values() if "sgm" in v]
+        infeasible = any(r.get("status") == "infeasible" for r in res.values())
+        best[inst] = min(objs) if objs else (math.inf if infeasible else math.nan)
+    table = {s: _stats(rows, best, s, time_limit) for s in solvers}
+    finite = [v["sgm_ms"] for v in table.values() if "sgm_ms" in v]
     for v in table.values():
-        if "sgm" in v:
-            v["sgm_ratio"] = v["sgm"] / min(finite)
+        if "sgm_ms" in v:
+            v["sgm_ratio"] = v["sgm_ms"] / min(finite)
     return table
+
+
+def speedups(rows, sets, set_name, ref: str, time_limit: float, ours: str = "bnb") -> dict | None:
+    """bnb's speed-up over `ref` on the instances of `set_name` ("all": every set) where both ran."""
+    common = {
+        k: v
+        for k, v in rows.items()
+        if (set_name == "all" or sets[k] == set_name)
+        and "time" in v.get(ours, {})
+        and "time" in v.get(ref, {})
+    }
+    if not common:
+        return None
+    table = summarise(common, [ours, ref], time_limit)
+    a, b = table[ours], table[ref]
+    return dict(
+        instances=len(common),
+        median=b["median_ms"] / a["median_ms"],
+        sgm=b["sgm_ms"] / a["sgm_ms"],
+        correct=(a["correct"], b["correct"]),
+    )
 
 
 def header() -> dict:
@@ -181,41 +243,78 @@ def header() -> dict:
         bnb=bnb.__version__,
         proxsuite=version("proxsuite"),
         numpy=version("numpy"),
+        scipy=version("scipy"),
+        cores=len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
         pyscipopt=version("PySCIPOpt"),
         gurobipy=version("gurobipy"),
         daqp=version("daqp"),
     )
 
 
-def markdown(head, table, n_inst) -> str:
+def markdown(head, tables, rows, sets, n_inst, command, time_limit) -> str:
     lines = [
-        f"bnb benchmark — {head['date']}, commit {head['commit']}, {head['cpu']}, one thread",
-        f"versions: bnb {head['bnb']}, proxsuite {head['proxsuite']}, PySCIPOpt "
-        f"{head['pyscipopt']}, gurobipy {head['gurobipy']}, daqp {head['daqp']}, "
-        f"numpy {head['numpy']}; {n_inst} instances",
+        f"# bnb against MIQP solvers — {head['date']}",
         "",
-        "| solver | ran | skipped | correct | median [ms] | p90 [ms] | shifted GM ratio | nodes |",
-        "|---|---|---|---|---|---|---|---|",
+        f"Machine: {head['cpu']} ({head['cores']} cores, shared), one thread per solver; commit "
+        f"{head['commit']}.",
+        f"Versions: bnb {head['bnb']}, proxsuite {head['proxsuite']}, PySCIPOpt {head['pyscipopt']}, "
+        f"gurobipy {head['gurobipy']}, daqp {head['daqp']}, numpy {head['numpy']}, scipy "
+        f"{head['scipy']}, Python {head['python']}.",
+        f"Command: `{command}`",
+        "",
+        f"{n_inst} instances; time limit {time_limit:g} s per solve (a solve that is not correct "
+        f"counts as {time_limit:g} s); shifted geometric mean with shift {SHIFT * 1e3:.0f} ms.",
     ]
-    for s, v in table.items():
-        if not v.get("ran"):
-            lines.append(f"| {s} | 0 | {v['skipped']} | – | – | – | – | – |")
-            continue
-        nodes = "–" if v["nodes"] is None else f"{v['nodes']:.0f}"
-        lines.append(
-            f"| {s} | {v['ran']} | {v['skipped']} | {100 * v['correct']:.0f} % | "
-            f"{v['median_ms']:.2f} | {v['p90_ms']:.2f} | {v['sgm_ratio']:.2f} | {nodes} |"
-        )
-    return "\n".join(lines)
+    for set_name, table in tables.items():
+        n = sum(1 for k in rows if set_name == "all" or sets[k] == set_name)
+        lines += [
+            "",
+            f"## {set_name} ({n} instances)",
+            "",
+            "| solver | ran | skipped | correct | median [ms] | p90 [ms] | shifted GM [ms] | ratio | "
+            "nodes median / p90 |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for s, v in table.items():
+            if not v.get("ran"):
+                lines.append(f"| {s} | 0 | {v['skipped']} | – | – | – | – | – | – |")
+                continue
+            nodes = "–" if v["nodes"] is None else f"{v['nodes']:.0f} / {v['nodes_p90']:.0f}"
+            lines.append(
+                f"| {s} | {v['ran']} | {v['skipped']} | {100 * v['correct']:.0f} % | "
+                f"{v['median_ms']:.1f} | {v['p90_ms']:.1f} | {v['sgm_ms']:.1f} | "
+                f"{v['sgm_ratio']:.2f} | {nodes} |"
+            )
+        for ref in ("gurobi", "scip"):
+            sp = speedups(rows, sets, set_name, ref, time_limit)
+            if sp is not None:
+                lines.append(
+                    f"\nbnb vs {ref} on the {sp['instances']} instances both ran: {sp['median']:.1f}× "
+                    f"faster by median, {sp['sgm']:.1f}× by shifted geometric mean (correct "
+                    f"{100 * sp['correct'][0]:.0f} % vs {100 * sp['correct'][1]:.0f} %)."
+                )
+    skipped = {}
+    for inst, res in rows.items():
+        for s, r in res.items():
+            if "skipped" in r:
+                skipped.setdefault(s, {}).setdefault(r["skipped"], []).append(inst)
+    if skipped:
+        lines += ["", "## Skipped", ""]
+        for s, why in skipped.items():
+            for reason, insts in why.items():
+                shown = ", ".join(insts[:8]) + (f", … ({len(insts)} in all)" if len(insts) > 8 else "")
+                lines.append(f"- {s}: {reason}: {shown}")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--small", action="store_true", help="a few instances, for CI (< 60 s)")
-    ap.add_argument("--instances", help="replay DIR/*.npz instead of generated instances")
+    ap.add_argument("--instances", help="replay DIR/**/*.npz; each folder is one problem set")
+    ap.add_argument("--per-set", type=int, default=None, help="at most this many files per set (spread)")
     ap.add_argument("--seeds", type=int, default=3, help="seeds per (N, neighbours) cell")
-    ap.add_argument("--grid", help="cells NxNEIGHBOURS, comma separated, e.g. 20x3,20x5")
-    ap.add_argument("--solvers", default="bnb,scip,gurobi,daqp")
+    ap.add_argument("--grid", help="cells NxNEIGHBOURS, e.g. 20x3,20x5 (adds to --instances)")
+    ap.add_argument("--solvers", default="bnb,bnb+warm,scip,gurobi,daqp")
     ap.add_argument("--time-limit", type=float, default=None, help="seconds per solve")
     ap.add_argument(
         "--daqp-max-binaries",
@@ -223,7 +322,8 @@ def main(argv=None) -> int:
         default=None,
         help="skip DAQP above this many binaries (default 120 small, 200 full)",
     )
-    ap.add_argument("--out", default=str(_HERE / "results"))
+    ap.add_argument("--out", default=str(_HERE / "results" / "bnb"))
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = ap.parse_args(argv)
     if args.time_limit is None:
         args.time_limit = 5.0 if args.small else 120.0
@@ -231,39 +331,39 @@ def main(argv=None) -> int:
         args.daqp_max_binaries = 120 if args.small else 200
     wanted = args.solvers.split(",")
     refs = {"scip": scip_big_m, "gurobi": gurobi_big_m, "daqp": daqp_big_m}
-    rows, solvers = {}, []
-    for name, prob, structure in instances(args):
-        res = run_bnb(prob, structure, args) if "bnb" in wanted else {}
-        for s in wanted:
-            if s in refs:
+    rows, sets = {}, {}
+    for i, (set_name, name, prob, structure, options) in enumerate(instances(args)):
+        order = wanted[i % len(wanted) :] + wanted[: i % len(wanted)]  # rotate: spread the noise
+        res = {}
+        for s in order:
+            if s in ("bnb", "bnb+warm"):
+                res[s] = run_bnb(s, prob, structure, options, args)
+            elif s in refs:
                 res[s] = run_reference(s, refs[s], prob, args)
-        for s in res:
-            if s not in solvers:
-                solvers.append(s)
-        rows[name] = res
+        rows[name], sets[name] = {s: res[s] for s in wanted if s in res}, set_name
         print(
-            f"{name}: n={prob.n} groups={prob.n_groups} "
+            f"{name}: n={prob.n} groups={prob.n_groups} sides={prob.group_rows.size} "
             + ", ".join(
-                f"{s} {r['time'] * 1e3:.1f} ms" if "time" in r else f"{s} skipped" for s, r in res.items()
+                f"{s} {r['time'] * 1e3:.1f} ms ({r.get('nodes')} nodes)" if "time" in r else f"{s} skipped"
+                for s, r in rows[name].items()
             ),
             file=sys.stderr,
             flush=True,
         )
+    solvers = [s for s in wanted if any(s in r for r in rows.values())]
     head = header()
-    table = summarise(rows, solvers, args.time_limit)
-    print(markdown(head, table, len(rows)))
-    skipped = {
-        s: sorted({r[s]["skipped"] for r in rows.values() if "skipped" in r.get(s, {})}) for s in solvers
-    }
-    for s, why in skipped.items():
-        if why:
-            print(f"\n{s} skipped some instances: {'; '.join(why)}")
+    tables = summarise(rows, solvers, args.time_limit, sets)
+    command = " ".join(["python bench/bnb.py", *argv])
+    md = markdown(head, tables, rows, sets, len(rows), command, args.time_limit)
+    print(md)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tag = "small" if args.small else ("replay" if args.instances else "full")
-    path = out / f"bnb-{tag}-{head['date'].replace(':', '')}.json"
-    path.write_text(json.dumps(dict(header=head, table=table, instances=rows), indent=1, default=float))
-    print(f"\nwrote {path}", file=sys.stderr)
+    stem = f"bnb-{tag}-{head['date'].replace(':', '')}"
+    (out / f"{stem}.md").write_text(md)
+    record = dict(header=head, command=command, tables=tables, sets=sets, instances=rows)
+    (out / f"{stem}.json").write_text(json.dumps(record, indent=1, default=float))
+    print(f"\nwrote {out / stem}.md and .json", file=sys.stderr)
     return 0
 
 

@@ -15,6 +15,8 @@ from .bigm import BigM as BigM
 from .presolve import PresolveReport as PresolveReport
 from .problem import DisjunctiveQP as DisjunctiveQP
 from .problem import Groups as Groups
+from .recording import load_options as load_options
+from .recording import record as record
 from .search import solve as solve
 from .solution import Solution as Solution
 from .solution import Stats as Stats
@@ -35,6 +37,8 @@ __all__ = [
     "Solution",
     "Stats",
     "Status",
+    "load_options",
+    "record",
     "solve",
     "__version__",
 ]

@@ -30,9 +30,23 @@ class Polished:
 
 
 def polish(
-    P, q, G, L, U, z0: np.ndarray, x0: np.ndarray, *, tol: float = 1e-9, max_rounds: int = 8
+    P,
+    q,
+    G,
+    L,
+    U,
+    z0: np.ndarray,
+    x0: np.ndarray,
+    *,
+    tol: float = 1e-9,
+    max_rounds: int = 8,
+    singular: bool = True,
 ) -> Polished | None:
-    """Polish (x0, z0) for the QP above. G (k, n), L, U (k,), z0 (k,), x0 (n,). None on failure."""
+    """Polish (x0, z0) for the QP above. G (k, n), L, U (k,), z0 (k,), x0 (n,). None on failure.
+
+    With `singular` (the default) a singular KKT system is solved by least squares (slow on
+    large systems); without it the polish gives up on it.
+    """
     n = P.shape[0]
     k = G.shape[0]
     gx = G @ x0
@@ -53,14 +67,20 @@ def polish(
         K[:n, n:] = Ga.T
         K[n:, :n] = Ga
         rhs = np.concatenate([-q, b])
+        limit = 1e-8 * (1.0 + np.abs(rhs).max())
         try:
             sol = np.linalg.solve(K, rhs)
         except np.linalg.LinAlgError:
-            sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
-        if not np.isfinite(sol).all():
+            sol = None
+        if sol is None or not np.isfinite(sol).all() or np.abs(K @ sol - rhs).max() > limit:
+            if singular:
+                sol = np.linalg.lstsq(K, rhs, rcond=None)[0] if sol is None else sol
+            else:
+                sol = None
+        if sol is None or not np.isfinite(sol).all():
             return None
         x, nu = sol[:n], sol[n:]
-        if np.abs(K @ sol - rhs).max() > 1e-8 * (1.0 + np.abs(rhs).max()):
+        if np.abs(K @ sol - rhs).max() > limit:
             return None  # singular, inconsistent active set
         gx = G @ x
         viol = np.maximum(gx - U, L - gx) / scale

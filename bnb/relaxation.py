@@ -9,7 +9,9 @@ The box is kept as rows rather than ProxQP's `box_constraints` because ProxQP 0.
 warm-start the box multipliers (`solve(x, y, z)` takes z of size n_in only), and warm starts that
 drop them send it into long runs ending in false "primal infeasible" answers. Free grouped rows get
 finite, loose bounds from interval arithmetic (never ±inf when the box is finite), so infeasibility
-certificates stay meaningful.
+certificates stay meaningful. Since those bounds hold on the whole box, a node may solve over the
+other rows only (`Relaxation.solve(..., rows=...)`): the same QP with far fewer constraints when
+most groups are free, which is what the branch-and-bound does.
 """
 
 from __future__ import annotations
@@ -62,19 +64,22 @@ class Relaxation:
         self.lb, self.ub = lb, ub
         self._H, self._g = np.ascontiguousarray(P), np.ascontiguousarray(q)
         self._C = np.ascontiguousarray(np.vstack([A, np.eye(n)]))
-        self._qp = proxqp.dense.QP(
-            n, 0, m + n, False, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
-        )
-        s = self._qp.settings
-        s.eps_abs, s.eps_rel, s.max_iter, s.verbose = eps_abs, 0.0, max_iter, False
-        s.max_iter_in = max_iter_in
-        s.check_duality_gap = True
-        s.default_mu_in = 1e-3
-        s.primal_infeasibility_solving = True
-        self.eps_abs, self.max_iter = eps_abs, max_iter
+        self.eps_abs, self.max_iter, self.max_iter_in = eps_abs, max_iter, max_iter_in
         self._lC = np.concatenate([l0, lb])
         self._uC = np.concatenate([u0, ub])
-        self._qp.init(self._H, self._g, None, None, self._C, self._lC, self._uC)
+        self._full = None  # the model over every row, built on the first call without `rows`
+        self._sub = None  # (rows, model, l_C, u_C) of the last row subset, see `solve`
+
+    def _full_model(self):
+        if self._full is None:
+            n, m = self.n, self.m
+            qp = proxqp.dense.QP(
+                n, 0, m + n, False, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
+            )
+            self._configure(qp.settings, self.eps_abs, self.max_iter)
+            qp.init(self._H, self._g, None, None, self._C, self._lC, self._uC)
+            self._full = qp
+        return self._full
 
     def solve(
         self,
@@ -83,16 +88,31 @@ class Relaxation:
         warm: tuple[np.ndarray, np.ndarray] | None = None,
         eps_abs: float | None = None,
         max_iter: int | None = None,
+        rows: np.ndarray | None = None,
+        robust: bool = False,
     ) -> QPResult:
         """Solve with row bounds l, u (m,), warm-started from (x (n,), z (m + n,)) when given.
 
         `eps_abs` and `max_iter` (ProxQP outer iterations) override the defaults for this call.
+        `rows` (k,) sorted int: solve over these rows of A only (the others are dropped, their
+        multipliers are 0 in the result); a caller passes the rows whose bounds are not implied
+        by the box, so the answer is the same and ProxQP works on k + n constraints instead of
+        m + n. The model of the last `rows` is kept, so the stages of one node share it.
+        `robust` runs a fresh model with the settings of `_configure(robust=True)`.
         """
-        m = self.m
-        lC, uC = self._lC, self._uC
-        lC[:m] = l
-        uC[:m] = u
-        qp = self._qp
+        m, n = self.m, self.n
+        if rows is None and not robust:
+            qp, lC, uC = self._full_model(), self._lC, self._uC
+            lC[:m] = l
+            uC[:m] = u
+            start_z = None if warm is None else warm[1]
+        else:
+            rows = np.arange(m) if rows is None else rows
+            qp, lC, uC = self._subset(rows, robust)
+            k = rows.size
+            lC[:k] = l[rows]
+            uC[:k] = u[rows]
+            start_z = None if warm is None else np.concatenate([warm[1][rows], warm[1][m:]])
         qp.update(l=lC, u=uC)
         qp.settings.eps_abs = self.eps_abs if eps_abs is None else eps_abs
         qp.settings.max_iter = self.max_iter if max_iter is None else max_iter
@@ -102,7 +122,7 @@ class Relaxation:
             qp.solve()
         else:
             qp.settings.initial_guess = _IG.WARM_START
-            qp.solve(warm[0], None, warm[1])
+            qp.solve(warm[0], None, start_z)
         seconds = time.perf_counter() - t0
         r = qp.results
         out = r.info.status
@@ -114,10 +134,44 @@ class Relaxation:
             status = QPStatus.UNBOUNDED
         else:
             status = QPStatus.UNKNOWN
-        x, z = r.x.copy(), r.z.copy()
+        x = r.x.copy()
+        if rows is None:
+            z = r.z.copy()
+        else:
+            z = np.zeros(m + n)
+            z[rows] = r.z[: rows.size]
+            z[m:] = r.z[rows.size :]
         if not (np.isfinite(x).all() and np.isfinite(z).all()):
             status = QPStatus.UNKNOWN
         return QPResult(status, x, z, int(r.info.iter), seconds)
+
+    def _subset(self, rows: np.ndarray, robust: bool = False):
+        """The ProxQP model over C = [A[rows]; I], built on first use and kept until `rows` changes
+        (a `robust` one is built afresh each time)."""
+        if not robust and self._sub is not None and np.array_equal(self._sub[0], rows):
+            return self._sub[1:]
+        n = self.n
+        C = np.ascontiguousarray(np.vstack([self._C[rows], self._C[self.m :]]))
+        qp = proxqp.dense.QP(
+            n, 0, C.shape[0], False, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
+        )
+        self._configure(qp.settings, self.eps_abs, self.max_iter, robust)
+        lC = np.concatenate([self._lC[rows], self.lb])
+        uC = np.concatenate([self._uC[rows], self.ub])
+        qp.init(self._H, self._g, None, None, C, lC, uC)
+        if not robust:
+            self._sub = (rows.copy(), qp, lC, uC)
+        return qp, lC, uC
+
+    def _configure(self, s, eps_abs: float, max_iter: int, robust: bool = False) -> None:
+        """ProxQP settings. The default ones (μ_in 1e-3, primal infeasibility solving) suit warm
+        starts; on some feasible but thin relaxations they stall at a residual of ~1e-4, where the
+        `robust` ones (μ_in 1e-2, no infeasibility solving), from a cold start, converge."""
+        s.eps_abs, s.eps_rel, s.max_iter, s.verbose = eps_abs, 0.0, max_iter, False
+        s.max_iter_in = self.max_iter_in
+        s.check_duality_gap = True
+        s.default_mu_in = 1e-2 if robust else 1e-3
+        s.primal_infeasibility_solving = not robust
 
 
 def lp_feasible(

@@ -1,16 +1,17 @@
 """The branch-and-bound: nodes, branching, pruning, incumbent, limits and statistics.
 
 A node fixes one row for some groups (and excludes the rows tried before it in those groups, see
-`bnb.tree`). Its relaxation enforces the always-on rows and the fixed rows
-and relaxes the rows of free groups to loose finite bounds (the box's range of A_r x, padded). The
-relaxation is solved by ProxQP, warm-started from the parent's primal-dual point, and bounded below
-by the Lagrangian bound of `bnb.bounds` (valid for inexact solutions). A relaxation whose point
-satisfies every free group (violation ≤ feas_tol in the problem's units) is a feasible leaf: its
-sides are fixed and the QP is polished to round-off to become an incumbent. Otherwise the search
-branches on the most violated free group (violation of a group = min over its rows), one child per
-row, warm side first, then least violated first. Depth-first until the first incumbent, then best
-bound (or a hybrid with dives, or depth-first). After the root, a cheap heuristic tries the sides
-at the box centre and halfway to the root's point.
+`bnb.tree`). Its relaxation enforces the always-on rows and the fixed rows and relaxes the rows of
+free groups to loose finite bounds (the box's range of A_r x, padded), which the box implies, so
+the relaxation is solved over the other rows only. It is solved exactly by an active-set polish
+from the parent's primal-dual point when that converges, else by ProxQP warm-started from it, and
+bounded below by the Lagrangian bound of `bnb.bounds` (valid for inexact solutions). A relaxation
+whose point satisfies every free group (violation ≤ feas_tol in the problem's units) is a feasible
+leaf: its sides are fixed and the QP is polished to round-off to become an incumbent. Otherwise
+the search branches on the most violated free group (violation of a group = min over its rows),
+one child per row, warm side first, then least violated first. Depth-first until the first
+incumbent, then best bound (or a hybrid with dives, or depth-first). After the root, a cheap
+heuristic tries the sides at the box centre and halfway to the root's point.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import time
 import numpy as np
 
 from . import presolve as _presolve
+from . import recording as _record
 from ._errors import BnBError
 from ._threads import single_threaded_blas
 from .problem import DisjunctiveQP
@@ -112,7 +114,8 @@ def solve(
             cuts the mean node count by ~40 %.
         feas_tol: a free group holds when one of its rows is violated by at most this (in the
             problem's units).
-        qp_eps_abs, qp_max_iter: ProxQP's absolute accuracy and iteration limit at nodes.
+        qp_eps_abs: ProxQP's absolute accuracy at nodes.
+        qp_max_iter: ProxQP's iteration limit at nodes.
         heuristics: without an incumbent after the root, try the sides at the box centre and at
             the midpoint between it and the root's point (`Tree.try_points`, at most 2 QPs).
         incumbent_node_limit: give up with `Status.NODE_LIMIT` (x None) when no feasible point is
@@ -133,7 +136,20 @@ def solve(
 
     BLAS runs on one thread during the solve (`bnb._threads`): the matrices are small, and
     multi-threaded OpenBLAS slowed the polishing solves by up to 400× on a loaded machine.
+    Inside `bnb.record` (or with ``BNB_DUMP_DIR`` set) the problem and these options are saved
+    first.
     """
+    _record.offer(
+        prob,
+        dict(
+            warm_sides=warm_sides,
+            priorities=priorities,
+            node_limit=node_limit,
+            time_limit=time_limit,
+            first_feasible=first_feasible,
+            incumbent_node_limit=incumbent_node_limit,
+        ),
+    )
     with single_threaded_blas():
         return _solve(
             prob,

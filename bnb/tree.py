@@ -22,7 +22,7 @@ from .bounds import ChildBounds, dual_bound, proves_infeasible
 from .polish import polish
 from .presolve import Reduced
 from .problem import DisjunctiveQP, row_ranges
-from .relaxation import QPStatus, Relaxation, lp_feasible, lp_unbounded
+from .relaxation import QPResult, QPStatus, Relaxation, lp_feasible, lp_unbounded
 from .solution import Solution, Stats, Status
 
 _EMPTY = np.zeros(0, np.int64)
@@ -111,6 +111,8 @@ class Tree:
         self.pruned_min = math.inf
         self.max_depth = self.pruned_bound = self.pruned_infeasible = self.leaves = 0
         self.unresolved = self.lp_checks = self.polish_failures = 0
+        self.polish_time = 0.0
+        self.node_polishes = 0
 
     # -- bookkeeping -------------------------------------------------------------------------------
     @property
@@ -142,8 +144,16 @@ class Tree:
             out.append((np.append(fixed, j), ex))
         return out
 
-    def _qp(self, l, u, warm, eps_abs=None, max_iter=None):
-        res = self.relax.solve(l, u, warm, eps_abs, max_iter)
+    def _active(self, fixed, excluded=None) -> np.ndarray:
+        """(k,) sorted rows of A whose node bounds are not implied by the box: the always-on
+        rows and the rows of fixed and excluded group sides (the relaxation drops the others)."""
+        parts = [self.red.always_rows, self.gr[fixed]]
+        if excluded is not None and excluded.size:
+            parts.append(self.gr[excluded])
+        return np.unique(np.concatenate(parts))
+
+    def _qp(self, l, u, warm, eps_abs=None, max_iter=None, rows=None, robust=False):
+        res = self.relax.solve(l, u, warm, eps_abs, max_iter, rows, robust)
         self.qp_solves += 1
         self.qp_iterations += res.iterations
         self.qp_time += res.seconds
@@ -166,7 +176,8 @@ class Tree:
         """Solve the QP with every preferred side fixed; a feasible result seeds the incumbent."""
         fixed = warm_row[warm_row >= 0]
         l, u = self._bounds(fixed)
-        res = self._qp(l, u, None, max_iter=self.second_stage)  # a heuristic: a medium run only
+        # a heuristic: a medium run only
+        res = self._qp(l, u, None, max_iter=self.second_stage, rows=self._active(fixed))
         if res.status is not QPStatus.SOLVED:
             return None
         self._leaf_or_branch(fixed, _EMPTY, res, t0, branch=False)
@@ -191,7 +202,7 @@ class Tree:
             if not self.can_hold[fixed].all():
                 continue
             l, u = self._bounds(fixed)
-            res = self._qp(l, u, warm, max_iter=self.second_stage)
+            res = self._qp(l, u, warm, max_iter=self.second_stage, rows=self._active(fixed))
             if res.status is QPStatus.SOLVED:
                 self.leaves += 1
                 self._accept(fixed, _EMPTY, res, t0)
@@ -199,33 +210,45 @@ class Tree:
     def process(self, node: tuple, warm, key: float, t0: float) -> Outcome:
         """Solve the node's relaxation; prune it, record a leaf, or return its children.
 
-        ProxQP runs in stages: a short warm-started run (enough for most nodes), then a longer one
+        The relaxation keeps only the rows the box does not imply (`_active`: always-on rows and
+        the fixed and excluded sides; a free side's loose bounds hold on the whole box). First
+        the active-set polish (`bnb.polish`) from the parent's point: a child differs from its
+        parent by one row, and the polish settles most children exactly in a few small KKT
+        solves. If it fails, ProxQP runs in stages: a short warm-started run, then a longer one
         continuing from where it stopped; if it is still unsolved, an LP feasibility check (HiGHS)
-        prunes an infeasible relaxation; only then the longest run and a cold one, each cut to what
-        is left of the time limit. Between stages the current iterate is checked: its Lagrangian
-        bound may already prune the node, and its diverging multipliers may already prove it
-        infeasible (ProxQP's own detection is slow on these problems).
+        prunes an infeasible relaxation; only then a cold run with ProxQP's robust settings
+        (`Relaxation._configure`), the longest run and a cold one, each cut to what is left of the
+        time limit. Between stages the current iterate is checked: its Lagrangian
+        bound may already prune the node, its diverging multipliers may already prove it
+        infeasible (ProxQP's own detection is slow on these problems), and the polish from it
+        may already solve the node exactly.
         """
         fixed, excluded = node
         self.nodes += 1
         self.max_depth = max(self.max_depth, fixed.size)
         l, u = self._bounds(fixed, excluded)
+        rows = self._active(fixed, excluded)
         prob = self.prob
         res = None
         stages = (
             (warm, self.first_stage),
             ("continue", self.second_stage),
             ("lp", None),
+            ("robust", None),
             ("continue", None),
             (None, None),
         )
+        if warm is not None:
+            res = self._polish_node(l, u, rows, warm)
+            if res is not None:
+                stages = ()
         for start, budget in stages:
             if start == "lp":
                 # ProxQP rarely certifies these relaxations infeasible: after a short and a medium
                 # run, ask HiGHS before spending the long and the cold runs (almost every
                 # relaxation still unsolved here is infeasible on the dense-scene problems).
                 self.lp_checks += 1
-                if lp_feasible(prob.A, l, u, prob.lb, prob.ub) is False:
+                if lp_feasible(prob.A[rows], l[rows], u[rows], prob.lb, prob.ub) is False:
                     self.pruned_infeasible += 1
                     return Outcome(math.inf, [])
                 continue
@@ -238,13 +261,20 @@ class Tree:
                     self.timed_out = True
                     self.unresolved += 1
                     return Outcome(key, [], unresolved=True)
-            if start == "continue":
+            robust = start == "robust"
+            if robust:
+                start = None
+            elif start == "continue":
                 start = (res.x, res.z) if np.isfinite(res.z).all() else warm
-            res = self._qp(l, u, start, max_iter=budget)
+            res = self._qp(l, u, start, max_iter=budget, rows=rows, robust=robust)
             if res.status is QPStatus.SOLVED:
                 break
             if res.status is QPStatus.UNBOUNDED or not np.isfinite(res.z).all():
                 continue
+            pol = self._polish_node(l, u, rows, (res.x, res.z))
+            if pol is not None:
+                res = pol
+                break
             z = res.z[: prob.m]
             if proves_infeasible(prob.A, l, u, prob.lb, prob.ub, z):
                 self.pruned_infeasible += 1
@@ -254,7 +284,7 @@ class Tree:
                 self.note_pruned(bound)
                 return Outcome(bound, [])
         if res.status is not QPStatus.SOLVED:
-            return self._troubled(fixed, excluded, res, l, u, key)
+            return self._troubled(fixed, excluded, res, l, u, key, rows)
         bound = max(self._bound(l, u, res.x, res.z[: prob.m]), key)
         if fixed.size == 0:
             self.root_bound = bound
@@ -264,11 +294,29 @@ class Tree:
         children = self._leaf_or_branch(fixed, excluded, res, t0, key=bound, l=l, u=u)
         return Outcome(bound, children, (res.x, res.z))
 
+    def _polish_node(self, l, u, rows, warm) -> QPResult | None:
+        """The node QP over `rows` solved exactly by the active-set polish from warm (x, z), or
+        None when the polish does not converge (see `bnb.polish`; singular systems give up)."""
+        prob, n, m = self.prob, self.prob.n, self.prob.m
+        t = time.perf_counter()
+        G = np.vstack([prob.A[rows], np.eye(n)])
+        GL, GU = np.concatenate([l[rows], prob.lb]), np.concatenate([u[rows], prob.ub])
+        z0 = np.concatenate([warm[1][rows], warm[1][m:]])
+        pol = polish(prob.P, prob.q, G, GL, GU, z0, warm[0], singular=False)
+        self.polish_time += time.perf_counter() - t
+        if pol is None:
+            return None
+        self.node_polishes += 1
+        z = np.zeros(m + n)
+        z[rows] = pol.z[: rows.size]
+        z[m:] = pol.z[rows.size :]
+        return QPResult(QPStatus.SOLVED, pol.x, z, 0, 0.0)
+
     def _bound(self, l, u, x, z) -> float:
         p = self.prob
         return dual_bound(p.P, p.q, p.A, l, u, p.lb, p.ub, self.lam, x, z) + p.const
 
-    def _troubled(self, fixed, excluded, res, l, u, key) -> Outcome:
+    def _troubled(self, fixed, excluded, res, l, u, key, rows) -> Outcome:
         prob = self.prob
         if res.status is QPStatus.INFEASIBLE and proves_infeasible(
             prob.A, l, u, prob.lb, prob.ub, res.z[: prob.m]
@@ -276,7 +324,7 @@ class Tree:
             self.pruned_infeasible += 1
             return Outcome(math.inf, [])
         self.lp_checks += 1
-        feasible = lp_feasible(prob.A, l, u, prob.lb, prob.ub)
+        feasible = lp_feasible(prob.A[rows], l[rows], u[rows], prob.lb, prob.ub)
         if feasible is False:
             self.pruned_infeasible += 1
             return Outcome(math.inf, [])
@@ -383,7 +431,7 @@ class Tree:
         x = pol.x if pol is not None else None
         if x is None:
             self.polish_failures += 1
-            again = self._qp(l, u, (res.x, res.z), eps_abs=1e-10)
+            again = self._qp(l, u, (res.x, res.z), eps_abs=1e-10, rows=self._active(leaf, excluded))
             x = again.x if again.status is QPStatus.SOLVED else res.x
         if prob.violation(x) > self.feas_tol:
             x = res.x

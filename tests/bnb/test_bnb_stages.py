@@ -9,14 +9,15 @@ import time
 import numpy as np
 
 import bnb
-from bnb import relaxation
+from bnb import relaxation, tree
 
 
 def _stuck(monkeypatch, seconds=0.0):
-    """Make every ProxQP run end at its iteration limit, unsolved and uncertified."""
+    """Make every ProxQP run end at its iteration limit, unsolved and uncertified, and the
+    active-set polish of its iterates fail."""
     calls = []
 
-    def solve(self, l, u, warm=None, eps_abs=None, max_iter=None):
+    def solve(self, l, u, warm=None, eps_abs=None, max_iter=None, rows=None, robust=False):
         calls.append(max_iter)
         if seconds:
             time.sleep(seconds)
@@ -25,6 +26,7 @@ def _stuck(monkeypatch, seconds=0.0):
         )
 
     monkeypatch.setattr(relaxation.Relaxation, "solve", solve)
+    monkeypatch.setattr(tree, "polish", lambda *args, **kwargs: None)
     return calls
 
 
