@@ -30,6 +30,7 @@ reported in its row (notes) and the bench goes on. Writes ``OUT/suite.md`` and `
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import platform
@@ -313,6 +314,13 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--save-runs", action="store_true", help="write OUT/runs/<scene>/<planner>-s<seed>.npz")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "suite")
+    ap.add_argument(
+        "--dump-problems",
+        type=Path,
+        metavar="DIR",
+        help="save the problems given to bnb.solve to DIR/<scene>/ (bnb.record; replay with bench/bnb.py)",
+    )
+    ap.add_argument("--dump-max", type=int, default=200, help="with --dump-problems: at most this many a run")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = ap.parse_args(argv)
     if args.small:
@@ -339,7 +347,13 @@ def main(argv=None) -> int:
         for scen, p, seed in jobs:
             bar.set_postfix_str(f"{scen.name} {p} s{seed}")
             save_dir = args.out / "runs" / scen.name if args.save_runs else None
-            recs.append(run_one(scen, p, seed, args.steps, save_dir))
+            dump = contextlib.nullcontext()
+            if args.dump_problems is not None:
+                import bnb
+
+                dump = bnb.record(args.dump_problems / scen.name, max_problems=args.dump_max, spread=True)
+            with dump:
+                recs.append(run_one(scen, p, seed, args.steps, save_dir))
             bar.update()
     total_s = time.perf_counter() - t0
 
