@@ -3,15 +3,16 @@
     python bench/dump_problems.py                       # swap50, blocks_swap, door, circle20 → out/bnb-dense
     python bench/dump_problems.py --scenes door --steps 40 --max-per-scene 20 --out /tmp/dense
 
-Runs the planner "ours" closed loop on each scene (seed ``--seed``, at most ``--steps`` control
-steps) inside `bnb.record`, which saves every ``--every``-th problem given to `bnb.solve` (the hard
-B&B and the fallback's feasibility checks alike), at most ``--max-per-scene`` per scene spread
-evenly over the run (`bnb.record` with ``spread=True``), as
-``OUT/<scene>/NNNNNN.npz`` plus its ``.options.npz`` (warm sides, priorities, limits). The wall-clock
-limits of the planner (``time_budget``, ``time_limit``) are raised to ``--time-limit`` so that only
-node limits (``--node-limit``, ``--fallback-node-limit``, lowered to keep the run short) stop a
-solve: the run, and so the dumped set, is the same on every machine. Writes
-``OUT/stats.md`` (variables, rows, groups, sides per scene) and ``OUT/stats.json``.
+Runs the planner "ours" closed loop on each scene (seed ``--seed``; 120 control steps, 250 for the
+circle, or ``--steps``) inside `bnb.record`, which saves every ``--every``-th problem given to
+`bnb.solve` (the hard B&B and the fallback's feasibility checks alike), at most
+``--max-per-scene`` per scene spread evenly over the run (``spread=True``), as
+``OUT/<scene>/NNNNNN.npz`` plus its ``.options.npz`` (warm sides, priorities, limits). The
+wall-clock limits of the planner (``time_budget``, ``time_limit``) are raised to ``--time-limit``
+so that only node limits (``--node-limit``, ``--fallback-node-limit``, lowered to keep the run
+short) stop a solve: the run, and so the dumped set, is the same on every machine (for one
+version of bnb: its plans feed the closed loop). Writes ``OUT/stats.md`` (variables, rows,
+groups, sides per scene) and ``OUT/stats.json``; ``--stats-only`` rewrites them from the files.
 
 The circle is `jvo.scenarios.antipodal_circle` with 20 agents, R 10 m, agent radius 0.1 m and
 N = 25 (the paper's task, as ``jvo run circle --agents 20`` builds it).
@@ -38,6 +39,10 @@ import bnb  # noqa: E402
 import jvo  # noqa: E402
 
 SCENES = ("swap50", "blocks_swap", "door", "circle20")
+#: Control steps per scene unless --steps is given: the suite's scenes are dense from the start,
+#: the circle's agents meet at its centre after about 6 s (120 steps of 0.05 s).
+STEPS = {"circle20": 250}
+DEFAULT_STEPS = 120
 
 
 def scenario(name: str):
@@ -89,7 +94,7 @@ def dump_scene(name: str, out: Path, args) -> list[dict]:
         fallback_node_limit=args.fallback_node_limit,
     )
     n_steps = max(1, round(scen.duration / params.tau))
-    n_steps = min(n_steps, args.steps)
+    n_steps = min(n_steps, args.steps or STEPS.get(name, DEFAULT_STEPS))
     planner = jvo.registry.make_planner("ours", params, scen)
     planner.plan_all(scen.initial_states)  # warm-up (JIT); nothing recorded
     planner.reset()
@@ -106,6 +111,11 @@ def dump_scene(name: str, out: Path, args) -> list[dict]:
         file=sys.stderr,
         flush=True,
     )
+    return folder_stats(name, folder)
+
+
+def folder_stats(name: str, folder: Path) -> list[dict]:
+    """`problem_stats` of every problem file in `folder` (labelled ``name/FILE``)."""
     stats = []
     for path in sorted(folder.glob("[0-9]*[0-9].npz")):
         stats.append(dict(file=f"{name}/{path.name}", **problem_stats(bnb.DisjunctiveQP.load(path))))
@@ -116,7 +126,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--scenes", default=",".join(SCENES), help="comma-separated (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=120, help="control steps per scene (default %(default)s)")
+    ap.add_argument("--steps", type=int, default=None, help="steps per scene (default 120, circle 250)")
     ap.add_argument("--every", type=int, default=1, help="save one bnb.solve call in this many")
     ap.add_argument(
         "--max-per-scene",
@@ -129,10 +139,14 @@ def main(argv=None) -> int:
     ap.add_argument("--fallback-node-limit", type=int, default=30, help="per feasibility check")
     ap.add_argument("--time-limit", type=float, default=60.0, help="planner's wall-clock limits [s]")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bnb-dense")
+    ap.add_argument("--stats-only", action="store_true", help="only recompute OUT/stats.md from the files")
     args = ap.parse_args(argv)
     per_scene = {}
     for name in [s.strip() for s in args.scenes.split(",") if s.strip()]:
-        per_scene[name] = dump_scene(name, args.out, args)
+        if args.stats_only:
+            per_scene[name] = folder_stats(name, args.out / name)
+        else:
+            per_scene[name] = dump_scene(name, args.out, args)
     table = summarise(per_scene)
     command = " ".join(["python bench/dump_problems.py", *(sys.argv[1:] if argv is None else argv)])
     (args.out / "stats.md").write_text(f"# Dumped problems\n\nCommand: `{command}`\n\n{table}")
