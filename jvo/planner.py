@@ -21,7 +21,7 @@ import numpy as np
 
 import bnb
 
-from ._errors import StateError
+from ._errors import ResourceError, StateError
 from ._threads import single_threaded_blas
 from .fallback import FallbackReport, Level, assess, fallback, first_step_rows
 from .guidance import Roadmap
@@ -171,13 +171,24 @@ def _stop_groups(prob: AgentProblem) -> np.ndarray:
 
 
 def _to_numpy(tree: TeamProblems) -> TeamProblems:
-    """The one JAX → numpy hand-off of a control step, with the float64 check."""
+    """The one JAX → numpy hand-off of a control step, with the float64 check and the check that
+    the neighbour layout held every set (`jvo.problem.team_problems` recomputes when it did not,
+    except inside a traced call)."""
     if tree.vo_lower.dtype != np.float64:
         raise TypeError(
             "jvo needs float64 for solver-facing arrays but got "
             f"{tree.vo_lower.dtype}; call jax.config.update('jax_enable_x64', True) first."
         )
-    return TeamProblems(*jax.device_get(tuple(tree)))
+    out = TeamProblems(*jax.device_get(tuple(tree)))
+    if np.any(out.overflow):
+        need = np.asarray(out.layout_need).reshape(-1, 2).max(axis=0)
+        raise ResourceError(
+            f"the neighbour layout of {out.neighbours.shape[-1]} slots per agent was too small "
+            f"(largest grid cell {need[0]} agents, largest neighbour set {need[1]}): the sets "
+            "are incomplete. Call jvo.problem.team_problems outside jit (it grows the layout) "
+            "or pass a capacity from jvo.problem.grow_capacity."
+        )
+    return out
 
 
 class Planner:
@@ -294,8 +305,9 @@ class Planner:
         """Agent ``agent``'s disjunctive QP from the team arrays (numpy only)."""
         i = agent
         N, M = self.params.horizon, self.params.n_sides
-        js = np.flatnonzero(team.mask[i])
-        normals = team.vo_normals[i, js]  # shape: (nj, N, M, 2)
+        slots = np.flatnonzero(team.mask[i])  # B_i's slots, in increasing neighbour j
+        js = team.neighbours[i, slots]
+        normals = team.vo_normals[i, slots]  # shape: (nj, N, M, 2)
         G_vo = js.size * N
         vo_rows = np.einsum(
             "gmd,gdu->gmu", normals.reshape(G_vo, M, 2), self._LvSu[np.tile(np.arange(N), js.size)]
@@ -321,7 +333,7 @@ class Planner:
         l = np.concatenate(
             [
                 team.vel_lower[i],
-                team.vo_lower[i, js].reshape(G_vo * M),
+                team.vo_lower[i, slots].reshape(G_vo * M),
                 team.obs_lower[i, kr, orow, es],
                 team.obs_stop_lower[i, ss[gs], es_s],
             ]
@@ -348,15 +360,15 @@ class Planner:
             group_ptr=group_ptr,
             backoff=np.concatenate(
                 [
-                    team.vo_backoff[i, js].reshape(G_vo * M),
+                    team.vo_backoff[i, slots].reshape(G_vo * M),
                     team.obs_backoff[i, kr, orow, es],
                     np.zeros(es_s.size),
                 ]
             ),
-            ttc=np.concatenate([np.repeat(team.ttc[i, js], N), np.zeros(G_o + G_s)]),
+            ttc=np.concatenate([np.repeat(team.ttc[i, slots], N), np.zeros(G_o + G_s)]),
             row_side=np.concatenate([np.tile(np.arange(M), G_vo), es, es_s]).astype(np.int64),
             n_always=n_always,
-            overlaps=int(team.overlap[i, js].sum()),
+            overlaps=int(team.overlap[i, slots].sum()),
             group_stop=np.concatenate([np.zeros(G_vo + G_o, bool), np.ones(G_s, bool)]),
         )
 

@@ -32,12 +32,27 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import geometry, risk
 from .params import Params
 from .prediction import covariances, prediction_matrices
 
-__all__ = ["QPMatrices", "TeamProblems", "qp_matrices", "stop_gain", "team_problems"]
+__all__ = [
+    "DENSE_MAX_AGENTS",
+    "QPMatrices",
+    "TeamProblems",
+    "default_capacity",
+    "dense_layout",
+    "grow_capacity",
+    "qp_matrices",
+    "stop_gain",
+    "team_problems",
+]
+
+DENSE_MAX_AGENTS = 32
+"""Teams of at most this many agents use the dense layout (K = n): there the grid's sorts and
+gathers cost more than they save (``bench/results/scale``)."""
 
 
 class QPMatrices(NamedTuple):
@@ -68,11 +83,19 @@ class TeamProblems(NamedTuple):
     """Every agent's QP data for one control step; leading axes ``...`` are runs.
 
     q: (..., n, nU); const: (..., n); vel_lower, vel_upper: (..., n, 2N) bounds of the always-on
-    rows ``LvSu U``; vo_normals: (..., n, n, N, M, 2) unit normals of ego i, neighbour j, step k;
-    vo_lower: (..., n, n, N, M) lower bounds of the rows ``(n_m · LvSu_k) U``;
-    vo_backoff: (..., n, n, N, M) [m/s] chance tightening g included in ``vo_lower``;
-    mask: (..., n, n) neighbour sets B_i; overlap: (..., n, n, N) predicted overlaps (SPEC §3
-    fallback); ttc: (..., n, n) [s] time of closest approach; row_risk: (..., n) δ_ij of each agent.
+    rows ``LvSu U``.
+
+    Velocity obstacles, in K slots per agent (`jvo.geometry.NeighbourSets`): neighbours:
+    (..., n, K) int, the agent j of slot s of ego i (K = n and slot s = agent s in the dense
+    layout); vo_normals: (..., n, K, N, M, 2) unit normals of ego i, slot s, step k;
+    vo_lower: (..., n, K, N, M) lower bounds of the rows ``(n_m · LvSu_k) U``;
+    vo_backoff: (..., n, K, N, M) [m/s] chance tightening g included in ``vo_lower``;
+    mask: (..., n, K) slot s holds a member of B_i (members in increasing j); overlap:
+    (..., n, K, N) predicted overlaps (SPEC §3 fallback); ttc: (..., n, K) [s] time of closest
+    approach; row_risk: (..., n) δ_ij of each agent; layout_need: (..., 2) int the largest grid
+    cell load and the largest |B_i| (`jvo.geometry.NeighbourSets.need`); overflow: (...) bool,
+    the capacity was too small and the sets are incomplete (`team_problems` recomputes with a
+    larger one unless it is traced).
 
     Polygon rows (O convex polygons padded to E edges; absent when the scenario has none, O = 0):
     obs_normals: (..., O, E, 2) unit outward edge normals a_n; obs_valid: (..., O, E) False on
@@ -101,6 +124,9 @@ class TeamProblems(NamedTuple):
     overlap: jax.Array
     ttc: jax.Array
     row_risk: jax.Array
+    neighbours: jax.Array
+    layout_need: jax.Array
+    overflow: jax.Array
     obs_normals: jax.Array
     obs_valid: jax.Array
     obs_lower: jax.Array
@@ -267,6 +293,36 @@ def _angular_neighbours(normals, valid, rows):
     return valid[None] & (prev_in | next_in)  # row e's predecessor or successor is in ``rows``
 
 
+def _neighbour_sets(states, radii, s: _Static, capacity) -> geometry.NeighbourSets:
+    """B_i of every agent of one run in the dense (capacity None) or the grid layout."""
+    pos, vel = states[:, :2], states[:, 2:4]
+    rule = dict(
+        horizon_time=s.filter_window,
+        sensing_radius=s.sensing_radius,
+        k_nearest=s.k_nearest,
+        ttc_margin=s.ttc_margin,
+        near_radius=s.near_radius,
+    )
+    if capacity is None:
+        return geometry.dense_sets(*geometry.neighbour_mask(pos, vel, radii, s.rule, **rule))
+    return geometry.neighbour_candidates(
+        pos, vel, radii, s.rule, cell_capacity=capacity[0], slots=capacity[1], **rule
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("static", "capacity"))
+def _layout_need(states, radii, static, capacity):
+    """(need, overflow) of `_neighbour_sets` for every run (leading axes of ``states``)."""
+
+    def fn(x, r):
+        sets = _neighbour_sets(x, r, static, capacity)
+        return sets.need, sets.overflow
+
+    for _ in range(states.ndim - 2):
+        fn = jax.vmap(fn)
+    return fn(states, radii)
+
+
 def _team(
     states,
     refs,
@@ -280,9 +336,11 @@ def _team(
     obs_valid,
     mats: QPMatrices,
     s: _Static,
+    capacity: tuple[int, int] | None,
 ) -> TeamProblems:
     """One run: states (n, nx) observed, refs (n, nx), radii (n,), deltas (n,), epsilons (n,),
-    per-agent bounds v_max, u_max (n,), polygons (O, E, 2) normals, (O, E) offsets, valid flags."""
+    per-agent bounds v_max, u_max (n,), polygons (O, E, 2) normals, (O, E) offsets, valid flags;
+    capacity: None for the dense layout, else (cell capacity, slots K) of the grid."""
     n = states.shape[0]
     N = s.horizon
     with jax.named_scope("cost"):
@@ -300,34 +358,24 @@ def _team(
         vel_upper = (upper - v_free).reshape(n, 2 * N)
     with jax.named_scope("neighbours"):
         pos, vel = states[:, :2], states[:, 2:4]
-        mask, ttc = geometry.neighbour_mask(
-            pos,
-            vel,
-            radii,
-            s.rule,
-            horizon_time=s.filter_window,
-            sensing_radius=s.sensing_radius,
-            k_nearest=s.k_nearest,
-            ttc_margin=s.ttc_margin,
-            near_radius=s.near_radius,
-        )
-        row_risk = risk.allocate(deltas, jnp.sum(mask, axis=1), s.risk_allocation)
+        sets = _neighbour_sets(states, radii, s, capacity)
+        nb, mask = sets.index, sets.is_member  # shape: (n, K) each
+        row_risk = risk.allocate(deltas, sets.count, s.risk_allocation)
     with jax.named_scope("velocity_obstacles"):
         t = s.tau * jnp.arange(1, N + 1)  # shape: (N,)
-        p_rel = (pos[:, None] - pos[None])[:, :, None, :] + t[:, None] * (vel[:, None] - vel[None])[
+        p_rel = (pos[:, None] - pos[nb])[:, :, None, :] + t[:, None] * (vel[:, None] - vel[nb])[
             :, :, None, :
-        ]  # shape: (n, n, N, 2)
-        r = (radii[:, None] + radii[None] + s.vo_inflation)[:, :, None]
-        idx = jnp.arange(n)
-        sign = jnp.where(idx[:, None] < idx[None], 1.0, -1.0)
+        ]  # shape: (n, K, N, 2)
+        r = (radii[:, None] + radii[nb] + s.vo_inflation)[:, :, None]
+        sign = jnp.where(jnp.arange(n)[:, None] < nb, 1.0, -1.0)
         fallback = jnp.stack([sign, jnp.zeros_like(sign)], axis=-1)[:, :, None, :]
-        v_j = jnp.broadcast_to(vel[None, :, None, :], p_rel.shape)
+        v_j = jnp.broadcast_to(vel[nb][:, :, None, :], p_rel.shape)
         kernel = functools.partial(geometry.vo_halfplanes, t_cut=s.vo_horizon)
         for _ in range(3):
             kernel = jax.vmap(kernel)
         normals, offsets, overlap = kernel(
             p_rel, v_j, jnp.broadcast_to(r, p_rel.shape[:3]), jnp.broadcast_to(fallback, p_rel.shape)
-        )  # shapes: (n, n, N, M, 2), (n, n, N, M), (n, n, N)
+        )  # shapes: (n, K, N, M, 2), (n, K, N, M), (n, K, N)
     with jax.named_scope("tightening"):
         backoff = risk.tightening(normals, mats.SigmaV[None, None, :, None], row_risk[:, None, None, None])
         vo_lower = offsets + backoff - jnp.einsum("ijkmd,ikd->ijkm", normals, v_free)
@@ -353,8 +401,11 @@ def _team(
         vo_backoff=backoff,
         mask=mask,
         overlap=overlap & mask[:, :, None],
-        ttc=ttc,
+        ttc=sets.ttc,
         row_risk=row_risk,
+        neighbours=nb,
+        layout_need=sets.need,
+        overflow=sets.overflow,
         obs_normals=obs_normals,
         obs_valid=obs_valid,
         obs_lower=obs_lower,
@@ -369,14 +420,81 @@ def _team(
     )
 
 
-@functools.partial(jax.jit, static_argnames="static")
+@functools.partial(jax.jit, static_argnames=("static", "capacity"))
 def _team_batched(
-    states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid, mats, static
+    states,
+    refs,
+    radii,
+    deltas,
+    epsilons,
+    v_max,
+    u_max,
+    obs_normals,
+    obs_offsets,
+    obs_valid,
+    mats,
+    static,
+    capacity,
 ):
-    fn = functools.partial(_team, mats=mats, s=static)
+    fn = functools.partial(_team, mats=mats, s=static, capacity=capacity)
     for _ in range(states.ndim - 2):
         fn = jax.vmap(fn)
     return fn(states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid)
+
+
+def default_capacity(n_agents: int, params: Params) -> tuple[int, int] | None:
+    """The first layout `team_problems` tries for a team of ``n_agents``.
+
+    None (dense, K = n) for rule ``"all"`` and for teams of at most `DENSE_MAX_AGENTS`; else the
+    grid's (cell capacity, slots K): 8 agents per cell and ``min(k_nearest, n − 1)`` slots for
+    ``"knn"``, else ``min(8, n − 1)``. `grow_capacity` enlarges it when a step needs more.
+    """
+    if params.neighbours == "all" or n_agents <= DENSE_MAX_AGENTS:
+        return None
+    cap = params.k_nearest if params.neighbours == "knn" else 8
+    return _fit(8, n_agents), max(1, min(cap, n_agents - 1))
+
+
+def _fit(cell: int, n: int) -> int:
+    """A cell capacity whose 3 × 3 cells read fewer places than n, else n (every agent is read)."""
+    return cell if 9 * cell < n else n
+
+
+def _pow2(x: int) -> int:
+    return 1 << max(0, int(x) - 1).bit_length()
+
+
+def grow_capacity(capacity: tuple[int, int], need, n_agents: int) -> tuple[int, int]:
+    """A grid capacity that holds ``need`` (`TeamProblems.layout_need`: largest cell load, largest
+    |B_i|; any leading axes): each part of ``capacity`` that is too small is rounded up to a
+    power of two (slots at most n − 1; a cell capacity whose cells would read n places or more
+    becomes n, every agent read once)."""
+    need = np.asarray(need).reshape(-1, 2).max(axis=0)
+    cell = capacity[0] if need[0] <= capacity[0] else _pow2(need[0])
+    slots = capacity[1] if need[1] <= capacity[1] else min(_pow2(need[1]), max(n_agents - 1, 1))
+    return _fit(cell, n_agents), slots
+
+
+def dense_layout(team: TeamProblems) -> TeamProblems:
+    """The numpy ``team`` (no leading axes) in the dense layout: K = n, slot j holds agent j.
+
+    The pair arrays (vo_*, mask, overlap, ttc) are scattered to (n, n, ...); empty places hold
+    zeros (False in ``mask`` and ``overlap``).
+    """
+    n = team.neighbours.shape[0]
+    if team.neighbours.shape[1] == n and np.array_equal(
+        team.neighbours, np.broadcast_to(np.arange(n), (n, n))
+    ):
+        return team
+    rows, slots = np.nonzero(team.mask)
+    cols = team.neighbours[rows, slots]
+    moved = {}
+    for name in ("vo_normals", "vo_lower", "vo_backoff", "mask", "overlap", "ttc"):
+        a = np.asarray(getattr(team, name))
+        out = np.zeros((n, n, *a.shape[2:]), dtype=a.dtype)
+        out[rows, cols] = a[rows, slots]
+        moved[name] = out
+    return team._replace(neighbours=np.broadcast_to(np.arange(n), (n, n)).copy(), **moved)
 
 
 def team_problems(
@@ -393,8 +511,17 @@ def team_problems(
     obs_normals=None,
     obs_offsets=None,
     obs_valid=None,
+    capacity: tuple[int, int] | None | str = "auto",
 ) -> TeamProblems:
     """Every agent's QP data for one control step, for all agents (and runs) in one jitted call.
+
+    The neighbour sets come from a grid (`jvo.geometry.neighbour_candidates`) into K slots per
+    agent, or, for small teams and the rule ``"all"``, from the dense filter with K = n
+    (`default_capacity`). The sets are the same either way. When a step needs more room than
+    the capacity, the result's ``overflow`` is set; outside a trace the sets are first computed
+    alone and the capacity grown (`grow_capacity`) until they fit, so the layout is a function
+    of the data; a traced caller (inside ``jit``) gets `default_capacity` or the given one and
+    must check ``overflow`` itself.
 
     Args:
         states: (..., n, nx) float64 observed states [m, m, m/s, m/s].
@@ -402,10 +529,14 @@ def team_problems(
         radii: (..., n) [m]; deltas: (..., n) per-agent VO risk bounds δ_i.
         mats: `qp_matrices(params)`; params: the formulation (its options are static).
         epsilons: (..., n) per-agent obstacle risk bounds ε_i (default ``params.epsilon``).
-        v_max, u_max: (..., n) per-agent velocity [m/s] and input [m/s²] bounds per axis
-            (default ``params.v_max``, ``params.u_max``).
-        obs_normals, obs_offsets, obs_valid: (..., O, E, 2), (..., O, E), (..., O, E) polygons
-            from `jvo.obstacles.pack` (default: no obstacles).
+        v_max: (..., n) per-agent velocity bounds per axis [m/s] (default ``params.v_max``).
+        u_max: (..., n) per-agent input bounds per axis [m/s²] (default ``params.u_max``).
+        obs_normals: (..., O, E, 2) polygon row normals from `jvo.obstacles.pack` (default: no
+            obstacles).
+        obs_offsets: (..., O, E) their offsets [m] (`jvo.obstacles.pack`).
+        obs_valid: (..., O, E) bool, False on padding rows (`jvo.obstacles.pack`).
+        capacity: ``"auto"`` (`default_capacity`), None for the dense layout, or a grid's
+            (cell capacity, slots K) to start from.
 
     Returns:
         `TeamProblems` of jax arrays with the same leading axes.
@@ -421,17 +552,14 @@ def team_problems(
         obs_normals = jnp.zeros((*batch, 0, 3, 2))
         obs_offsets = jnp.zeros((*batch, 0, 3))
         obs_valid = jnp.zeros((*batch, 0, 3), dtype=bool)
-    return _team_batched(
-        states,
-        refs,
-        radii,
-        deltas,
-        epsilons,
-        v_max,
-        u_max,
-        obs_normals,
-        obs_offsets,
-        obs_valid,
-        mats,
-        _Static.of(params),
-    )
+    if capacity == "auto":
+        capacity = default_capacity(jnp.shape(radii)[-1], params)
+    args = (states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid, mats)
+    static = _Static.of(params)
+    if capacity is not None and not isinstance(states, jax.core.Tracer):
+        # The sets alone are cheap: find a capacity that holds them before the whole step.
+        need, overflow = jax.device_get(_layout_need(states, radii, static, capacity))
+        while np.any(overflow):
+            capacity = grow_capacity(capacity, need, jnp.shape(radii)[-1])
+            need, overflow = jax.device_get(_layout_need(states, radii, static, capacity))
+    return _team_batched(*args, static, capacity)

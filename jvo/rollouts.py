@@ -33,6 +33,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .problem import dense_layout
+
 __all__ = [
     "RiskReport",
     "RowBlock",
@@ -266,6 +268,7 @@ def team_rows(planner, team, states, plans) -> list[RowBlock]:
         A VO block and, when the team arrays carry polygon rows, an obstacle block.
     """
     params = planner.params
+    team = dense_layout(team)  # groups (j, k) are indexed by the neighbour j below
     states = np.asarray(states, dtype=np.float64)
     n, N = states.shape[0], params.horizon
     v_free, p_free = _free_outputs(params, states)

@@ -461,6 +461,8 @@ def lockstep_teams(planners: Sequence, states) -> list:
     else:
         mats = jax.tree_util.tree_map(lambda *a: np.stack(a), *(p.mats for p in planners))
         out = _mapped_team_fn(p0.params, True)(states, inputs, mats)
+    if np.any(jax.device_get(out.overflow)):  # a neighbour layout too small: grown run by run
+        return [p.team(x) for p, x in zip(planners, states, strict=True)]
     out = _to_numpy(out)
     return [TeamProblems(*(a[b] for a in out)) for b in range(len(planners))]
 
