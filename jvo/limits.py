@@ -1,8 +1,9 @@
 """Size limits of a run: a memory estimate, checked before anything large is allocated.
 
 A closed loop's memory grows with the horizon N (the prediction matrices and every agent
-problem's constraint matrix, quadratic in N), with the team size n (the team step's pairwise
-arrays, quadratic in n) and with the control steps T (the recorded run). Too large a request
+problem's constraint matrix, quadratic in N), with the team size n (the team step's arrays over
+each agent's K neighbour slots, `jvo.problem.TeamProblems`, and the planner's warm-start sides
+over every pair) and with the control steps T (the recorded run). Too large a request
 would end in a JAX out-of-memory error or an XLA abort; `check_run` refuses it first with a
 `jvo.ResourceError` that gives the estimate and the limit.
 
@@ -10,10 +11,12 @@ The limit is ``JVO_MEMORY_LIMIT_GB`` from the environment, else `DEFAULT_MEMORY_
 The estimate is an approximation fitted to the peak resident memory of `jvo.simulate`
 (within a factor of about 1.5 for N = 100–600 and n = 4–10, every other agent a neighbour):
 
-    bytes ≈ 256 N² + runs · (64 R C + 320 n² N + 400 n T)
+    bytes ≈ 256 N² + runs · (64 R C + 320 n K N + 8 n² N + 400 n T)
 
 with C = 2N decision variables and R = 4N + |B| N M + N E rows per agent problem (|B|
-neighbours, M rows per velocity obstacle, E polygon edge and corner rows per step).
+neighbours, M rows per velocity obstacle, E polygon edge and corner rows per step), K the
+neighbour slots of the team step (n in the dense layout; at most n − 1 in the grid's, the
+largest |B_i| rounded up to a power of two) and 8 n² N the int64 warm-start sides.
 """
 
 from __future__ import annotations
@@ -64,6 +67,7 @@ def memory_estimate(
     n_sides: int = 2,
     obstacle_rows: int = 0,
     runs: int = 1,
+    slots: int | None = None,
 ) -> float:
     """Estimated peak memory [bytes] of ``runs`` closed loops run together (module docstring).
 
@@ -73,12 +77,14 @@ def memory_estimate(
         n_sides: M, rows per velocity obstacle (2, or 3 when truncated).
         obstacle_rows: E, polygon rows per prediction step (edges and corners of every polygon).
         runs: closed loops held in memory at once (a lockstep batch).
+        slots: K, neighbour slots per agent of the team step (default n, the dense layout).
     """
     n, N, T = float(n_agents), float(horizon), float(steps)
+    K = n if slots is None else float(slots)
     nb = n - 1.0 if n_neighbours is None else float(n_neighbours)
     rows = 4.0 * N + nb * N * n_sides + N * obstacle_rows
     cols = 2.0 * N
-    per_run = 64.0 * rows * cols + 320.0 * n * n * N + 400.0 * n * T
+    per_run = 64.0 * rows * cols + 320.0 * n * K * N + 8.0 * n * n * N + 400.0 * n * T
     return 256.0 * N * N + float(runs) * per_run
 
 
@@ -92,6 +98,7 @@ def check_run(
     n_sides: int = 2,
     obstacle_rows: int = 0,
     runs: int = 1,
+    slots: int | None = None,
 ) -> float:
     """Refuse a run whose `memory_estimate` exceeds `memory_limit`; return the estimate [bytes].
 
@@ -108,6 +115,7 @@ def check_run(
         n_sides=n_sides,
         obstacle_rows=obstacle_rows,
         runs=runs,
+        slots=slots,
     )
     limit = memory_limit()
     if need > limit:
@@ -126,10 +134,15 @@ def check_scenario(scenario, params, steps: int, runs: int = 1) -> float:
     """`check_run` for ``scenario`` (a `jvo.Scenario`) planned with ``params`` (a `jvo.Params`).
 
     The neighbour count is the worst case of the rule (``k_nearest`` for ``"knn"``, else every
-    other agent); each polygon of m vertices adds 2m rows per step (edges and corners).
+    other agent), and so are the slots of the team step's layout (`jvo.problem.default_capacity`:
+    n for the dense layout, else the neighbour count); each polygon of m vertices adds 2m rows
+    per step (edges and corners).
     """
+    from .problem import default_capacity
+
     n = scenario.n_agents
     nb = min(params.k_nearest, n - 1) if params.neighbours == "knn" else n - 1
+    slots = n if default_capacity(n, params) is None else max(nb, 1)
     rows = sum(2 * len(poly) for poly in scenario.obstacles)
     return check_run(
         n,
@@ -140,4 +153,5 @@ def check_scenario(scenario, params, steps: int, runs: int = 1) -> float:
         n_sides=params.n_sides,
         obstacle_rows=rows,
         runs=runs,
+        slots=slots,
     )

@@ -102,12 +102,12 @@ def test_knn_ties_are_broken_by_index():
 def test_overflow_is_flagged_reported_and_grown():
     rng = np.random.default_rng(4)
     n = 60
-    pos = np.concatenate([rng.uniform(0.0, 0.3, (40, 2)), rng.uniform(10.0, 30.0, (20, 2))])
+    pos = np.concatenate([rng.uniform(0.0, 0.3, (12, 2)), rng.uniform(10.0, 60.0, (48, 2))])
     vel, radii = np.zeros((n, 2)), np.full(n, 0.1)
     kw = dict(horizon_time=2.0, sensing_radius=1.0, k_nearest=3, ttc_margin=0.3, near_radius=1.0)
     sets = geometry.neighbour_candidates(pos, vel, radii, "ttc", cell_capacity=4, slots=8, **kw)
     assert bool(sets.overflow)
-    assert int(sets.need[0]) >= 40  # the cluster's cell
+    assert int(sets.need[0]) >= 12  # the cluster's cell
     # The team step inside jit keeps the flag, and the numpy hand-off refuses the arrays.
     params = jvo.Params(horizon=3)
     mats = qp_matrices(params)
