@@ -18,8 +18,9 @@ Per agent ``i`` (decision ``U = [u_0; …; u_{N-1}]``, ``2N`` entries):
   from x_1 along its velocity (see `stop_gain`). It keeps that braking manoeuvre out of the
   polygon, so an agent does not reach a speed at which no input can keep it out of a wall. The
   rows are the polygon's inflated geometry (no chance tightening: the stop point certifies a
-  manoeuvre, it is not a predicted position); they may be the first step's usable rows or their
-  neighbours by angle, so that a stop point may round a corner.
+  manoeuvre, it is not a predicted position), and they are the first step's usable rows, the
+  ones ``p_0`` already satisfies: the certificate needs ``p_1`` and ``s_1`` beside one edge, and
+  a stop point beside another edge (round a corner) lets the braking path cut that corner.
 
 `team_problems` returns these as arrays for the whole team (and any leading batch axes of runs);
 `jvo.planner` does the one numpy hand-off and builds `bnb.DisjunctiveQP` objects from them.
@@ -110,7 +111,7 @@ class TeamProblems(NamedTuple):
     obs_stop_lower: (..., n, O, E) [m] lower bounds of the rows ``(a_n · (LpSu_0 + c LvSu_0)) U``;
     obs_stop_active: (..., n, O) the group can be violated by some input in the box (all False
     when ``Params.stop_point`` is off); obs_stop_usable: (..., n, O, E) its rows: the first
-    step's usable rows and their angular neighbours (so the stop point may round a corner).
+    step's usable rows (the chord rule's: those ``p_0`` satisfies), as for ``p_1``.
     """
 
     q: jax.Array
@@ -273,24 +274,13 @@ def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats
     LsSu = mats.LpSu[0][None] + gain[:, None, None] * mats.LvSu[0][None]  # shape: (n, 2, nU)
     stop_spread = jnp.sum(jnp.abs(jnp.einsum("oed,idu->ioeu", normals, LsSu)), axis=-1)
     stop_min = -u_max[:, None, None] * stop_spread  # shape: (n, O, E)
-    stop_usable = first | _angular_neighbours(normals, valid, first)  # shape: (n, O, E)
+    # The rows of the positions' chord rule only: with the rows beside them by angle as well, a
+    # stop point past a corner (beside the next edge) accepts a braking path through the corner.
+    stop_usable = first  # shape: (n, O, E)
     stop_always = jnp.any(stop_usable & (stop_min >= stop_lower), axis=-1)  # shape: (n, O)
     stop_active = ~stop_always & s.stop_point
     stop_lower = jnp.where(valid[None], stop_lower, 0.0)
     return lower, backoff, ~always, obs_risk, usable, gain, stop_lower, stop_active, stop_usable
-
-
-def _angular_neighbours(normals, valid, rows):
-    """(n, O, E) the valid rows next (by the angle of the normal) to a row of ``rows`` (n, O, E):
-    the chamfer rows beside an edge, the edges beside a chamfer."""
-    ang = jnp.arctan2(normals[..., 1], normals[..., 0])  # shape: (O, E)
-    diff = jnp.mod(ang[:, None, :] - ang[:, :, None], 2 * jnp.pi)  # (O, E, E): from row e to f
-    pair = valid[:, :, None] & valid[:, None, :] & ~jnp.eye(valid.shape[1], dtype=bool)[None]
-    nxt = jnp.argmin(jnp.where(pair, diff, jnp.inf), axis=-1)  # shape: (O, E)
-    prv = jnp.argmin(jnp.where(pair, 2 * jnp.pi - diff, jnp.inf), axis=-1)
-    prev_in = jnp.take_along_axis(rows, jnp.broadcast_to(prv[None], rows.shape), axis=-1)
-    next_in = jnp.take_along_axis(rows, jnp.broadcast_to(nxt[None], rows.shape), axis=-1)
-    return valid[None] & (prev_in | next_in)  # row e's predecessor or successor is in ``rows``
 
 
 def _neighbour_sets(states, radii, s: _Static, capacity) -> geometry.NeighbourSets:

@@ -1,6 +1,8 @@
 """Polygon obstacles: edge and corner rows against an independent distance computation, the tightening, the
 group filter, the planner's optimum against SCIP, and a Monte-Carlo check of the chance constraint."""
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -475,20 +477,47 @@ def test_stop_point_certifies_a_braking_manoeuvre(vx, vy, ux, uy, angle, offset,
         v = v_next
 
 
-def test_stop_rows_are_the_usable_rows_and_their_angular_neighbours():
-    """A stop point may use the chord rule's rows and the rows beside them by angle: for a square
-    (edges then chamfers, `obs.pack`), an edge brings its two corner rows, a corner its two edges."""
-    from jvo.problem import _angular_neighbours
+def _square_clearance(points):
+    """(P,) Euclidean distance of points (P, 2) [m] outside SQUARE = [−1, 1]² (closed form; 0 inside)."""
+    out = np.maximum(np.abs(points) - 1.0, 0.0)
+    return np.hypot(out[:, 0], out[:, 1])
 
-    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
-    triangle = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    normals, _, valid = obs.pack([square, triangle])
-    rows = np.zeros((2, *valid.shape), bool)
-    rows[0, 0, 0] = True  # the square's bottom edge
-    rows[1, 0, 5] = True  # the square's corner at vertex 1, (2, 0)
-    rows[1, 1, 1] = True  # the triangle's hypotenuse
-    got = np.asarray(_angular_neighbours(normals, valid, rows))
-    assert set(np.flatnonzero(got[0, 0])) == {4, 5}  # corners at (0, 0) and (2, 0)
-    assert set(np.flatnonzero(got[1, 0])) == {0, 1}  # the bottom and right edges
-    assert set(np.flatnonzero(got[1, 1])) == {5, 6}  # corners at (1, 0) and (0, 1)
-    assert not np.any(got & ~valid[None])  # never a padding row
+
+@functools.cache
+def _square_planner():
+    scen = jvo.Scenario(starts=[[3.0, 0.0]], goals=[[-3.0, 0.5]], radii=[0.2], obstacles=(SQUARE,))
+    return jvo.Planner(jvo.Params(horizon=20, time_budget=60.0), scen)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0, 2 * np.pi), st.floats(0.0, 1.0), st.floats(0, 2 * np.pi), st.floats(0.0, 6.0))
+def test_stop_rows_certify_braking_past_corners(pos_angle, gap, vel_angle, speed):
+    """Every first input that the first step's polygon groups (positions and stop points) accept
+    leaves a braking manoeuvre whose path, sampled and between samples, clears the square, also
+    beside its corners. (A stop point beside the next edge round a corner certified a braking
+    path through that corner: from (1.70, 0) at (−1.34, −2.68) m/s it cut 0.044 m deep.)"""
+    planner = _square_planner()
+    params, r = planner.params, 0.2
+    tau, u_max = params.tau, params.u_max
+    p0 = np.array([np.cos(pos_angle), np.sin(pos_angle)]) * (1.0 + r + gap) * np.sqrt(2.0)
+    if _square_clearance(p0[None])[0] - r <= 1e-3:
+        return
+    v0 = speed * np.array([np.cos(vel_angle), np.sin(vel_angle)])
+    prob = planner.agent_problem(planner.team(np.concatenate([p0, v0])[None]), 0)
+    rows = jvo.fallback.first_step_rows(prob, 2, groups=(prob.group_step == 0) & (prob.group_obstacle >= 0))
+    grid = np.linspace(-u_max, u_max, 41)
+    u = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)
+    ok = rows.hard_margin(u) >= 0.0
+    if rows.ptr.size > 1:
+        ok &= rows.group_margin(u).min(axis=1) >= 0.0
+    u = u[ok]
+    p = p0 + tau * v0 + 0.5 * tau**2 * u  # x_1 of every accepted input, shape: (P, 2)
+    v = v0 + tau * u
+    gain = np.max(np.abs(v), axis=1, keepdims=True) / u_max + 0.5 * tau  # c̃ of `stop_gain`
+    points = [p]
+    for _ in range(int(np.ceil(1.5 * speed / (u_max * tau))) + 40):
+        brake = -v / (gain + 0.5 * tau)
+        points += [p + s * v + 0.5 * s**2 * brake for s in tau * np.array([0.25, 0.5, 0.75, 1.0])]
+        p, v = p + tau * v + 0.5 * tau**2 * brake, v + tau * brake
+    worst = _square_clearance(np.concatenate(points)).min(initial=np.inf) - r
+    assert worst >= -1e-9
