@@ -18,7 +18,7 @@ from ._errors import ParamsError, ScenarioError
 from .limits import check_run
 from .obstacles import band_limit, check_polygon, row_clearance, signed_distance
 
-__all__ = ["Scenario", "antipodal_circle", "corridor", "load", "random_team", "save"]
+__all__ = ["Scenario", "antipodal_circle", "circle_task", "corridor", "load", "random_team", "save"]
 
 
 MAX_COORDINATE = 1e6
@@ -202,6 +202,19 @@ class Scenario:
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+def circle_task(n: int) -> dict:
+    """The paper's antipodal-circle task for ``n`` agents, as `antipodal_circle` arguments plus
+    the horizon: the 20-agent circle (R 10 m, r 0.1 m, N 25, 12.5 s) for n >= 10, else the
+    4/6-agent comparison task (R 4 m, r 0.2 m, N 20, 5 s).
+
+    Returns:
+        dict with ``radius`` [m], ``agent_radius`` [m], ``horizon`` (steps) and ``duration`` [s].
+    """
+    if n >= 10:
+        return dict(radius=10.0, agent_radius=0.1, horizon=25, duration=12.5)
+    return dict(radius=4.0, agent_radius=0.2, horizon=20, duration=5.0)
 
 
 def antipodal_circle(

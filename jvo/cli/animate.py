@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .cli import POSITIVE, UsageError, int_range
+from .common import POSITIVE, UsageError, int_range
 
 _DESCRIPTION = """\
 Animate a run saved by `jvo run ... --out RUN_DIR` (its RUN_DIR/run.npz).

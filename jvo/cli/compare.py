@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .cli import POSITIVE, SEED, UsageError, _circle_defaults, _params, _setup_jax, int_range, output_folder
+from .common import POSITIVE, SEED, UsageError, int_range, output_folder, run_params, setup_jax
 
 
 def register(subparsers) -> None:
@@ -60,7 +60,7 @@ def _seeds(text: str) -> tuple[int, ...]:
 
 
 def cmd_compare(args) -> int:
-    _setup_jax()
+    setup_jax()
     import jvo
     from jvo import plot
     from jvo.baselines import comparison
@@ -72,7 +72,7 @@ def cmd_compare(args) -> int:
             f"--agent must be in [0, {args.agents - 1}] (--agents {args.agents}), got {args.agent}"
         )
     jvo.limits.check_run(args.agents, 1)
-    d = _circle_defaults(args.agents)
+    d = jvo.scenarios.circle_task(args.agents)
     radius = args.radius if args.radius is not None else d["radius"]
     agent_radius = args.agent_radius if args.agent_radius is not None else d["agent_radius"]
     horizon = args.horizon if args.horizon is not None else d["horizon"]
@@ -96,7 +96,7 @@ def cmd_compare(args) -> int:
             vo_inflation=None,
             noise=args.noise,
         )
-        params[name] = _params(ns, horizon)
+        params[name] = run_params(ns, horizon)
         steps = max(1, round(duration / params[name].tau))
         jvo.limits.check_scenario(scen, params[name], steps)
     out = output_folder(args.out or Path("runs") / f"compare_{scen.name}_seed{seeds[0]}")

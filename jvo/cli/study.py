@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from .cli import SEED, UsageError, int_range, output_folder
+from .common import SEED, UsageError, int_range, output_folder, setup_jax
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -37,10 +37,10 @@ def _split_top(text: str) -> list[str]:
     return [*parts, text[start:]]
 
 
-def _assignment(text: str, many: bool):
+def parse_assignment(text: str, many: bool):
     """``--set NAME=VALUE`` / ``--param NAME=V1,V2``: values parsed with the types of the
     `jvo.Params` field (`jvo.Params.parse_field`), hashable."""
-    from . import Params, ParamsError
+    from .. import Params, ParamsError
 
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE{'S' if many else ''}, got {text!r}")
@@ -94,7 +94,7 @@ def register(subparsers) -> None:
         "--param",
         action="append",
         default=[],
-        type=lambda t: _assignment(t, True),
+        type=lambda t: parse_assignment(t, True),
         metavar="NAME=V1,V2",
         help="sweep a jvo.Params field over values; repeatable",
     )
@@ -102,7 +102,7 @@ def register(subparsers) -> None:
         "--set",
         action="append",
         default=[],
-        type=lambda t: _assignment(t, False),
+        type=lambda t: parse_assignment(t, False),
         metavar="NAME=VALUE",
         help="fix a jvo.Params field for every run; repeatable",
     )
@@ -150,10 +150,9 @@ def register(subparsers) -> None:
 
 
 def cmd_noise(args) -> int:
-    from .cli import _setup_jax
 
-    _setup_jax()
-    from . import study
+    setup_jax()
+    from .. import study
 
     fixed = dict(args.set)
     if args.horizon is not None:
@@ -201,7 +200,7 @@ def cmd_noise(args) -> int:
 def _check_noise_args(args, spec, executor: str) -> None:
     """What ``jvo study noise`` can refuse before the first run: the executor's workers, the
     output folder, and every configuration's parameters and memory estimate."""
-    from . import limits
+    from .. import limits
 
     if executor == "processes" and args.workers is None:
         raise UsageError("--executor processes needs --workers K (an integer >= 1)")
@@ -213,7 +212,7 @@ def _check_noise_args(args, spec, executor: str) -> None:
 
 
 def _print_summary(out: Path, figures: bool) -> None:
-    from . import study
+    from .. import study
 
     table = study.load_table(out)
     if table is None or table.num_rows == 0:

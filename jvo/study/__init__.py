@@ -25,7 +25,6 @@ no authentication; use ``tls://`` with a ``distributed.security.Security`` (``ru
 from .._errors import StudyError as StudyError
 from .._errors import StudyWarning as StudyWarning
 from ._grid import Config as Config
-from ._grid import StudySpec as StudySpec
 from ._grid import Task as Task
 from ._grid import resolve_scenario as resolve_scenario
 from ._grid import run_seed as run_seed
@@ -34,6 +33,7 @@ from ._run import StudyResult as StudyResult
 from ._run import run_study as run_study
 from ._spec import Cell as Cell
 from ._spec import ResolvedSpec as ResolvedSpec
+from ._spec import StudySpec as StudySpec
 from ._spec import code_version as code_version
 from ._store import ResultStore as ResultStore
 from ._summary import format_markdown as format_markdown

@@ -38,9 +38,9 @@ import time
 import uuid
 from pathlib import Path
 
-from ._grid import StudySpec
+from ._spec import StudySpec
 from ._store import ResultStore
-from ._worker import _WORKER_ENV, init_worker, run_task
+from ._worker import WORKER_ENV, init_worker, run_task
 
 __all__ = ["EXECUTORS", "StudyResult", "run_study"]
 
@@ -66,8 +66,8 @@ class StudyResult:
 @contextlib.contextmanager
 def _worker_env():
     """Worker processes inherit one-thread BLAS/OpenMP/XLA and float64 JAX from this environment."""
-    old = {k: os.environ.get(k) for k in _WORKER_ENV}
-    env = dict(_WORKER_ENV)
+    old = {k: os.environ.get(k) for k in WORKER_ENV}
+    env = dict(WORKER_ENV)
     if old["XLA_FLAGS"]:
         env["XLA_FLAGS"] = f"{old['XLA_FLAGS']} {env['XLA_FLAGS']}"
     os.environ.update(env)

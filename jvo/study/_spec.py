@@ -26,12 +26,13 @@ import functools
 import hashlib
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ._grid import Config, StudySpec, Task, run_seed, scenario_file
+from ._grid import Config, Task, run_seed, scenario_file
 
-__all__ = ["Cell", "ResolvedSpec", "code_version", "differences", "resolve"]
+__all__ = ["Cell", "ResolvedSpec", "StudySpec", "code_version", "differences", "resolve"]
 
 _RESULT_FREE = ("runs", "batch_size")
 """Spec fields that do not change any row (left out of the configuration id)."""
@@ -264,3 +265,76 @@ def differences(old: dict, new: dict, where: str) -> list[str]:
     if not out:
         out.append(f"configuration id: {old.get('id')} in {where}, {new['id']} requested")
     return out
+
+
+@dataclasses.dataclass(frozen=True)
+class StudySpec:
+    """The grid of a study.
+
+    scenarios, planners: names; noise: W scales; grid: ``(field, values)`` pairs of `jvo.Params`
+    overrides, crossed; fixed: ``(field, value)`` overrides of every configuration; runs: runs
+    per configuration (run indices 0..runs-1); seed: the study seed; steps: control steps per
+    run (None: each scenario's duration); batch_size: runs per lockstep batch (one task).
+    """
+
+    scenarios: tuple[str, ...]
+    planners: tuple[str, ...] = ("ours",)
+    noise: tuple[float, ...] = (1.0,)
+    grid: tuple[tuple[str, tuple], ...] = ()
+    fixed: tuple[tuple[str, Any], ...] = ()
+    runs: int = 10
+    seed: int = 0
+    steps: int | None = None
+    batch_size: int = 4
+
+    def __post_init__(self):
+        from .._errors import ParamsError
+
+        if int(self.runs) != self.runs or self.runs < 1:
+            raise ParamsError(f"runs must be a positive integer, got {self.runs!r}.")
+        if int(self.batch_size) != self.batch_size or self.batch_size < 1:
+            raise ParamsError(f"batch_size must be a positive integer, got {self.batch_size!r}.")
+        if not self.scenarios or not self.planners or not self.noise:
+            raise ParamsError("a study needs at least one scenario, planner and noise scale.")
+        for s in self.noise:
+            if not float(s) > 0:
+                raise ParamsError(f"noise scales must be > 0, got {s!r}.")
+
+    def configs(self) -> list[Config]:
+        """Every configuration, in grid order (scenario, planner, noise, then the grid)."""
+        import itertools
+
+        names = [name for name, _ in self.grid]
+        cells = list(itertools.product(*(values for _, values in self.grid))) or [()]
+        out = []
+        for scen, planner, noise, cell in itertools.product(self.scenarios, self.planners, self.noise, cells):
+            params = dict(self.fixed)
+            params.update(zip(names, cell, strict=True))
+            out.append(Config(scen, planner, float(noise), tuple(sorted(params.items())), self.steps))
+        return out
+
+    def resolve(self):
+        """The resolved specification (`jvo.study.ResolvedSpec`): scenarios loaded and hashed,
+        parameters built, the code version and the configuration ids fixed."""
+        return resolve(self)
+
+    def tasks(self, done: set[str] = frozenset()) -> list[Task]:
+        """Batches of the runs not in ``done`` (run ids): `ResolvedSpec.tasks` of `resolve`."""
+        return self.resolve().tasks(done)
+
+    def to_dict(self) -> dict:
+        """The spec as JSON data (`from_dict` reads it back)."""
+        d = dataclasses.asdict(self)
+        d["grid"] = [[k, list(v)] for k, v in self.grid]
+        d["fixed"] = [list(p) for p in self.fixed]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StudySpec:
+        """The spec of a `to_dict` record."""
+        d = dict(d)
+        for k in ("scenarios", "planners", "noise"):
+            d[k] = tuple(d[k])
+        d["grid"] = tuple((k, tuple(v)) for k, v in d.get("grid", ()))
+        d["fixed"] = tuple((k, v) for k, v in d.get("fixed", ()))
+        return cls(**d)

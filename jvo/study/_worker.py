@@ -53,7 +53,7 @@ COLUMNS = (
 """The columns of a study's result table (one row per run). ``config_id`` (the prefix of
 ``run_id``) and ``study_config_id`` name the resolved configuration (``jvo.study._spec``)."""
 
-_WORKER_ENV = {
+WORKER_ENV = {
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",

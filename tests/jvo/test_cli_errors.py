@@ -215,7 +215,7 @@ def test_bnb_and_jvo_errors_share_the_base_the_cli_reports(monkeypatch, capsys):
     def raises(args):
         raise bnb.BnBError("const must be finite, got inf")
 
-    monkeypatch.setattr(cli, "cmd_plot", raises)
+    monkeypatch.setattr(cli.plot, "cmd_plot", raises)
     assert cli.main(["plot", "somewhere"]) == 2
     err = capsys.readouterr().err
     assert err.splitlines() == ["jvo plot: error: const must be finite, got inf"]
@@ -228,7 +228,7 @@ def test_an_unexpected_error_is_one_line_with_status_1(monkeypatch, capsys):
     def bug(args):
         raise ZeroDivisionError("division by zero")
 
-    monkeypatch.setattr(cli, "cmd_plot", bug)
+    monkeypatch.setattr(cli.plot, "cmd_plot", bug)
     assert cli.main(["plot", "x"]) == 1
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and "internal error ZeroDivisionError" in err and "-v" in err
@@ -236,13 +236,13 @@ def test_an_unexpected_error_is_one_line_with_status_1(monkeypatch, capsys):
 
 def test_set_parses_with_the_field_types_and_keeps_values_hashable():
     from jvo import study
-    from jvo._cli_study import _assignment
+    from jvo.cli.study import parse_assignment
 
-    assert _assignment("Q=[10,10,0.1,0.1]", False) == ("Q", (10, 10, 0.1, 0.1))
-    assert _assignment("horizon=8", False) == ("horizon", 8)
-    assert _assignment("vo_horizon=none", False) == ("vo_horizon", None)
-    assert _assignment("guide=false", False) == ("guide", False)
-    assert _assignment("Q=[1,1,1,1],[2,2,2,2]", True) == ("Q", ((1, 1, 1, 1), (2, 2, 2, 2)))
+    assert parse_assignment("Q=[10,10,0.1,0.1]", False) == ("Q", (10, 10, 0.1, 0.1))
+    assert parse_assignment("horizon=8", False) == ("horizon", 8)
+    assert parse_assignment("vo_horizon=none", False) == ("vo_horizon", None)
+    assert parse_assignment("guide=false", False) == ("guide", False)
+    assert parse_assignment("Q=[1,1,1,1],[2,2,2,2]", True) == ("Q", ((1, 1, 1, 1), (2, 2, 2, 2)))
     spec = study.StudySpec(scenarios=("circle2",), fixed=(("Q", (10, 10, 0.1, 0.1)),), runs=1)
     config = spec.configs()[0]
     hash(config)
