@@ -52,8 +52,9 @@ __all__ = [
 ]
 
 DENSE_MAX_AGENTS = 32
-"""Teams of at most this many agents use the dense layout (K = n): there the grid's sorts and
-gathers cost more than they save (``bench/results/scale``)."""
+"""Teams of at most this many agents use the dense layout (K = n): up to 20 agents both layouts
+cost the same within the timing noise, from 50 the grid's is several times cheaper
+(``bench/results/scale``); the dense layout also keeps one compiled step per team size."""
 
 
 class QPMatrices(NamedTuple):
