@@ -83,7 +83,7 @@ def main() -> int:
     us = np.stack([p.u for p in planner.plan_all(x0)])
     n, N = us.shape[:2]
     A, B = params.model.A, params.model.B
-    Ph, Wh = rollouts._sqrt_psd(params.P), rollouts._sqrt_psd(params.W)
+    Ph, Wh = rollouts.sampling._sqrt_psd(params.P), rollouts.sampling._sqrt_psd(params.W)
     key = jax.random.key(0)
 
     def jax_fn():

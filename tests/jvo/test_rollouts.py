@@ -61,15 +61,15 @@ def test_rollout_mean_and_covariance_match_the_prediction():
 def test_noise_map_equals_the_step_by_step_recursion():
     """mean + G z (the rollout's one matrix product) against x_{k+1} = A x_k + B u_k + W^½ z_{k+1}."""
     params = jvo.Params(horizon=7, P=(1e-2, 2e-2, 3e-2, 4e-2))
-    A, B, Ph, Wh = (np.asarray(a) for a in rollouts._model_arrays(params))
+    A, B, Ph, Wh = (np.asarray(a) for a in rollouts.sampling._model_arrays(params))
     rng = np.random.default_rng(3)
     x0, us, z = rng.normal(size=4), rng.normal(size=(7, 2)), rng.normal(size=(8, 4))
     x, ref = x0 + Ph @ z[0], []
     for k in range(7):
         x = A @ x + B @ us[k] + Wh @ z[k + 1]
         ref.append(x)
-    G = np.asarray(rollouts._noise_map(*(jax.numpy.asarray(a) for a in (A, Ph, Wh)), 7))
-    mean = np.asarray(rollouts._mean_paths(x0[None], us[None], A, B))[0]
+    G = np.asarray(rollouts.sampling._noise_map(*(jax.numpy.asarray(a) for a in (A, Ph, Wh)), 7))
+    mean = np.asarray(rollouts.sampling._mean_paths(x0[None], us[None], A, B))[0]
     np.testing.assert_allclose(mean + np.einsum("kxjy,jy->kx", G, z), np.array(ref), atol=1e-12)
 
 
@@ -158,7 +158,7 @@ def test_rows_of_an_obstacle_map_are_within_their_bounds():
     from pathlib import Path
 
     scen = jvo.scenarios.load(Path(__file__).resolve().parents[2] / "scenarios" / "corridor.toml")
-    params = scen.params()
+    params = scen.params(time_budget=60.0)  # the hard optimum, however loaded the machine
     planner = jvo.Planner(params, scen)
     states = scen.initial_states.copy()
     states[:, 3] = 1.0  # moving into the corridor
