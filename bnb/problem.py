@@ -156,10 +156,12 @@ class DisjunctiveQP:
         P: (n, n) symmetric positive semidefinite Hessian (within a relative 1e-9).
         q: (n,) linear cost.
         A: (m, n) constraint rows.
-        l, u: (m,) row bounds, l ≤ u, ±inf for "no bound".
+        l: (m,) lower row bounds, l ≤ u, −inf for "no bound".
+        u: (m,) upper row bounds, +inf for "no bound".
         groups: sequence of n_groups non-empty int arrays of row indices into A, disjoint; or a
             (G, M) int array of equal-sized groups; or a `Groups` (CSR) tuple.
-        lb, ub: (n,) variable box (default: unbounded).
+        lb: (n,) lower end of the variable box (default: unbounded).
+        ub: (n,) upper end of the variable box (default: unbounded).
         const: constant added to the objective.
 
     Attributes beyond the arguments: `group_rows` (flat row indices) and `group_ptr`

@@ -38,8 +38,10 @@ def closest_approach(p0, p1, q0, q1) -> np.ndarray:
     """Minimum distance between two points moving linearly over the same interval.
 
     Args:
-        p0, p1: (..., 2) [m] first point at the start and end of the interval.
-        q0, q1: (..., 2) [m] second point at the start and end; all four broadcast together.
+        p0: (..., 2) [m] first point at the start of the interval.
+        p1: (..., 2) [m] first point at its end.
+        q0: (..., 2) [m] second point at the start; all four broadcast together.
+        q1: (..., 2) [m] second point at the end.
 
     Returns:
         (...) float64 [m]: ``min_{s in [0,1]} ||(p0 + s(p1-p0)) - (q0 + s(q1-q0))||``.
@@ -159,7 +161,8 @@ def segment_polygon_clearance(a, b, poly) -> np.ndarray:
     the boundary inside (``max_n a_nᵀp - b_n`` there, for unit outward normals ``a_n``).
 
     Args:
-        a, b: (..., 2) float64 [m] segment ends (broadcast together).
+        a: (..., 2) float64 [m] segment starts (broadcast with ``b``).
+        b: (..., 2) float64 [m] segment ends.
         poly: (m, 2) float64 [m] vertices of a convex polygon, CCW (clockwise is accepted).
 
     Returns:

@@ -180,7 +180,8 @@ def segment_distance(a, b, obstacles) -> np.ndarray:
     """Exact Euclidean distance from segments to convex polygons (0 when they touch or cross).
 
     Args:
-        a, b: (S, 2) float64 [m] segment ends (a point when ``a == b``).
+        a: (S, 2) float64 [m] segment starts.
+        b: (S, 2) float64 [m] segment ends (a point when ``a == b``).
         obstacles: sequence of O (m_o, 2) CCW convex polygons [m].
 
     Returns:

@@ -151,8 +151,13 @@ def deadlocks(
     A run shorter than one window has no window, so no deadlock.
 
     Args:
-        states: (T+1, n, >=2) float64 [m]; goals: (n, 2) float64 [m]; tau: sampling time [s].
-        window [s], speed [m/s], far [m], progress [m]: the thresholds above.
+        states: (T+1, n, >=2) float64 [m].
+        goals: (n, 2) float64 [m].
+        tau: sampling time [s].
+        window: the window length above [s].
+        speed: the net-speed threshold above [m/s].
+        far: the goal-distance threshold above [m].
+        progress: the progress threshold above [m].
 
     Returns:
         A `Deadlocks`; ``time_s`` counts each step covered by some stuck window once.

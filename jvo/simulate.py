@@ -345,7 +345,8 @@ def simulate(
             and ``reset()``; ``name`` labels the run.
         steps: number of control steps T (duration T·tau).
         seed: the run's seed; all noise derives from it (see `noise_samples`).
-        W, P: plant process / observation noise covariances (default: the planner's).
+        W: plant process noise covariance (default: the planner's).
+        P: plant observation noise covariance (default: the planner's).
         progress: show a progress bar over steps (tqdm).
         record_plans: also record every plan's predicted positions (``Run.plans``, (T, n, N, 2)
             [m]; 8·T·n·N·2 bytes), which `jvo.animate` draws.
@@ -507,7 +508,8 @@ def simulate_batch(
         planners: B distinct planner objects (each holds its run's warm-start state).
         steps: control steps T of every run.
         seeds: B run seeds (noise from `noise_samples`).
-        W, P: plant noise covariances (default: each planner's).
+        W: plant process noise covariance (default: each planner's).
+        P: plant observation noise covariance (default: each planner's).
         progress: a progress bar over steps.
 
     Returns:

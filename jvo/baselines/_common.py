@@ -61,7 +61,10 @@ def preferred_velocities(positions, goals, v_max: float, tau: float, speed: str 
     the MPC planners' bound) or the disc ``‖v‖ ≤ v_max`` (``speed="disc"``, ORCA's).
 
     Args:
-        positions, goals: (n, 2) [m]; v_max [m/s]; tau [s].
+        positions: (n, 2) [m].
+        goals: (n, 2) [m].
+        v_max: [m/s].
+        tau: [s].
 
     Returns:
         (n, 2) [m/s].
