@@ -130,37 +130,35 @@ def test_overflow_is_flagged_reported_and_grown():
     np.testing.assert_array_equal(dense_layout(grown).mask, dense.mask)
 
 
-def _closed_loop(params, scen, states, capacity, steps):
-    """Inputs (steps, n, N, 2) of ``steps`` noiseless control steps with the team arrays in the
-    given layout; whether some step used fewer slots than agents, and read the grid's cells."""
-    planner = jvo.Planner(params, scen)
-    A, B = params.model.A, params.model.B
-    us, compact, grid_used = [], False, False
-    x = states.copy()
-    for _ in range(steps):
-        inputs = planner._team_inputs(x)
-        team = _to_numpy(team_problems(x, mats=planner.mats, params=params, capacity=capacity, **inputs))
-        compact |= team.neighbours.shape[1] < scen.n_agents
-        grid_used |= team.neighbours.shape[1] < scen.n_agents and team.layout_need[0] > 0
-        plans = planner.plan_team(team, x)
-        u0 = np.stack([p.u[0] for p in plans])
-        us.append(np.stack([p.u for p in plans]))
-        x = x @ A.T + u0 @ B.T
-    return np.stack(us), compact, grid_used
-
-
 @pytest.mark.parametrize("scene", ["circle", "blocks_swap"])
 def test_planner_plans_the_same_through_both_layouts(scene):
+    """Each control step of a noiseless closed loop (driven by the dense layout's plans) is planned
+    twice from the same states, by two planners with their own warm starts: once from the dense
+    layout and once from the grid's. The arrays agree to the last bits (XLA may round a
+    differently shaped array differently), so the plans agree to solver tolerance; the loop
+    follows the dense plans, since an ulp can flip a B&B side and two separate loops diverge."""
     params = jvo.Params(horizon=6, time_budget=60.0, time_limit=30.0)
     if scene == "circle":
         scen = jvo.scenarios.antipodal_circle(40, 4.0, 0.2)
     else:
         scen = jvo.scenarios.load(SUITE / "blocks_swap.toml")
-    states = scen.initial_states
-    dense, _, _ = _closed_loop(params, scen, states, None, 6)
-    grid, compact, grid_used = _closed_loop(params, scen, states, (1, 2), 6)
+    dense_planner, grid_planner = jvo.Planner(params, scen), jvo.Planner(params, scen)
+    A, B = params.model.A, params.model.B
+    x = scen.initial_states.copy()
+    compact = grid_used = False
+    for _ in range(6):
+        inputs = dense_planner._team_inputs(x)
+        mats = dense_planner.mats
+        dense = _to_numpy(team_problems(x, mats=mats, params=params, capacity=None, **inputs))
+        grid = _to_numpy(team_problems(x, mats=mats, params=params, capacity=(1, 2), **inputs))
+        compact |= grid.neighbours.shape[1] < scen.n_agents
+        grid_used |= grid.neighbours.shape[1] < scen.n_agents and grid.layout_need[0] > 0
+        np.testing.assert_array_equal(dense_layout(grid).mask, dense.mask)
+        u_dense = np.stack([p.u for p in dense_planner.plan_team(dense, x)])
+        u_grid = np.stack([p.u for p in grid_planner.plan_team(grid, x)])
+        np.testing.assert_allclose(u_grid, u_dense, rtol=0.0, atol=1e-7)
+        x = x @ A.T + u_dense[:, 0] @ B.T
     assert compact
     # 40 agents: some step read the grid's cells (9 per agent's 3 x 3 cells < n places); the 16 of
     # blocks_swap share cells, so every agent is read and only the slots are compacted.
     assert grid_used or scene != "circle"
-    np.testing.assert_allclose(grid, dense, rtol=0.0, atol=1e-7)
