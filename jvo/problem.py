@@ -510,8 +510,8 @@ def team_problems(
     agent, or, for small teams and the rule ``"all"``, from the dense filter with K = n
     (`default_capacity`). The sets are the same either way. When a step needs more room than
     the capacity, the result's ``overflow`` is set. Outside a trace the sets are first computed
-    alone and the capacity grown (`grow_capacity`) until they fit, or until K would reach n/2,
-    where the dense layout takes over: the layout is a function of the data. A traced caller
+    alone and the capacity grown (`grow_capacity`) until they fit: the layout is a function of
+    the data. A traced caller
     (inside ``jit``) gets `default_capacity` or the given one and must check ``overflow``.
 
     Args:
@@ -553,8 +553,5 @@ def team_problems(
         n = jnp.shape(radii)[-1]
         while np.any(overflow):
             capacity = grow_capacity(capacity, need, n)
-            if 2 * capacity[1] >= n:  # the sets hold half the team: the dense layout is cheaper
-                capacity = None
-                break
             need, overflow = jax.device_get(_layout_need(states, radii, static, capacity))
     return _team_batched(*args, static, capacity)
