@@ -46,6 +46,11 @@ class Outcome:
     unresolved: bool = False
 
 
+_NODE_GAP = 1e-5
+"""Largest relative gap between a relaxed point's objective and its node's dual bound for which
+the point is taken as the node's optimum (its leaf test and branching use it)."""
+
+
 class Tree:
     """State of one search; see module docstring."""
 
@@ -286,6 +291,18 @@ class Tree:
         if res.status is not QPStatus.SOLVED:
             return self._troubled(fixed, excluded, res, l, u, key, rows)
         bound = max(self._bound(l, u, res.x, res.z[: prob.m]), key)
+        if not self._gap_closed(res.x, bound):
+            # "Solved" with a primal objective far above its own dual bound: the point is not the
+            # node's optimum (ProxQP on the reduced rows of an LP-like node can stop at one), and
+            # a leaf there would close the node above its bound. The model over every row, cold,
+            # settles these; else the node is handled as unsolved (branched, never closed).
+            full = self._qp(l, u, None, rows=None)
+            if full.status is not QPStatus.SOLVED:
+                return self._troubled(fixed, excluded, res, l, u, key, rows)
+            full_bound = max(self._bound(l, u, full.x, full.z[: prob.m]), key)
+            if not self._gap_closed(full.x, full_bound):
+                return self._troubled(fixed, excluded, full, l, u, key, rows)
+            res, bound = full, full_bound
         if fixed.size == 0:
             self.root_bound = bound
         if bound >= self.threshold():
@@ -311,6 +328,12 @@ class Tree:
         z[rows] = pol.z[: rows.size]
         z[m:] = pol.z[rows.size :]
         return QPResult(QPStatus.SOLVED, pol.x, z, 0, 0.0)
+
+    def _gap_closed(self, x, bound: float) -> bool:
+        """Whether a node's relaxed point x is near its optimum: its objective is within
+        `_NODE_GAP` (relative) of the node's dual bound (weak duality: never below it). ProxQP's
+        accurate answers leave gaps below 1e-6 relative; a stalled one can leave 0.5."""
+        return self.prob.objective(x) - bound <= max(self.gap_tol, _NODE_GAP) * max(1.0, abs(bound))
 
     def _bound(self, l, u, x, z) -> float:
         p = self.prob

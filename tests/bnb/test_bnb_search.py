@@ -63,6 +63,9 @@ small_problems = st.builds(
 # A semidefinite 1-variable case that CI found when the reference fell back to ProxQP (daqp was
 # not a test dependency) and wrongly called every side combination infeasible.
 @example(prob=_small(seed=4_133_228_370, box=2.0, psd=True))
+# An LP-like node (P = 0, one free group) whose reduced-row relaxation ProxQP called solved at a
+# point 0.57 above its own dual bound: that point was taken for a leaf and closed the root.
+@example(prob=_small(seed=189_050, box=1.0, psd=True))
 def test_matches_brute_force(prob):
     _check_against_brute(prob)
 
