@@ -42,15 +42,11 @@ def options(horizon: int) -> dict:
         "ttc-trunc-nrisk": dict(
             lead, vo_horizon=T, ttc_window=horizon * 0.05 + T, risk_allocation="neighbour"
         ),
-        "ttc-cap5": dict(lead, tightening_steps=5),
         "ttc-nrisk": dict(lead, risk_allocation="neighbour"),
         "ttc-early": dict(lead, ttc_margin=0.3, ttc_window=2.0),
         "ttc-early-nrisk": dict(lead, ttc_margin=0.3, ttc_window=2.0, risk_allocation="neighbour"),
         "ttc-early-nrisk-trunc": dict(
             lead, ttc_margin=0.3, ttc_window=2.0 + T, risk_allocation="neighbour", vo_horizon=T
-        ),
-        "ttc-early-nrisk-cap5": dict(
-            lead, ttc_margin=0.3, ttc_window=2.0, risk_allocation="neighbour", tightening_steps=5
         ),
         "default": None,  # jvo.Params() as shipped
     }

@@ -89,7 +89,6 @@ def agent_arrays(states, refs, radii, deltas, params: Params, agent: int) -> dic
     backoff = np.zeros((n, N, M))
     lower = np.zeros((n, N, M))
     overlap = np.zeros((n, N), dtype=bool)
-    K = p.tightening_steps
     for j in range(n):
         for k in range(N):
             t = (k + 1) * tau
@@ -108,7 +107,7 @@ def agent_arrays(states, refs, radii, deltas, params: Params, agent: int) -> dic
             if p.vo_horizon is not None:
                 Ns.append(p_hat)
                 cs.append(p_hat @ vel[j] - (d - r) / p.vo_horizon)
-            Sv = m.Lv @ Sigma[min(k, K - 1) if K else k] @ m.Lv.T
+            Sv = m.Lv @ Sigma[k] @ m.Lv.T
             v_free = m.Lv @ Sx[k] @ x0
             for mm in range(M):
                 normals[j, k, mm] = Ns[mm]

@@ -36,7 +36,6 @@ _RULES = {
     "delta": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
     "epsilon": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
     "risk_allocation": ("'paper' or 'neighbour'", lambda v: v in ("paper", "neighbour")),
-    "tightening_steps": ("an integer >= 1", lambda v: v >= 1),
     "neighbours": (f"one of {', '.join(map(repr, NEIGHBOUR_RULES))}", lambda v: v in NEIGHBOUR_RULES),
     "sensing_radius": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
     "k_nearest": ("an integer >= 1", lambda v: v >= 1),
@@ -45,9 +44,7 @@ _RULES = {
     "ttc_window": ("a positive finite number of seconds", _positive),
     "vo_inflation": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
     "vo_horizon": ("a positive finite number of seconds", _positive),
-    "big_m": ("a positive finite number", _positive),
     "node_limit": ("an integer >= 1", lambda v: v >= 1),
-    "feasibility_node_limit": ("an integer >= 1", lambda v: v >= 1),
     "soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
     "time_limit": ("a positive finite number of seconds", _positive),
     "soft_weight": ("a positive finite number", _positive),
@@ -55,6 +52,27 @@ _RULES = {
     "guide_lookahead": ("a positive finite number of metres", _positive),
     "fallback_node_limit": ("an integer >= 1", lambda v: v >= 1),
 }
+REMOVED_FIELDS = {
+    "big_m": "removed: the big-M export takes its M as an argument (`bnb.DisjunctiveQP.to_big_m(M)`)",
+    "feasibility_node_limit": (
+        "removed: the real-time budget `time_budget` now ends the hard search, and `node_limit` bounds it"
+    ),
+    "tightening_steps": (
+        "removed: capping the covariance of the back-off held no risk guarantee beyond the cap; "
+        "the tightening follows the propagated covariance at every step"
+    ),
+}
+"""Fields of earlier versions, with what replaced them (scenario files and ``--set`` name them)."""
+
+
+def check_field_name(name: str, names) -> None:
+    """Raise `ParamsError` unless ``name`` is one of ``names``; a removed field gets its own note."""
+    if name in REMOVED_FIELDS:
+        raise ParamsError(f"jvo.Params.{name} was {REMOVED_FIELDS[name]}.")
+    if name not in names:
+        raise ParamsError(f"unknown Params field {name!r}; the fields are: {', '.join(names)}.")
+
+
 _KIND_WORDS = {int: "an integer", float: "a number", bool: "True or False", str: "a string"}
 
 
@@ -156,9 +174,6 @@ class Params:
         delta: per-agent per-step VO risk bound δ_i in (0, 0.5).
         epsilon: per-agent per-step obstacle risk bound ε_i in (0, 0.5).
         risk_allocation: ``"paper"`` (δ_i / 2|B_i|) or ``"neighbour"`` (δ_i / |B_i|); see `jvo.risk`.
-        tightening_steps: if set, the covariance used for the back-off stops growing after this
-            many steps (``Σ_min(k, K)``): the far horizon is planned with the risk bound of step K.
-            Not a guarantee beyond K; off (None) by default.
 
     Neighbour set B_i (SPEC §3):
         neighbours: ``"all"`` (the paper), ``"radius"`` (within ``sensing_radius``), ``"knn"``
@@ -173,13 +188,7 @@ class Params:
             disjunction ("no collision within T at constant velocity"). None: the paper's cone.
 
     Solver:
-        big_m: M of the big-M export (1e4).  node_limit, time_limit [s]: B&B limits per solve.
-        feasibility_node_limit: when set, the hard B&B goes soft after this many nodes without a
-            feasible plan (default None: only ``node_limit`` and ``time_limit``). Proving
-            infeasibility took up to ~900 nodes (about 1 s) while every feasible hard problem of
-            circle6 (seeds 0–2) and circle20 (seed 0) needed at most 268 nodes, so 200 saves time;
-            but in one of 48 noise-study runs (circle6, W/4) the extra soft steps it caused ended
-            in a collision that the default avoids, so it is off by default.
+        node_limit, time_limit [s]: B&B limits per solve.
         branch_by_step: until the hard B&B has a plan, branch on the earliest prediction step's
             violated groups first (`bnb.solve` ``priorities``). An infeasible problem is then
             usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
@@ -219,7 +228,6 @@ class Params:
     delta: float = 0.1
     epsilon: float = 0.01
     risk_allocation: str = "neighbour"
-    tightening_steps: int | None = None
     neighbours: str = "ttc"
     sensing_radius: float = 1.0
     k_nearest: int = 6
@@ -228,9 +236,7 @@ class Params:
     ttc_window: float | None = 2.0
     vo_inflation: float = 0.1
     vo_horizon: float | None = None
-    big_m: float = 1e4
     node_limit: int = 5000
-    feasibility_node_limit: int | None = None
     branch_by_step: bool = True
     soft_node_limit: int = 50
     time_limit: float = 1.0
@@ -263,7 +269,6 @@ class Params:
             vo_inflation=0.0,
             vo_horizon=None,
             risk_allocation="paper",
-            tightening_steps=None,
         )
         literal.update(overrides)
         return cls(**literal)
@@ -284,8 +289,7 @@ class Params:
                 message names the field and what it accepts.
         """
         names = [f.name for f in dataclasses.fields(cls) if f.name != "model"]
-        if name not in names:
-            raise ParamsError(f"unknown Params field {name!r}; the fields are: {', '.join(names)}.")
+        check_field_name(name, names)
         scalar = _scalar_fields().get(name)
         if scalar is not None:
             return _parse_text(name, text, *scalar)
@@ -305,6 +309,9 @@ class Params:
 
     def replace(self, **changes) -> Params:
         """A copy with some fields changed (validated again)."""
+        names = [f.name for f in dataclasses.fields(self)]
+        for name in changes:
+            check_field_name(name, names)
         if "tau" in changes and "model" not in changes:
             changes["model"] = None
         return dataclasses.replace(self, **changes)

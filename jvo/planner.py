@@ -438,7 +438,6 @@ class Planner:
                 warm_sides=warm,
                 node_limit=p.node_limit,
                 time_limit=min(p.time_limit, 0.5 * p.time_budget),
-                incumbent_node_limit=p.feasibility_node_limit,
                 priorities=prob.group_step if p.branch_by_step else None,
             )
             nodes, qp_solves = sol.nodes, sol.qp_solves

@@ -63,7 +63,7 @@ class QPMatrices(NamedTuple):
     Sx: (N, nx, nx); Su: (N, nx, nU); H: (nU, nU) cost Hessian; Qbar: (N, nx, nx) stage weights
     (Q for k < N, QN at k = N); LvSx: (N, 2, nx); LvSu: (N, 2, nU); reach: (N, 2) [m/s] largest
     velocity change reachable by step k with ``|u| ≤ u_max``; SigmaV: (N, 2, 2) velocity covariance
-    used for the back-off (capped at ``tightening_steps``); SigmaP: (N, 2, 2) position covariance
+    used for the back-off; SigmaP: (N, 2, 2) position covariance
     (never capped: obstacle rows keep their guarantee at every step); LpSx: (N, 2, nx);
     LpSu: (N, 2, nU).
     """
@@ -182,10 +182,7 @@ def qp_matrices(params: Params) -> QPMatrices:
     H = 0.5 * (H + H.T)
     Lv, Lp = jnp.asarray(m.Lv), jnp.asarray(m.Lp)
     LvSu = jnp.einsum("ax,kxu->kau", Lv, Su)
-    steps = jnp.arange(N)
-    if params.tightening_steps is not None:
-        steps = jnp.minimum(steps, params.tightening_steps - 1)
-    SigmaV = jnp.einsum("ax,kxy,by->kab", Lv, Sigma, Lv)[steps]
+    SigmaV = jnp.einsum("ax,kxy,by->kab", Lv, Sigma, Lv)
     SigmaP = jnp.einsum("ax,kxy,by->kab", Lp, Sigma, Lp)
     return QPMatrices(
         Sx=Sx,

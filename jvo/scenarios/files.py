@@ -232,6 +232,10 @@ def load(path) -> Scenario:
             except ScenarioError as exc:
                 raise ScenarioError(f"{path}: {exc}") from None
     planner = data.get("planner", {})
+    from ..params import REMOVED_FIELDS
+
+    for name in set(planner) & set(REMOVED_FIELDS) if isinstance(planner, dict) else ():
+        rd.fail(f"planner.{name}", f"jvo.Params.{name} was {REMOVED_FIELDS[name]}")
     rd.keys(planner, set(_params_fields()), "planner")
     noise = data.get("noise", {})
     rd.keys(noise, _NOISE_KEYS, "noise")

@@ -5,6 +5,7 @@ import pytest
 
 import jvo
 from jvo import limits
+from jvo.params import REMOVED_FIELDS
 
 
 @pytest.mark.parametrize(
@@ -18,7 +19,7 @@ from jvo import limits
         (dict(delta=np.nan), r"delta must be a number in \(0, 0.5\)"),
         (dict(tau=True), r"tau must be a positive finite number"),
         (dict(vo_horizon="1"), r"vo_horizon must be None or a positive finite number"),
-        (dict(tightening_steps=0), r"tightening_steps must be None or an integer >= 1"),
+        (dict(ttc_window=0.0), r"ttc_window must be None or a positive finite number"),
         (dict(neighbours=3), r"neighbours must be one of 'all', 'radius', 'knn', 'ttc'"),
         (dict(guide=1), r"guide must be True or False"),
         (dict(Q="abc"), r"Q must be a \(4, 4\) matrix or a diagonal of 4 numbers"),
@@ -126,3 +127,19 @@ def test_scenario_save_writes_through_a_unique_temporary_file(tmp_path):
     assert other.read_text() == "busy"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml", "s.toml.tmp"]
     assert jvo.scenarios.load(path).n_agents == 2
+
+
+@pytest.mark.parametrize("name", sorted(REMOVED_FIELDS))
+def test_removed_params_fields_say_what_replaced_them(name, tmp_path):
+    """A field of an earlier version, in ``replace``, ``--set`` text or a scenario file, is
+    refused with the note of `jvo.params.REMOVED_FIELDS`, not as an unknown name."""
+    note = REMOVED_FIELDS[name]
+    with pytest.raises(jvo.ParamsError, match=f"jvo.Params.{name} was removed"):
+        jvo.Params().replace(**{name: 1})
+    with pytest.raises(jvo.ParamsError, match="was removed"):
+        jvo.Params.parse_field(name, "1")
+    path = tmp_path / "old.toml"
+    path.write_text(f"[planner]\n{name} = 1\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [1.0, 0.0]\n")
+    with pytest.raises(jvo.ScenarioError) as err:
+        jvo.scenarios.load(path)
+    assert name in str(err.value) and note.split(":")[0] in str(err.value)

@@ -324,7 +324,7 @@ def test_plan_with_obstacles_is_optimal_against_scip():
             if sol.status == bnb.Status.INFEASIBLE:
                 continue
             assert sol.status == bnb.Status.OPTIMAL
-            ref = scip_big_m(prob.qp, M=params.big_m, time_limit=120.0)
+            ref = scip_big_m(prob.qp, M=1e4, time_limit=120.0)
             assert ref.status == "optimal"
             assert sol.objective == pytest.approx(ref.objective, rel=1e-6, abs=1e-6)
             checked += 1

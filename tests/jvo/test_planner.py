@@ -56,7 +56,7 @@ def test_plan_is_optimal_against_scip(params):
             if sol.status == bnb.Status.INFEASIBLE:
                 continue
             assert sol.status == bnb.Status.OPTIMAL
-            assert sol.objective == pytest.approx(scip_optimum(prob.qp, params.big_m), rel=1e-6)
+            assert sol.objective == pytest.approx(scip_optimum(prob.qp, 1e4), rel=1e-6)
             # The planner's own plan (no warm start) reaches the same optimum.
             planner.reset()
             assert planner.plan(states, agent).objective == pytest.approx(sol.objective, rel=1e-6)
@@ -190,13 +190,6 @@ def test_without_any_b_and_b_answer_the_plan_is_the_exact_first_step_then_brakin
         speeds = np.linalg.norm(plan.x[1:, 2:], axis=1)
         assert np.all(np.diff(speeds) <= 1e-12)  # the later inputs brake
         assert np.all(np.abs(plan.u) <= params.u_max + 1e-9)
-
-
-def test_feasibility_node_limit_is_off_by_default_and_validated():
-    assert jvo.Params().feasibility_node_limit is None
-    assert jvo.Params(feasibility_node_limit=200).feasibility_node_limit == 200
-    with pytest.raises(jvo.ParamsError, match="feasibility_node_limit"):
-        jvo.Params(feasibility_node_limit=0)
 
 
 def test_branch_by_step_is_validated_and_never_changes_an_optimum():

@@ -43,7 +43,6 @@ def _team_inputs(rng, n, spread=3.0, speed=3.0):
             k_nearest=2,
             vo_horizon=1.5,
             risk_allocation="neighbour",
-            tightening_steps=2,
         ),
         jvo.Params(horizon=3, neighbours="radius", sensing_radius=2.5),
     ],
