@@ -21,7 +21,7 @@ from ._threads import single_threaded_blas
 from .limits import check_scenario
 from .scenarios import Scenario
 
-__all__ = ["Run", "noise_samples", "simulate", "simulate_batch"]
+__all__ = ["Run", "can_lockstep", "lockstep_teams", "noise_samples", "simulate", "simulate_batch"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -445,7 +445,7 @@ def lockstep_teams(planners: Sequence, states) -> list:
     states = np.asarray(states, dtype=np.float64)
     if states.shape[0] != len(planners) or not planners:
         raise ValueError(f"states must have shape (B={len(planners)}, n, nx), got {states.shape}.")
-    if not _can_lockstep(planners):
+    if not can_lockstep(planners):
         raise ValueError("lockstep_teams needs jvo.Planner objects with one formulation and team size.")
     for p, x in zip(planners, states, strict=True):
         p._check(x)
@@ -468,8 +468,9 @@ def lockstep_teams(planners: Sequence, states) -> list:
     return [TeamProblems(*(a[b] for a in out)) for b in range(len(planners))]
 
 
-def _can_lockstep(planners: Sequence) -> bool:
-    """All planners expose the team step (`jvo.Planner`) with one formulation and team size."""
+def can_lockstep(planners: Sequence) -> bool:
+    """Whether `simulate_batch` can run ``planners`` (B,) in lockstep, one batched team step for
+    all runs: every one is a `jvo.Planner` with the same formulation and team size."""
     if not all(
         hasattr(p, "plan_team") and hasattr(p, "_team_inputs") and hasattr(p, "mats") for p in planners
     ):
@@ -538,7 +539,7 @@ def simulate_batch(
         noise.append(noise_samples(seed, steps, scen.n_agents, Wb, Pb))
         planner.reset()
         recs.append(_Recorder(scen, steps, model))
-    lockstep = _can_lockstep(planners)
+    lockstep = can_lockstep(planners)
     iterator = range(steps)
     if progress:
         from tqdm.auto import tqdm

@@ -165,12 +165,12 @@ def run_task(payload: dict) -> dict:
     _ensure_x64(payload.get("configure_jax", False))
     _check_code_version(payload["code_version"])
     from ..registry import make_planner
-    from ..simulate import _can_lockstep, lockstep_teams, simulate_batch
+    from ..simulate import can_lockstep, lockstep_teams, simulate_batch
 
     task, scen, params, steps = payload["task"], payload["scenario"], payload["params"], payload["steps"]
     config = task.config
     planners = [make_planner(config.planner, params, scen) for _ in task.run_indices]
-    if _can_lockstep(planners):  # compile the batched step outside the timed runs
+    if can_lockstep(planners):  # compile the batched step outside the timed runs
         lockstep_teams(planners, np.stack([scen.initial_states] * len(planners)))
     runs = simulate_batch(scen, planners, steps, task.seeds)
     rows = [run_row(run, scen, task, config, b, payload["code_version"]) for b, run in enumerate(runs)]
