@@ -12,6 +12,7 @@ from importlib import metadata as _metadata
 from ._errors import BnBError as BnBError
 from ._errors import InputError as InputError
 from .bigm import BigM as BigM
+from .bigm import to_big_m as to_big_m
 from .presolve import PresolveReport as PresolveReport
 from .problem import DisjunctiveQP as DisjunctiveQP
 from .problem import Groups as Groups
@@ -40,5 +41,6 @@ __all__ = [
     "load_options",
     "record",
     "solve",
+    "to_big_m",
     "__version__",
 ]

@@ -371,9 +371,3 @@ class DisjunctiveQP:
                     get.get("ub"),
                     float(f["const"]) if "const" in f.files else 0.0,
                 )
-
-    def to_big_m(self, M: float = 1e4):
-        """The paper's big-M MIQP (see `bnb.BigM`): a binary per grouped row, Σ z ≥ 1 per group."""
-        from .bigm import to_big_m
-
-        return to_big_m(self, M)

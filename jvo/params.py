@@ -53,7 +53,7 @@ _RULES = {
     "fallback_node_limit": ("an integer >= 1", lambda v: v >= 1),
 }
 REMOVED_FIELDS = {
-    "big_m": "removed: the big-M export takes its M as an argument (`bnb.DisjunctiveQP.to_big_m(M)`)",
+    "big_m": "removed: the big-M export takes its M as an argument (`bnb.to_big_m(prob, M)`)",
     "feasibility_node_limit": (
         "removed: the real-time budget `time_budget` now ends the hard search, and `node_limit` bounds it"
     ),

@@ -3,7 +3,7 @@
 * `fixed_sides_qp`: the QP with one chosen row per group enforced, by a QP solver other than bnb's
   ProxQP loop (DAQP through qpsolvers when installed, else ProxQP cold with tight tolerances);
 * `brute_force`: the disjunctive optimum by enumerating every side combination;
-* `scip_big_m`: SCIP (PySCIPOpt) on `prob.to_big_m()`; `gurobi_big_m` and `daqp_big_m` likewise.
+* `scip_big_m`: SCIP (PySCIPOpt) on `bnb.to_big_m(prob)`; `gurobi_big_m` and `daqp_big_m` likewise.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def scip_big_m(
     """SCIP on the big-M MIQP (quadratic objective through an epigraph variable)."""
     from pyscipopt import Model, quicksum
 
-    big = prob.to_big_m(M)
+    big = bnb.to_big_m(prob, M)
     model = Model()
     model.hideOutput()
     model.setParam("limits/time", time_limit)
@@ -154,7 +154,7 @@ def gurobi_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, time_limit: float = 60
     """Gurobi on the big-M MIQP; raises gurobipy.GurobiError when its size-limited licence refuses."""
     import gurobipy as gp
 
-    big = prob.to_big_m(M)
+    big = bnb.to_big_m(prob, M)
     env = gp.Env(params={"OutputFlag": 0, "Threads": 1, "TimeLimit": time_limit, "MIPGap": 1e-9})
     model = gp.Model(env=env)
     nv = big.q.size
@@ -188,7 +188,7 @@ def daqp_big_m(prob: bnb.DisjunctiveQP, M: float = 1e4, ridge: float = 1e-9) -> 
     """
     import daqp
 
-    big = prob.to_big_m(M)
+    big = bnb.to_big_m(prob, M)
     nv = big.q.size
     H = big.P.copy()
     H[np.diag_indices(nv)] += np.where(big.integer, ridge, 0.0)

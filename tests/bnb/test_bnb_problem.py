@@ -105,7 +105,7 @@ def test_save_load_roundtrip(tmp_path):
 def test_big_m_is_exact_at_the_optimum():
     rng = np.random.default_rng(5)
     prob = random_small(rng, n=3, n_groups=2, rows_per_group=2, n_always=1)
-    big = prob.to_big_m(M=1e4)
+    big = bnb.to_big_m(prob, M=1e4)
     nb = prob.group_rows.size
     assert big.P.shape == (prob.n + nb,) * 2 and big.integer.sum() == nb
     assert big.M_required <= 1e4
@@ -123,7 +123,7 @@ def test_big_m_is_exact_at_the_optimum():
     for g, rows in enumerate(prob.groups):
         assert prob.row_violation(sol.x)[rows[sides[g]]] <= 1e-9
     with pytest.raises(bnb.BnBError, match="M must be"):
-        prob.to_big_m(M=-1.0)
+        bnb.to_big_m(prob, M=-1.0)
 
 
 def test_solve_option_errors():
