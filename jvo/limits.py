@@ -18,7 +18,10 @@ neighbours, M rows per velocity obstacle, E polygon edge and corner rows per ste
 neighbour slots of the team step (n in the dense layout; at most n − 1 in the grid's, the
 largest |B_i| rounded up to a power of two) and 8 n² N the int64 warm-start sides. The term
 320 n K N gives the difference between the peaks of the dense and the grid layout measured by
-``bench/scale.py`` (circles of 100 and 250 agents) within a factor of 1.5, an upper bound.
+``bench/scale.py`` (circles of 100 and 250 agents) within a factor of 1.5, an upper bound. The
+whole estimate is not an upper bound for large teams: a whole run of the 250-agent circle
+(``bench/results/scale/circle250_run.json``) peaked at 1.35 GiB resident (about 0.37 GiB of it
+the JAX runtime) against an estimate of 0.43 GiB.
 """
 
 from __future__ import annotations
