@@ -127,7 +127,7 @@ def check_plans(n: int, steps: int) -> float:
 
     sys.path.insert(0, str(ROOT))
     import jvo
-    from jvo.planner import _to_numpy
+    from jvo.planner import to_numpy
     from jvo.problem import team_problems
 
     params = jvo.Params(time_budget=120.0, time_limit=60.0)
@@ -141,7 +141,7 @@ def check_plans(n: int, steps: int) -> float:
         for _ in range(steps):
             cap = None if layout == "dense" else "auto"
             inputs = planner._team_inputs(x)
-            team = _to_numpy(team_problems(x, mats=planner.mats, params=params, capacity=cap, **inputs))
+            team = to_numpy(team_problems(x, mats=planner.mats, params=params, capacity=cap, **inputs))
             plans = planner.plan_team(team, x)
             us.append(np.stack([p.u for p in plans]))
             x = x @ A.T + us[-1][:, 0] @ B.T

@@ -134,14 +134,13 @@ def bench_split(steps):
         t0 = time.perf_counter()
         out = jax.block_until_ready(team_problems(x, scen.references, scen.radii, pl.deltas, pl.mats, params))
         t1 = time.perf_counter()
-        team = planner_mod._to_numpy(out)
-        pl._x0 = x
+        team = planner_mod.to_numpy(out)
         t2 = time.perf_counter()
         for i in range(scen.n_agents):
             ta = time.perf_counter()
             prob = pl.agent_problem(team, i)
             tb = time.perf_counter()
-            pl._solve(prob, i, 0.0)
+            pl._solve(prob, i, 0.0, x[i])
             tc = time.perf_counter()
             split["assembly"] += tb - ta
             split["bnb"] += tc - tb

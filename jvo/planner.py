@@ -32,7 +32,7 @@ from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
 from .step_one import feasible_point
 
-__all__ = ["AgentProblem", "Ending", "Plan", "PlanStats", "Planner"]
+__all__ = ["AgentProblem", "Ending", "Plan", "PlanStats", "Planner", "to_numpy"]
 
 log = logging.getLogger(__name__)
 
@@ -170,8 +170,9 @@ def _stop_groups(prob: AgentProblem) -> np.ndarray:
     return prob.group_stop
 
 
-def _to_numpy(tree: TeamProblems) -> TeamProblems:
-    """The one JAX → numpy hand-off of a control step, with the float64 check and the check that
+def to_numpy(tree: TeamProblems) -> TeamProblems:
+    """``tree`` (`jvo.problem.TeamProblems` of JAX arrays, any leading batch axes) as numpy arrays:
+    the one JAX → numpy hand-off of a control step, with the float64 check and the check that
     the neighbour layout held every set (`jvo.problem.team_problems` recomputes when it did not,
     except inside a traced call)."""
     if tree.vo_lower.dtype != np.float64:
@@ -299,7 +300,7 @@ class Planner:
         """Every agent's QP data for team ``states`` (n, 4), as numpy arrays (one JAX call)."""
         states = self._check(states)
         out = team_problems(states, mats=self.mats, params=self.params, **self._team_inputs(states))
-        return _to_numpy(out)
+        return to_numpy(out)
 
     def agent_problem(self, team: TeamProblems, agent: int) -> AgentProblem:
         """Agent ``agent``'s disjunctive QP from the team arrays (numpy only)."""

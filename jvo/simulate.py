@@ -439,7 +439,7 @@ def lockstep_teams(planners: Sequence, states) -> list:
     """
     import jax
 
-    from .planner import _to_numpy
+    from .planner import to_numpy
     from .problem import TeamProblems
 
     states = np.asarray(states, dtype=np.float64)
@@ -464,7 +464,7 @@ def lockstep_teams(planners: Sequence, states) -> list:
         out = _mapped_team_fn(p0.params, True)(states, inputs, mats)
     if np.any(jax.device_get(out.overflow)):  # a neighbour layout too small: grown run by run
         return [p.team(x) for p, x in zip(planners, states, strict=True)]
-    out = _to_numpy(out)
+    out = to_numpy(out)
     return [TeamProblems(*(a[b] for a in out)) for b in range(len(planners))]
 
 

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 import jvo
 from jvo import geometry
-from jvo.planner import _to_numpy
+from jvo.planner import to_numpy
 from jvo.problem import dense_layout, grow_capacity, qp_matrices, team_problems
 
 SUITE = Path(__file__).resolve().parents[2] / "scenarios" / "suite"
@@ -122,10 +122,10 @@ def test_overflow_is_flagged_reported_and_grown():
     team = traced(states)
     assert bool(team.overflow)
     with pytest.raises(jvo.ResourceError, match="neighbour layout"):
-        _to_numpy(team)
+        to_numpy(team)
     # Outside a trace the layout grows until the sets fit: the dense filter's sets.
-    grown = _to_numpy(team_problems(states, refs, radii, deltas, mats, params, capacity=(4, 8)))
-    dense = _to_numpy(team_problems(states, refs, radii, deltas, mats, params, capacity=None))
+    grown = to_numpy(team_problems(states, refs, radii, deltas, mats, params, capacity=(4, 8)))
+    dense = to_numpy(team_problems(states, refs, radii, deltas, mats, params, capacity=None))
     assert not grown.overflow and grown.neighbours.shape[1] < n
     np.testing.assert_array_equal(dense_layout(grown).mask, dense.mask)
 
@@ -149,8 +149,8 @@ def test_planner_plans_the_same_through_both_layouts(scene):
     for _ in range(6):
         inputs = dense_planner._team_inputs(x)
         mats = dense_planner.mats
-        dense = _to_numpy(team_problems(x, mats=mats, params=params, capacity=None, **inputs))
-        grid = _to_numpy(team_problems(x, mats=mats, params=params, capacity=(1, 2), **inputs))
+        dense = to_numpy(team_problems(x, mats=mats, params=params, capacity=None, **inputs))
+        grid = to_numpy(team_problems(x, mats=mats, params=params, capacity=(1, 2), **inputs))
         compact |= grid.neighbours.shape[1] < scen.n_agents
         grid_used |= grid.neighbours.shape[1] < scen.n_agents and grid.layout_need[0] > 0
         np.testing.assert_array_equal(dense_layout(grid).mask, dense.mask)
