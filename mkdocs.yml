@@ -96,6 +96,7 @@ nav:
       - jvo: api/index.md
       - Parameters: api/params.md
       - Planner: api/planner.md
+      - Planner protocols: api/protocols.md
       - Scenarios: api/scenarios.md
       - Simulation: api/simulate.md
       - Rollouts: api/rollouts.md

@@ -140,7 +140,7 @@ def check_plans(n: int, steps: int) -> float:
         us = []
         for _ in range(steps):
             cap = None if layout == "dense" else "auto"
-            inputs = planner._team_inputs(x)
+            inputs = planner.team_inputs(x)
             team = to_numpy(team_problems(x, mats=planner.mats, params=params, capacity=cap, **inputs))
             plans = planner.plan_team(team, x)
             us.append(np.stack([p.u for p in plans]))

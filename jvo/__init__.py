@@ -14,6 +14,7 @@ from . import metrics as metrics
 from . import models as models
 from . import prediction as prediction
 from . import problem as problem
+from . import protocols as protocols
 from . import registry as registry
 from . import risk as risk
 from . import scenarios as scenarios

@@ -258,7 +258,9 @@ class Planner:
         self._step = 0
 
     # ----------------------------------------------------------------- assembly
-    def _check(self, states) -> np.ndarray:
+    def check_states(self, states) -> np.ndarray:
+        """``states`` (n, nx) float64 [m, m, m/s, m/s] checked: the team's shape, finite; a
+        `StateError` names what is wrong."""
         states = np.asarray(states, dtype=np.float64)
         n, nx = self.scenario.n_agents, self.params.model.nx
         if states.shape != (n, nx):
@@ -281,8 +283,9 @@ class Planner:
         refs[:, :2] = points
         return refs
 
-    def _team_inputs(self, states) -> dict:
-        """The per-run keyword arguments of `team_problems` besides ``states``."""
+    def team_inputs(self, states) -> dict:
+        """The per-run keyword arguments of `jvo.problem.team_problems` besides ``states`` (n, nx):
+        references, radii, risk bounds, speed and input bounds, packed polygons."""
         normals, offsets, valid = self._obstacles
         return dict(
             refs=self.references(states),
@@ -298,8 +301,8 @@ class Planner:
 
     def team(self, states) -> TeamProblems:
         """Every agent's QP data for team ``states`` (n, 4), as numpy arrays (one JAX call)."""
-        states = self._check(states)
-        out = team_problems(states, mats=self.mats, params=self.params, **self._team_inputs(states))
+        states = self.check_states(states)
+        out = team_problems(states, mats=self.mats, params=self.params, **self.team_inputs(states))
         return to_numpy(out)
 
     def agent_problem(self, team: TeamProblems, agent: int) -> AgentProblem:
@@ -553,7 +556,7 @@ class Planner:
             states: (n, 4) float64 observed team states the arrays were computed from.
             assembly_time: wall time [s] of the batched step, shared equally by the agents.
         """
-        states = self._check(states)
+        states = self.check_states(states)
         n = self.scenario.n_agents
         share = assembly_time / n
         plans = []

@@ -341,8 +341,8 @@ def simulate(
 
     Args:
         scenario: starts (at rest), goals, radii, obstacles.
-        planner: anything with ``params`` (a `jvo.Params`), ``plan_all(states) -> list[Plan]``
-            and ``reset()``; ``name`` labels the run.
+        planner: a `jvo.protocols.PlannerProtocol` (`jvo.Planner` or a baseline): ``params``,
+            ``plan_all(states) -> list[Plan]``, ``reset()``; ``name`` labels the run.
         steps: number of control steps T (duration T·tau).
         seed: the run's seed; all noise derives from it (see `noise_samples`).
         W: plant process noise covariance (default: the planner's).
@@ -409,7 +409,7 @@ def _mapped_team_fn(params, per_run_mats: bool):
     fn = _MAPPED_TEAMS.get(key)
     if fn is None:
 
-        def one(x, inputs, mats):  # inputs: `Planner._team_inputs()` (refs, radii, polygons, ...)
+        def one(x, inputs, mats):  # inputs: `Planner.team_inputs()` (refs, radii, polygons, ...)
             return team_problems(x, mats=mats, params=params, **inputs)
 
         if per_run_mats:
@@ -448,9 +448,9 @@ def lockstep_teams(planners: Sequence, states) -> list:
     if not can_lockstep(planners):
         raise ValueError("lockstep_teams needs jvo.Planner objects with one formulation and team size.")
     for p, x in zip(planners, states, strict=True):
-        p._check(x)
+        p.check_states(x)
     p0 = planners[0]
-    per_run = [p._team_inputs(x) for p, x in zip(planners, states, strict=True)]
+    per_run = [p.team_inputs(x) for p, x in zip(planners, states, strict=True)]
     inputs = jax.tree_util.tree_map(lambda *a: np.stack([np.asarray(x) for x in a]), *per_run)
     shared = all(
         p.params is p0.params
@@ -471,9 +471,9 @@ def lockstep_teams(planners: Sequence, states) -> list:
 def can_lockstep(planners: Sequence) -> bool:
     """Whether `simulate_batch` can run ``planners`` (B,) in lockstep, one batched team step for
     all runs: every one is a `jvo.Planner` with the same formulation and team size."""
-    if not all(
-        hasattr(p, "plan_team") and hasattr(p, "_team_inputs") and hasattr(p, "mats") for p in planners
-    ):
+    from .protocols import TeamPlanner
+
+    if not all(isinstance(p, TeamPlanner) for p in planners):
         return False
     p0 = planners[0]
     key = _formulation_key(p0.params)

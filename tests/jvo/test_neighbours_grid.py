@@ -147,7 +147,7 @@ def test_planner_plans_the_same_through_both_layouts(scene):
     x = scen.initial_states.copy()
     compact = grid_used = False
     for _ in range(6):
-        inputs = dense_planner._team_inputs(x)
+        inputs = dense_planner.team_inputs(x)
         mats = dense_planner.mats
         dense = to_numpy(team_problems(x, mats=mats, params=params, capacity=None, **inputs))
         grid = to_numpy(team_problems(x, mats=mats, params=params, capacity=(1, 2), **inputs))
