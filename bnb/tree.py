@@ -46,7 +46,7 @@ class Outcome:
     unresolved: bool = False
 
 
-_NODE_GAP = 1e-5
+_NODE_GAP = 1e-3
 """Largest relative gap between a relaxed point's objective and its node's dual bound for which
 the point is taken as the node's optimum (its leaf test and branching use it)."""
 
@@ -332,7 +332,7 @@ class Tree:
     def _gap_closed(self, x, bound: float) -> bool:
         """Whether a node's relaxed point x is near its optimum: its objective is within
         `_NODE_GAP` (relative) of the node's dual bound (weak duality: never below it). ProxQP's
-        accurate answers leave gaps below 1e-6 relative; a stalled one can leave 0.5."""
+        answers leave gaps up to about 1e-5 relative; a stalled one can leave 0.5."""
         return self.prob.objective(x) - bound <= max(self.gap_tol, _NODE_GAP) * max(1.0, abs(bound))
 
     def _bound(self, l, u, x, z) -> float:

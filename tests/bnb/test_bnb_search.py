@@ -66,6 +66,8 @@ small_problems = st.builds(
 # An LP-like node (P = 0, one free group) whose reduced-row relaxation ProxQP called solved at a
 # point 0.57 above its own dual bound: that point was taken for a leaf and closed the root.
 @example(prob=_small(seed=189_050, box=1.0, psd=True))
+# A root that ProxQP solves only to a 1.6e-5 relative gap: still solved, not numerical trouble.
+@example(prob=_small(seed=284_342, box=1.0, psd=False))
 def test_matches_brute_force(prob):
     _check_against_brute(prob)
 
