@@ -276,6 +276,6 @@ def test_save_figures_puts_the_snapshots_around_the_closest_approach(tmp_path, m
         seen.append(list(times))
         return axes
 
-    monkeypatch.setattr(plot, "snapshots", spy)
+    monkeypatch.setattr(plot.figures, "snapshots", spy)  # where save_figures looks it up
     plot.save_figures(passing_run(), tmp_path)
     assert len(seen) == 1 and np.any(np.isclose(seen[0], 2.5))

@@ -1,0 +1,67 @@
+"""The layers every map figure shares: agent colours, obstacle patches, agent discs, metric axes.
+
+Agent ``i`` has the same colour in every figure (`agent_colors`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.collections import PatchCollection
+from matplotlib.patches import Circle, Polygon
+
+from .._errors import JvoError
+
+__all__ = ["agent_colors", "obstacles"]
+
+_OBSTACLE_STYLE = {"facecolor": "0.6", "edgecolor": "0.3", "linewidth": 0.8, "zorder": 1}
+
+
+def _new_ax(ax):
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt  # only when the caller did not give an ax
+
+    return plt.subplots()[1]
+
+
+def agent_colors(n: int) -> np.ndarray:
+    """(n, 4) RGBA colours, one per agent, from a qualitative colormap (tab10, tab20, cycled)."""
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10" if n <= 10 else "tab20"]
+    return np.asarray([cmap(i % cmap.N) for i in range(n)])
+
+
+def _agent(run, agent: int) -> int:
+    if not 0 <= agent < run.n_agents:
+        raise JvoError(f"agent must be in [0, {run.n_agents}) for this run, got {agent}.")
+    return int(agent)
+
+
+def obstacles(polys: Sequence[np.ndarray], ax=None, **style):
+    """Draw convex polygons (each (m, 2) [m]) as filled grey patches; ``style`` overrides them."""
+    ax = _new_ax(ax)
+    if len(polys):
+        patches = [Polygon(np.asarray(p, dtype=float), closed=True) for p in polys]
+        ax.add_collection(PatchCollection(patches, **{**_OBSTACLE_STYLE, **style}))
+        ax.update_datalim(np.concatenate([np.asarray(p, dtype=float) for p in polys]))
+        ax.autoscale_view()
+    return ax
+
+
+def _discs(ax, centres: np.ndarray, radii: np.ndarray, colors: np.ndarray, **kw):
+    for c, r, col in zip(centres, radii, colors, strict=True):
+        ax.add_patch(Circle(tuple(c), float(r), facecolor=col, edgecolor="k", linewidth=0.5, **kw))
+    ax.update_datalim(np.concatenate([centres - radii[:, None], centres + radii[:, None]]))
+
+
+def _finish_map(ax, title: str):
+    """Equal axes in metres, fitted to the data, with a title."""
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    return ax
