@@ -2,7 +2,7 @@
 
 Between two samples every agent's centre moves on the straight segment joining them, all agents
 over the same interval. These kernels give the exact minimum distances of that motion (SPEC §9),
-vectorised over steps, agents and pairs. `jvo.metrics` re-exports the public ones.
+vectorised over steps, agents and pairs.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ._errors import ScenarioError
+from .._errors import ScenarioError
 
 __all__ = [
     "PairDistances",
