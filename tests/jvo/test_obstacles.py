@@ -473,7 +473,11 @@ def test_stop_point_certifies_a_braking_manoeuvre(vx, vy, ux, uy, angle, offset,
         for s in np.linspace(0.0, tau, 5)[1:]:  # the path inside the step
             assert a @ (p + s * v + 0.5 * s**2 * brake) >= b - 1e-9
         p, v_next = p + tau * v + 0.5 * tau**2 * brake, v + tau * brake
-        assert v_next @ v >= 0.0 and np.linalg.norm(v_next) <= np.linalg.norm(v)
+        # v_next = f v with f = 1 − τ/(c̃ + τ/2) in [0, 1): the same direction, slower. (As a
+        # product, v_next · v underflows to −1e-298 for |v| ~ 1e-141.)
+        f = 1.0 - tau / (c_tilde + 0.5 * tau)
+        assert 0.0 <= f < 1.0
+        np.testing.assert_allclose(v_next, f * v, rtol=1e-12, atol=1e-15)
         v = v_next
 
 
