@@ -49,6 +49,7 @@ jax.config.update("jax_platforms", "cpu")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import jvo  # noqa: E402
 from jvo import metrics  # noqa: E402
+from jvo.plans import PlanStatus  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITE = ROOT / "scenarios" / "suite"
@@ -73,12 +74,14 @@ def scene_files(names: list[str] | None) -> list[Path]:
 
 
 def _is_last_resort(status: np.ndarray) -> np.ndarray:
-    s = np.char.lower(np.asarray(status, dtype=str))
-    return (np.char.find(s, "brake") >= 0) | (np.char.find(s, "penetration") >= 0)
+    """(T, n) bool: the agent-steps whose `jvo.plans.PlanStatus` is a last resort."""
+    names, inverse = np.unique(np.asarray(status, dtype=str), return_inverse=True)
+    last = np.array([PlanStatus(s).is_last_resort for s in names], dtype=bool)
+    return last[inverse].reshape(np.shape(status))
 
 
 def _levels(status: np.ndarray) -> dict:
-    """How many agent-steps ended each way (`jvo.planner.Ending` names, fallbacks by cause)."""
+    """How many agent-steps ended each way (`jvo.plans.PlanStatus` values)."""
     names, counts = np.unique(np.asarray(status, dtype=str), return_counts=True)
     return {str(k): int(v) for k, v in zip(names, counts, strict=True)}
 

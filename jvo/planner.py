@@ -9,7 +9,6 @@ When an agent's hard problem is infeasible the planner solves the soft problem o
 from __future__ import annotations
 
 import dataclasses
-import enum
 import logging
 import numbers
 import time
@@ -23,91 +22,19 @@ import bnb
 
 from ._errors import ResourceError, StateError
 from ._threads import single_threaded_blas
-from .fallback import FallbackReport, Level, assess, fallback, first_step_rows
+from .fallback import Level, assess, fallback, first_step_rows
 from .guidance import Roadmap
 from .limits import check_scenario
 from .obstacles import pack
 from .params import Params
+from .plans import Ending, Plan, PlanStats, PlanStatus
 from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
 from .step_one import feasible_point
 
-__all__ = ["AgentProblem", "Ending", "Plan", "PlanStats", "Planner", "to_numpy"]
+__all__ = ["AgentProblem", "Ending", "Plan", "PlanStats", "PlanStatus", "Planner", "to_numpy"]
 
 log = logging.getLogger(__name__)
-
-
-class Ending(enum.Enum):
-    """Why a plan ended (`PlanStats.ending`); the value says what the plan is."""
-
-    OPTIMAL = "optimal: the hard problem's optimum"
-    BUDGET = (
-        "budget: the hard B&B stopped at the time budget or node limit with a plan; the "
-        "best hard plan found (every row holds, optimality unproven)"
-    )
-    SHIFTED = (
-        "shifted: no hard plan within the budget; the previous plan shifted by one step, "
-        "which still satisfies the applied step's rows"
-    )
-    STEP_ONE = (
-        "step_one: the exact first-step check proved the hard problem infeasible; the "
-        "prioritised fallback (`jvo.fallback`)"
-    )
-    INFEASIBLE = "infeasible: the B&B proved the hard problem infeasible; the prioritised fallback"
-    LIMIT = "limit: no hard plan within the budget and no usable previous plan; the prioritised fallback"
-
-
-@dataclasses.dataclass(frozen=True)
-class PlanStats:
-    """Solver statistics of one agent's plan at one control step.
-
-    time: wall time [s] of the solve (its share of the batched assembly included);
-    nodes, qp_solves: B&B nodes and QP relaxations (all solves); soft: the fallback was used;
-    max_slack: the largest shortfall of a group from its hard (tightened) rows over all horizon
-    steps [m/s for VO rows, m for edges], 0 when every row holds; first_slack: the same over the
-    first predicted step, the one that is applied (None: planners that report only ``max_slack``);
-    level: the SPEC §6 priority levels the plan meets (`jvo.fallback.Level`: 5 optimal, 4 every
-    row holds, 3 all geometry, 2 the first step's geometry, 1 the first step's polygons only, 0
-    least polygon penetration; None for planners without levels); ending: why the plan ended
-    (`Ending`); fallback: what each fallback level reached (`jvo.fallback.FallbackReport`), None
-    when no fallback ran;
-    gap: relative optimality gap;
-    n_neighbours: |B_i|; n_groups: disjunctions after filtering; overlaps: predicted overlaps
-    handled by the SPEC §3 fallback; warm_optimal: the warm-start sides were optimal.
-    """
-
-    time: float
-    nodes: int
-    qp_solves: int
-    soft: bool
-    max_slack: float
-    gap: float
-    n_neighbours: int
-    n_groups: int
-    overlaps: int
-    warm_optimal: bool | None = None
-    first_slack: float | None = None
-    level: int | None = None
-    ending: Ending | None = None
-    fallback: FallbackReport | None = None
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Plan:
-    """One agent's plan: u (N, 2) [m/s²], x (N, 4) predicted means of x_1..x_N, the true cost of
-    SPEC §2 (constant included, slack penalties excluded), the solver status and `PlanStats`.
-
-    sides: (G,) the chosen row of each disjunction (None without B&B); command: (2,) [m/s] the
-    velocity command of velocity-command planners (baselines), None for acceleration planners.
-    """
-
-    u: np.ndarray
-    x: np.ndarray
-    objective: float
-    status: str
-    stats: PlanStats
-    sides: np.ndarray | None = None
-    command: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -498,11 +425,10 @@ class Planner:
             ending=ending,
             fallback=report,
         )
-        status = ending.name.lower()
         if soft:
-            status = "fallback:" + status
-            if level <= Level.POLYGONS:
-                status += ":penetration"
+            status = PlanStatus.fallback(ending, penetration=level <= Level.POLYGONS)
+        else:
+            status = PlanStatus(ending.name.lower())
         return Plan(
             u=U.reshape(p.horizon, nu), x=x, objective=objective, status=status, stats=stats, sides=sides
         )

@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from .params import Params
-    from .planner import Plan
+    from .plans import Plan
     from .problem import QPMatrices, TeamProblems
 
 __all__ = ["PlannerProtocol", "TeamPlanner"]

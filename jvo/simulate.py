@@ -43,7 +43,8 @@ class Run:
         first_slack: (T, n) float64 largest slack of the first predicted step (the applied one) of
             a soft step, same units; None in runs saved before it was recorded.
         overlaps: (T, n) int64 predicted-overlap pairs (SPEC §3 fallback) in the agent's problem.
-        status: (T, n) array of str, the solver status per agent-step.
+        status: (T, n) array of str, each agent-step's `jvo.plans.PlanStatus` value (``PlanStatus(s)``
+            reads one back).
         objective: (T, n) float64 true cost of each plan (SPEC §2, constant included).
         goals: (n, 2) float64 [m]; radii: (n,) float64 [m].
         obstacles: tuple of (m_o, 2) CCW vertex arrays [m].

@@ -19,7 +19,7 @@ import numpy as np
 
 from .._errors import ParamsError, ScenarioError, StateError
 from ..params import Params
-from ..planner import Plan, PlanStats
+from ..plans import Plan, PlanStats, PlanStatus
 from ..scenarios import Scenario
 
 __all__ = ["REALISATIONS", "SPEEDS", "command_plan", "preferred_velocities"]
@@ -85,7 +85,7 @@ def command_plan(
     realise: str,
     *,
     objective: float,
-    status: str,
+    status: PlanStatus | str,
     stats: PlanStats,
 ) -> Plan:
     """The `jvo.Plan` of a velocity command ``command`` (2,) [m/s] from ``state`` (4,).

@@ -21,7 +21,7 @@ import numpy as np
 
 from .._errors import JvoError
 from ..params import Params
-from ..planner import Plan, PlanStats
+from ..plans import Plan, PlanStats, PlanStatus
 from ..scenarios import Scenario
 from ._common import REALISATIONS, check_option, check_states, command_plan, preferred_velocities
 
@@ -163,7 +163,7 @@ class ORCAPlanner:
                     commands[i],
                     self.realise,
                     objective=objective,
-                    status="optimal",
+                    status=PlanStatus.OPTIMAL,
                     stats=stats,
                 )
             )

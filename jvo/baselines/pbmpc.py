@@ -35,7 +35,7 @@ import numpy as np
 import qpsolvers
 
 from ..params import Params
-from ..planner import Plan, PlanStats
+from ..plans import Plan, PlanStats, PlanStatus
 from ..problem import qp_matrices
 from ..risk import quantile
 from ..scenarios import Scenario
@@ -220,7 +220,7 @@ class PBMPCPlanner:
             init = np.concatenate([self._prev[i][2:], self._prev[i][-2:]])
         U = self._qp(self._H, q, G, h, lb, ub, init)
         if U is not None:
-            return U, "optimal", False, 0.0
+            return U, PlanStatus.OPTIMAL, False, 0.0
         m = max(int(n_neighbours), 1)
         per = b.size // m
         E = np.kron(np.eye(m), np.ones((per, 1)))  # shape: (m·N, m), row -> its neighbour's slack
@@ -233,13 +233,13 @@ class PBMPCPlanner:
         ubs = np.concatenate([ub, np.full(m, np.inf)])
         x = self._qp(Ps, qs, Gs, h, lbs, ubs, None, compute_preconditioner=False, max_iter=4000)
         if x is None:
-            return self._brake(i), "soft:brake", True, float("inf")
+            return self._brake(i), PlanStatus.SOFT_BRAKE, True, float("inf")
         slack = np.maximum(x[nU:], 0.0) + 1e-6
         h2 = np.concatenate([vel_upper, -vel_lower, -(b - E @ slack)])
         U = self._qp(self._H, q, G, h2, lb, ub, x[:nU])
         if U is None:  # the first stage's plan is feasible for the relaxed rows
             U = np.clip(x[:nU], lb, ub)
-        return U, "soft:optimal", True, float(slack.max())
+        return U, PlanStatus.SOFT_OPTIMAL, True, float(slack.max())
 
     @staticmethod
     def _qp(P, q, G, h, lb, ub, init, **options) -> np.ndarray | None:

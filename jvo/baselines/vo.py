@@ -26,7 +26,7 @@ import bnb
 
 from .. import geometry
 from ..params import Params
-from ..planner import PlanStats
+from ..plans import PlanStats, PlanStatus
 from ..scenarios import Scenario
 from ._common import (
     REALISATIONS,
@@ -240,7 +240,7 @@ class VOPlanner:
             full = np.where(warm >= 0, warm, 0)
             ssol = bnb.solve(sprob, warm_sides=full, node_limit=p.soft_node_limit, time_limit=p.time_limit)
             nodes, qp_solves, soft = nodes + ssol.nodes, qp_solves + ssol.qp_solves, True
-            status = "soft:" + ssol.status.name.lower()
+            status = PlanStatus.soft(ssol.status.name.lower())
             if ssol.x is not None:
                 sol, command = ssol, ssol.x[:2]
                 max_slack = float(np.max(ssol.x[2:], initial=0.0))

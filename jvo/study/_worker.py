@@ -8,6 +8,8 @@ import os
 
 import numpy as np
 
+from ..plans import PlanStatus
+
 __all__ = ["COLUMNS", "TIMING_COLUMNS", "run_task", "run_row"]
 
 TIMING_COLUMNS = ("solve_ms_median", "solve_ms_p90", "solve_ms_max", "solve_ms_mean", "wall_s")
@@ -64,6 +66,12 @@ WORKER_ENV = {
 """Environment of worker processes: one BLAS/OpenMP/XLA thread each, float64 JAX on CPU."""
 
 
+def _count(status: np.ndarray, test) -> int:
+    """How many entries of a run's status array (str) have ``test(PlanStatus(entry))``."""
+    names, counts = np.unique(status, return_counts=True)
+    return int(sum(c for name, c in zip(names, counts, strict=True) if test(PlanStatus(name))))
+
+
 def _num(x):
     return None if x is None or not math.isfinite(float(x)) else float(x)
 
@@ -111,12 +119,8 @@ def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
         "nodes_mean": _num(m["nodes"]["mean"]),
         "nodes_max": int(m["nodes"]["max"] or 0),
         "qp_solves_mean": _num(m["qp_solves"]["mean"]),
-        # agent-steps a limit (the time budget or a node limit) ended early: a hard plan that is
-        # not proven optimal, the previous plan shifted, or the fallback without an infeasibility
-        # proof (`jvo.planner.Ending` BUDGET, SHIFTED, LIMIT); baselines' "time_limit" statuses.
-        "time_limited_steps": int(
-            np.sum(np.isin(status, ["budget", "shifted"]) | (np.char.find(status, "limit") >= 0))
-        ),
+        # agent-steps a limit (the time budget or a node limit) ended early
+        "time_limited_steps": _count(status, lambda s: s.is_limited),
         "n_deadlocked": int(m["n_deadlocked"]),  # agents stuck away from their goals
         "solve_ms_median": _num(np.median(ms)),
         "solve_ms_p90": _num(np.percentile(ms, 90)),
