@@ -29,8 +29,9 @@ from ._errors import StateError as StateError
 from ._errors import StudyError as StudyError
 from ._errors import StudyWarning as StudyWarning
 from .params import Params as Params
-from .planner import Plan as Plan
 from .planner import Planner as Planner
+from .plans import Plan as Plan
+from .plans import PlanStatus as PlanStatus
 from .scenarios import Scenario as Scenario
 from .simulate import Run as Run
 from .simulate import simulate as simulate
@@ -46,6 +47,7 @@ __all__ = [
     "Params",
     "ParamsError",
     "Plan",
+    "PlanStatus",
     "Planner",
     "ResourceError",
     "Run",

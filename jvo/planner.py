@@ -32,7 +32,7 @@ from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
 from .step_one import feasible_point
 
-__all__ = ["AgentProblem", "Ending", "Plan", "PlanStats", "PlanStatus", "Planner", "to_numpy"]
+__all__ = ["AgentProblem", "Planner", "to_numpy"]
 
 log = logging.getLogger(__name__)
 
