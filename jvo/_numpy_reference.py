@@ -103,10 +103,11 @@ def agent_arrays(states, refs, radii, deltas, params: Params, agent: int) -> dic
             a = np.arcsin(min(r / max(d, 1e-9), 1 - 1e-9))
             T1, T2 = _rot(a) @ p_hat, _rot(-a) @ p_hat
             Ns = [_rot(-np.pi / 2) @ T1, _rot(np.pi / 2) @ T2]
-            cs = [Nm @ vel[j] for Nm in Ns]
+            apex = vel[agent] + p.responsibility * (vel[j] - vel[agent])
+            cs = [Nm @ apex for Nm in Ns]
             if p.vo_horizon is not None:
                 Ns.append(p_hat)
-                cs.append(p_hat @ vel[j] - (d - r) / p.vo_horizon)
+                cs.append(p_hat @ apex - (d - r) / p.vo_horizon)
             Sv = m.Lv @ Sigma[k] @ m.Lv.T
             v_free = m.Lv @ Sx[k] @ x0
             for mm in range(M):

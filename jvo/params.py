@@ -44,6 +44,7 @@ _RULES = {
     "ttc_window": ("a positive finite number of seconds", _positive),
     "vo_inflation": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
     "vo_horizon": ("a positive finite number of seconds", _positive),
+    "responsibility": ("a number in (0, 1]", lambda v: bool(0.0 < v <= 1.0)),
     "node_limit": ("an integer >= 1", lambda v: v >= 1),
     "soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
     "time_limit": ("a positive finite number of seconds", _positive),
@@ -186,6 +187,12 @@ class Params:
         vo_inflation: added to ``r_i + r_j`` in the VO discs [m], to cover motion between samples.
         vo_horizon: time-truncated VO [s]: a third half-plane ``p̂·(v_i − v_j) ≥ −(d − r)/T`` per
             disjunction ("no collision within T at constant velocity"). None: the paper's cone.
+        responsibility: the share ρ of each avoidance agent i takes: the cone's apex is
+            ``v_i + ρ (v_j − v_i)`` (the generalised reciprocal VO of van den Berg et al. 2008,
+            with ``v_i``, ``v_j`` the observed velocities). 1: the paper's VO (j keeps its
+            velocity, i avoids alone); 0.5: the reciprocal VO (each leaves half of the cone,
+            and two agents that both do so leave it together). Below 1 the chance guarantee
+            assumes that the neighbour takes its share.
 
     Solver:
         node_limit, time_limit [s]: B&B limits per solve.
@@ -236,6 +243,7 @@ class Params:
     ttc_window: float | None = 2.0
     vo_inflation: float = 0.1
     vo_horizon: float | None = None
+    responsibility: float = 1.0
     node_limit: int = 5000
     branch_by_step: bool = True
     soft_node_limit: int = 50

@@ -213,6 +213,7 @@ class _Static(NamedTuple):
     near_radius: float
     vo_inflation: float
     vo_horizon: float | None
+    responsibility: float
     risk_allocation: str
     filter_window: float
     stop_point: bool
@@ -231,6 +232,7 @@ class _Static(NamedTuple):
             float(p.near_radius),
             float(p.vo_inflation),
             None if p.vo_horizon is None else float(p.vo_horizon),
+            float(p.responsibility),
             p.risk_allocation,
             float(p.filter_window),
             bool(p.stop_point),
@@ -357,7 +359,8 @@ def _team(
         r = (radii[:, None] + radii[nb] + s.vo_inflation)[:, :, None]
         sign = jnp.where(jnp.arange(n)[:, None] < nb, 1.0, -1.0)
         fallback = jnp.stack([sign, jnp.zeros_like(sign)], axis=-1)[:, :, None, :]
-        v_j = jnp.broadcast_to(vel[nb][:, :, None, :], p_rel.shape)
+        apex = vel[:, None] + s.responsibility * (vel[nb] - vel[:, None])  # shape: (n, K, 2)
+        v_j = jnp.broadcast_to(apex[:, :, None, :], p_rel.shape)
         kernel = functools.partial(geometry.vo_halfplanes, t_cut=s.vo_horizon)
         for _ in range(3):
             kernel = jax.vmap(kernel)

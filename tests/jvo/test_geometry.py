@@ -63,6 +63,47 @@ def test_truncated_vo_third_row_is_collision_free_for_T(px, py, vjx, vjy, vx, vy
         assert d_min >= r - 1e-9
 
 
+@settings(deadline=None, max_examples=300)
+@given(
+    px=coords,
+    py=coords,
+    vix=coords,
+    viy=coords,
+    vjx=coords,
+    vjy=coords,
+    r=st.floats(0.05, 2.0),
+    side=st.integers(0, 1),
+    a=st.floats(0.0, 5.0),
+    b=st.floats(0.0, 5.0),
+    si=st.floats(-5.0, 5.0),
+    sj=st.floats(-5.0, 5.0),
+)
+def test_reciprocal_rows_of_both_agents_leave_the_cone_together(
+    px, py, vix, viy, vjx, vjy, r, side, a, b, si, sj
+):
+    """`jvo.Params.responsibility` = 0.5: i's rows have the apex (v_i + v_j)/2, and j's rows are
+    the same lines with flipped normals. New velocities that satisfy the same side for both
+    (i's row m, j's row m of its own VO) give a relative velocity whose ray misses the disc: the
+    pair is collision-free at constant velocity though each moved only half-way."""
+    p_rel = np.array([px, py])
+    assume(np.linalg.norm(p_rel) > r * 1.001)
+    v_i, v_j = np.array([vix, viy]), np.array([vjx, vjy])
+    apex = 0.5 * (v_i + v_j)
+    rows_i = geometry.vo_halfplanes(jnp.asarray(p_rel), jnp.asarray(apex), r, jnp.array([1.0, 0.0]))
+    rows_j = geometry.vo_halfplanes(jnp.asarray(-p_rel), jnp.asarray(apex), r, jnp.array([-1.0, 0.0]))
+    n_i, c_i = np.asarray(rows_i[0])[side], np.asarray(rows_i[1])[side]
+    n_j, c_j = np.asarray(rows_j[0])[side], np.asarray(rows_j[1])[side]
+    np.testing.assert_allclose(n_j, -n_i, atol=1e-12)  # the mirrored side is the same line
+    tangent = np.array([-n_i[1], n_i[0]])
+    new_i = apex + a * n_i + si * tangent  # satisfies n_i · v ≥ c_i
+    new_j = apex + b * n_j + sj * tangent  # satisfies n_j · v ≥ c_j
+    assert n_i @ new_i >= c_i - 1e-9 and n_j @ new_j >= c_j - 1e-9
+    w = new_i - new_j
+    assume(a + b > 1e-6)
+    d_min, _ = _ray_hits_disc(p_rel, w, r)
+    assert d_min >= r * (1 - 1e-9)
+
+
 def test_overlap_and_coincidence_give_finite_separating_rows():
     for p_rel in ([0.1, 0.0], [0.0, 0.0], [1e-12, -1e-12]):
         normals, offsets, overlap = geometry.vo_halfplanes(

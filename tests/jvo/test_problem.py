@@ -45,8 +45,9 @@ def _team_inputs(rng, n, spread=3.0, speed=3.0):
             risk_allocation="neighbour",
         ),
         jvo.Params(horizon=3, neighbours="radius", sensing_radius=2.5),
+        jvo.Params(horizon=4, responsibility=0.5, vo_horizon=1.0),
     ],
-    ids=["default", "paper", "knn-truncated", "radius"],
+    ids=["default", "paper", "knn-truncated", "radius", "reciprocal"],
 )
 def test_batched_step_equals_per_agent_loop(params):
     rng = np.random.default_rng(7)
