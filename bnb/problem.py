@@ -10,6 +10,7 @@ A row *holds* at x when l[r] ≤ A[r]·x ≤ u[r]. Infinite entries of l, u, lb,
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import zipfile
@@ -136,6 +137,19 @@ def _check_disjoint(group_rows: np.ndarray, ptr: list) -> tuple[np.ndarray, np.n
     return group_rows, np.asarray(ptr, dtype=np.int64)
 
 
+_EIG_CACHE_MAX_N = 256  # larger P are decomposed every time (their bytes would make large keys)
+
+
+@functools.lru_cache(maxsize=16)
+def _extreme_eigenvalues(data: bytes, n: int) -> tuple[float, float]:
+    """Smallest and largest eigenvalue of the symmetric (n, n) float64 matrix with bytes ``data``.
+
+    Cached by the exact bytes: callers such as a planner build many problems with the same P, so
+    the eigen-decomposition runs once per distinct matrix."""
+    eig = np.linalg.eigvalsh(np.frombuffer(data, dtype=np.float64).reshape(n, n))
+    return float(eig[0]), float(eig[-1])
+
+
 def row_ranges(A: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Interval arithmetic: the smallest and largest value of A[r]·x over the box lb ≤ x ≤ ub.
 
@@ -194,8 +208,11 @@ class DisjunctiveQP:
         if asym > PSD_RTOL * scale:
             raise BnBError(f"P must be symmetric: max |P - Pᵀ| = {asym:.3g} > {PSD_RTOL * scale:.3g}")
         P = 0.5 * (P + P.T)
-        eig = np.linalg.eigvalsh(P)
-        if eig[0] < -PSD_RTOL * max(1.0, abs(eig[-1])):
+        if n <= _EIG_CACHE_MAX_N:
+            eig = _extreme_eigenvalues(np.ascontiguousarray(P).tobytes(), n)
+        else:
+            eig = np.linalg.eigvalsh(P)[[0, -1]]
+        if eig[0] < -PSD_RTOL * max(1.0, abs(eig[1])):
             raise BnBError(
                 f"P must be positive semidefinite: its smallest eigenvalue is {eig[0]:.3g} "
                 "(a nonconvex QP is not supported)"

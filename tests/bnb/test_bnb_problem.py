@@ -69,6 +69,22 @@ def test_validation_errors(change, match):
         bnb.DisjunctiveQP(**data)
 
 
+def test_psd_check_is_exact_for_every_matrix_when_many_share_one():
+    """The eigenvalue check is cached by the matrix's bytes: a matrix that differs from a cached
+    PSD one in one entry is still checked (and refused when indefinite); lambda_min matches
+    numpy's for each."""
+    data = _data()
+    for _ in range(3):
+        assert bnb.DisjunctiveQP(**data).lambda_min == pytest.approx(np.linalg.eigvalsh(data["P"])[0])
+    bad = data["P"].copy()
+    bad[0, 0] = -50.0
+    with pytest.raises(bnb.BnBError, match="positive semidefinite"):
+        bnb.DisjunctiveQP(**{**data, "P": bad})
+    big = np.diag(np.r_[np.ones(299), -1.0])  # beyond the cached size: decomposed directly
+    with pytest.raises(bnb.BnBError, match="positive semidefinite"):
+        bnb.DisjunctiveQP(P=big, q=np.zeros(300), A=np.zeros((0, 300)), l=[], u=[], groups=[])
+
+
 def test_box_and_const_validation():
     with pytest.raises(bnb.BnBError, match=r"lb > ub at index 0"):
         bnb.DisjunctiveQP(**_data(), lb=np.array([1.0, 0, 0]), ub=np.zeros(3))
