@@ -6,10 +6,14 @@
 Work unit: one agent-step (x_{k+1} = A x_k + B u_k + w_k for one agent and sample, including its
 noise draw). Baselines in the same process: the numpy loop (a Python loop over samples and steps,
 numpy over the agents: how a rollout is written without vmap) and fully vectorised numpy (no
-Python loop; bound by the random-number generator like JAX), and the floor: drawing the same unit
-normals alone with `jax.random.normal`, which no rollout that samples them can beat. Prints a
-markdown table (speed-ups against the numpy loop) and writes
-bench/results/study/rollouts.json.
+Python loop; bound by the random-number generator like JAX), and three floors, drawing unit
+normals alone into one array: with `jax.random.normal`, the S·n·(N+1)·nx normals of a rollout that
+draws x_0 and w_0..w_{N-1} separately (the floor the target was set against) and the S·n·N·nx
+that `jvo.rollouts` draws (x_1's deviation takes one normal vector, `_noise_map`), and those
+S·n·N·nx with the rollout's own generator (two normals per 64-bit threefry word). The JAX
+rollout and the floors are timed alternately, best of ``--repeat`` rounds. Prints a markdown
+table (speed-ups against the numpy loop, rollout / floor ratios) and writes
+bench/results/study/rollouts.json and rollouts.md.
 """
 
 from __future__ import annotations
@@ -72,6 +76,7 @@ def main() -> int:
     ap.add_argument("--small", action="store_true")
     ap.add_argument("--samples", type=int, default=100_000)
     ap.add_argument("--loop-samples", type=int, default=2_000, help="samples timed for the numpy loop")
+    ap.add_argument("--repeat", type=int, default=5, help="alternating rounds of the JAX timings")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "study")
     args = ap.parse_args()
     S = 2_000 if args.small else args.samples
@@ -89,13 +94,25 @@ def main() -> int:
     def jax_fn():
         return rollouts.rollout(x0, us, params, key, S).block_until_ready()
 
-    jax_fn()
-    t_jax = best_of(jax_fn, 3)
-    # the floor of any rollout that draws the same unit normals: drawing them alone
-    n_normals = S * n * (N + 1) * A.shape[0]
-    draw = jax.jit(lambda k: jax.random.normal(k, (n_normals,), dtype=jax.numpy.float32))
-    draw(key).block_until_ready()
-    t_draw = best_of(lambda: draw(key).block_until_ready(), 3)
+    nx = A.shape[0]
+    n_old, n_new = S * n * (N + 1) * nx, S * n * N * nx
+    normal = jax.jit(lambda k, m: jax.random.normal(k, (m,), dtype=jax.numpy.float32), static_argnums=1)
+    own = jax.jit(lambda k: rollouts.sampling._unit_normals(k, (S * n, N * nx)))
+    timed = {  # label -> callable; timed alternately, best of the rounds
+        "rollout": jax_fn,
+        "old": lambda: normal(key, n_old).block_until_ready(),
+        "new": lambda: normal(key, n_new).block_until_ready(),
+        "own": lambda: own(key).block_until_ready(),
+    }
+    best = {name: float("inf") for name in timed}
+    for f in timed.values():
+        f()  # compile and warm up
+    for _ in range(args.repeat):
+        for name, f in timed.items():
+            t = time.perf_counter()
+            f()
+            best[name] = min(best[name], time.perf_counter() - t)
+    t_jax = best["rollout"]
     rng = np.random.default_rng(0)
     t_loop = best_of(lambda: numpy_loop(x0, us, A, B, Ph, Wh, S_loop, rng), 2) * S / S_loop
     t_vec = best_of(lambda: numpy_vectorised(x0, us, A, B, Ph, Wh, S, rng), 2)
@@ -109,30 +126,43 @@ def main() -> int:
     risk_fn()
     t_risk = best_of(risk_fn, 2)
     work = S * n * N
+    floors = {
+        f"jax.random.normal: the {n_old:,} normals of N+1 draws per path (the old floor)": best["old"],
+        f"jax.random.normal: the {n_new:,} normals the rollout draws (the floor)": best["new"],
+        f"the rollout's generator: its {n_new:,} normals alone (64-bit words)": best["own"],
+    }
     rows = [
         ("jvo.rollouts.rollout (JAX, vmap)", t_jax),
         ("numpy loop (samples x steps)", t_loop),
         ("numpy vectorised over samples", t_vec),
         ("jvo.rollouts.empirical_risk (rows counted)", t_risk),
-        (f"drawing the {n_normals:,} unit normals alone (the floor)", t_draw),
+        *floors.items(),
     ]
+    ratios = {name: t_jax / t for name, t in floors.items()}
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"],
         capture_output=True,
         text=True,
         cwd=Path(__file__).resolve().parents[1],
     ).stdout.strip()
-    print(
+    lines = [
         f"rollouts: {n} agents x N = {N}, {S:,} samples ({work:,} agent-steps); jvo "
         f"{jvo.__version__} {commit}, {platform.processor() or platform.machine()}, "
-        f"{datetime.date.today()}; numpy loop timed on {S_loop:,} samples and scaled\n"
-    )
-    print("| method | time [s] | agent-steps / s | vs the numpy loop |")
-    print("|---|---|---|---|")
-    for name, t in rows:
-        print(f"| {name} | {t:.3f} | {work / t:,.0f} | {t_loop / t:.1f}× |")
+        f"{datetime.date.today()}; numpy loop timed on {S_loop:,} samples and scaled; "
+        f"JAX rows best of {args.repeat} alternating rounds",
+        "",
+        "| method | time [s] | agent-steps / s | vs the numpy loop |",
+        "|---|---|---|---|",
+        *(f"| {name} | {t:.3f} | {work / t:,.0f} | {t_loop / t:.1f}× |" for name, t in rows),
+        "",
+        "| rollout / floor | ratio |",
+        "|---|---|",
+        *(f"| {name} | {r:.2f} |" for name, r in ratios.items()),
+    ]
+    print("\n".join(lines))
     args.out.mkdir(parents=True, exist_ok=True)
-    out = args.out / ("rollouts-small.json" if args.small else "rollouts.json")
+    stem = "rollouts-small" if args.small else "rollouts"
+    out = args.out / f"{stem}.json"
     out.write_text(
         json.dumps(
             {
@@ -142,15 +172,18 @@ def main() -> int:
                 "horizon": N,
                 "samples": S,
                 "loop_samples": S_loop,
+                "repeat": args.repeat,
                 "seconds": {name: t for name, t in rows},
+                "rollout_over_floor": ratios,
                 "speedup_vs_numpy_loop": t_loop / t_jax,
                 "speedup_vs_numpy_vectorised": t_vec / t_jax,
-                "draw_floor_vs_numpy_loop": t_loop / t_draw,
+                "draw_floor_vs_numpy_loop": t_loop / best["new"],
             },
             indent=2,
         )
     )
-    print(f"\nwrote {out}")
+    (args.out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    print(f"\nwrote {out} and {stem}.md")
     return 0
 
 

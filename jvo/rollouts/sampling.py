@@ -1,5 +1,13 @@
 """Open-loop noise rollouts of plans under ``vmap`` (`rollout`, `rollout_plan`) and the per-row
-violation counts of the samples (`violation_counts`), chunked to bound memory."""
+violation counts of the samples (`violation_counts`), chunked to bound memory.
+
+A sample path of one agent is its mean path plus a fixed linear map of ``N·nx`` unit normals
+(`_noise_map`): exact for linear dynamics with Gaussian noise, and one matrix product per chunk
+of samples; a constraint row's value is an affine map of the same normals (`_row_map`). The
+normals are float32 draws (two per 64-bit threefry word, `_unit_normals`) mapped in float64;
+samples are drawn in chunks of about `_CHUNK_NORMALS` normals, so that a chunk's normals are
+still in cache when the product reads them.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +18,13 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from .rows import VELOCITY, RowBlock
 
 __all__ = ["rollout", "rollout_plan", "violation_counts"]
+
+_CHUNK_NORMALS = 2**20  # unit normals drawn per chunk of samples (4 MiB of float32)
 
 
 def _sqrt_psd(S) -> np.ndarray:
@@ -21,22 +32,52 @@ def _sqrt_psd(S) -> np.ndarray:
     return V * np.sqrt(np.clip(w, 0.0, None))
 
 
-def _noise_map(A, P_half, W_half, N):
-    """(N, nx, N + 1, nx) ``G``: the deviation of x_{k+1} from its mean is ``Σ_j G[k, :, j] z_j``.
+def _standard_normals(words):
+    """float32 standard normals from uint32 words: ``jax.random.normal``'s transform, ``√2 erf⁻¹(u)``
+    of the uniform ``u`` on (−1, 1) that the top 23 bits of each word give."""
+    one = lax.shift_right_logical(words, jnp.uint32(9)) | jnp.uint32(0x3F800000)
+    f = lax.bitcast_convert_type(one, jnp.float32) - np.float32(1.0)  # uniform on [0, 1)
+    lo = np.nextafter(np.float32(-1.0), np.float32(1.0))
+    u = lax.max(lo, f * (np.float32(1.0) - lo) + lo)
+    return np.float32(np.sqrt(2.0)) * lax.erf_inv(u)
 
-    ``z_0`` drives the initial state (``x_0 = x̂_0 + P^½ z_0``) and ``z_{j+1}`` the process noise
-    ``w_j = W^½ z_{j+1}``, so ``G[k, :, 0] = A^{k+1} P^½``, ``G[k, :, j] = A^{k+1-j} W^½``
-    (1 ≤ j ≤ k + 1) and zero for j > k + 1: the dynamics rolled once for the unit noises.
+
+def _unit_normals(key, shape):
+    """(*shape) float32 i.i.d. standard normals, two from each 64-bit word of ``jax.random.bits``.
+
+    JAX's default (partitionable) threefry hashes one counter per output word whether it is 32 or
+    64 bits wide, so the high and low halves of 64-bit words give twice the normals of
+    ``jax.random.normal`` for the same hashing; each half goes through its transform
+    (`_standard_normals`). Reproducible from ``key``; the last axis holds the high halves first.
+    """
+    if not jax.config.jax_enable_x64:
+        raise TypeError("noise sampling needs float64: jax.config.update('jax_enable_x64', True)")
+    *lead, m = shape
+    words = jax.random.bits(key, (*lead, (m + 1) // 2), jnp.uint64)
+    hi = lax.convert_element_type(lax.shift_right_logical(words, jnp.uint64(32)), jnp.uint32)
+    lo = lax.convert_element_type(words, jnp.uint32)  # the low 32 bits
+    z = jnp.concatenate([_standard_normals(hi), _standard_normals(lo)], axis=-1)
+    return z[..., :m]
+
+
+def _noise_map(A, C1, W_half, N):
+    """(N, nx, N, nx) ``G``: the deviation of x_{k+1} from its mean is ``Σ_j G[k, :, j] z_j``.
+
+    ``z_0`` drives the first state's deviation ``x_1 − x̄_1 = A (x_0 − x̂_0) + w_0 ~ N(0, A P Aᵀ + W)``
+    through ``C1`` with ``C1 C1ᵀ = A P Aᵀ + W`` and ``z_j`` (j ≥ 1) the process noise
+    ``w_j = W^½ z_j``, so ``G[k, :, 0] = A^k C1``, ``G[k, :, j] = A^{k-j} W^½`` (1 ≤ j ≤ k) and zero
+    for j > k: the dynamics rolled once for the unit noises. ``G Gᵀ`` is the joint covariance of
+    x_1..x_N, so ``N·nx`` unit normals per path are exactly enough.
     """
     nx = A.shape[0]
-    D0 = jnp.zeros((nx, N + 1, nx), A.dtype).at[:, 0, :].set(P_half)
+    D0 = jnp.zeros((nx, N, nx), A.dtype).at[:, 0, :].set(C1)
 
     def step(D, k):
-        D = jnp.einsum("ab,bjc->ajc", A, D).at[:, k + 1, :].add(W_half)
+        D = jnp.einsum("ab,bjc->ajc", A, D).at[:, k, :].add(W_half)
         return D, D
 
-    _, G = jax.lax.scan(step, D0, jnp.arange(N))
-    return G
+    _, G = lax.scan(step, D0, jnp.arange(1, N))
+    return jnp.concatenate([D0[None], G], axis=0)
 
 
 def _mean_paths(x0_means, us, A, B):
@@ -47,67 +88,76 @@ def _mean_paths(x0_means, us, A, B):
             x = A @ x + B @ uk
             return x, x
 
-        return jax.lax.scan(step, x0, u)[1]
+        return lax.scan(step, x0, u)[1]
 
     return jax.vmap(one)(x0_means, us)
 
 
-def _deviations(key, G, n_agents, n_samples):
-    """(S, n, rows) sampled deviations ``z @ Gᵀ`` for a flattened noise map G (rows, (N+1)·nx).
-
-    The standard normals are drawn in float32 and the map is applied in float32: random bits
-    and memory traffic are what a rollout costs, and float32 halves both. The error is a
-    relative ~1e-7 of each deviation (probabilities move by < 1e-9), far below any
-    Monte-Carlo interval; means are added in float64 by the callers.
-    """
-    z = jax.random.normal(key, (n_samples, n_agents, G.shape[1]), dtype=jnp.float32)
-    G = G.astype(jnp.float32)
-
-    def one_path(z_i):  # one agent's sample path: its unit noises through the dynamics
-        return G @ z_i
-
-    return jax.vmap(jax.vmap(one_path))(z)  # over samples and agents: one matrix product
-
-
-def _path_map(x0_means, us, A, B, P_half, W_half, L=None):
-    """Mean paths (n, N, ny) and flattened noise map (N·ny, (N+1)·nx) of x (or of L x)."""
+def _path_map(x0_means, us, A, B, C1, W_half, L=None):
+    """Mean paths (n, N·ny) and flattened noise map (N·ny, N·nx) of x (or of L x)."""
     N = us.shape[1]
-    G = _noise_map(A, P_half, W_half, N)  # shape: (N, nx, N+1, nx)
+    G = _noise_map(A, C1, W_half, N)  # shape: (N, nx, N, nx)
     mean = _mean_paths(x0_means, us, A, B)  # shape: (n, N, nx)
     if L is not None:
         G, mean = jnp.einsum("ax,kxjy->kajy", L, G), mean @ L.T
-    return mean, G.reshape(N * G.shape[1], -1)
+    n, _, ny = mean.shape
+    return mean.reshape(n, N * ny), G.reshape(N * ny, -1)
 
 
 def _sample_paths(key, mean, G, n_samples):
-    """(S, n, N, ny) samples: ``mean`` plus the noise map applied to fresh unit normals."""
-    n, N, ny = mean.shape
-    dev = _deviations(key, G, n, n_samples)
-    return mean + dev.reshape(n_samples, n, N, ny).astype(mean.dtype)
+    """(S, n, N·ny) float64 samples: ``mean`` (n, N·ny) plus the map G applied to unit normals.
+
+    The float32 normals are mapped in float64: the deviations are exact linear images of the
+    draws. float32 normals resolve the uniform to 2⁻²⁴ (tails to |z| ≈ 5.3, a probability of
+    ~1e-7), far below any Monte-Carlo interval of the risks estimated here.
+    """
+    with jax.named_scope("sample_paths"):
+        z = _unit_normals(key, (n_samples, mean.shape[0], G.shape[1]))  # shape: (S, n, N·nx)
+        return mean + z.astype(mean.dtype) @ G.T
+
+
+def _chunk_samples(n_samples, per_sample):
+    return int(max(1, min(n_samples, _CHUNK_NORMALS // max(1, per_sample))))
 
 
 @functools.partial(jax.jit, static_argnames="n_samples")
-def _rollout_team(key, x0_means, us, A, B, P_half, W_half, n_samples):
-    """(S, n, N, nx) samples of x_1..x_N of every agent."""
-    mean, G = _path_map(x0_means, us, A, B, P_half, W_half)
-    return _sample_paths(key, mean, G, n_samples)
+def _rollout_team(key, x0_means, us, A, B, C1, W_half, n_samples):
+    """(S, n, N, nx) samples of x_1..x_N of every agent, drawn chunk by chunk.
+
+    Chunk c draws from ``fold_in(key, c)`` into samples ``[s_c, s_c + chunk)``; the last chunk's
+    start is clamped to ``S − chunk`` and it overwrites the overlap with fresh, independent draws.
+    """
+    n, N = us.shape[:2]
+    mean, G = _path_map(x0_means, us, A, B, C1, W_half)
+    chunk = _chunk_samples(n_samples, n * G.shape[1])
+
+    def body(c, out):
+        paths = _sample_paths(jax.random.fold_in(key, c), mean, G, chunk)
+        start = jnp.minimum(c * chunk, n_samples - chunk)
+        return lax.dynamic_update_slice_in_dim(out, paths, start, axis=0)
+
+    out = jnp.zeros((n_samples, n, G.shape[0]), mean.dtype)
+    out = lax.fori_loop(0, math.ceil(n_samples / chunk), body, out)
+    return out.reshape(n_samples, n, N, -1)
 
 
 def _model_arrays(params):
+    """A, B, ``C1`` (the square root of A P Aᵀ + W) and ``W^½`` as JAX arrays."""
     m = params.model
+    A, P, W = (np.asarray(a, dtype=np.float64) for a in (m.A, params.P, params.W))
     return (
-        jnp.asarray(m.A),
+        jnp.asarray(A),
         jnp.asarray(m.B),
-        jnp.asarray(_sqrt_psd(params.P)),
-        jnp.asarray(_sqrt_psd(params.W)),
+        jnp.asarray(_sqrt_psd(A @ P @ A.T + W)),
+        jnp.asarray(_sqrt_psd(W)),
     )
 
 
 def rollout_plan(x0_mean, us, params, key, n_samples: int):
     """Monte-Carlo sample paths of one agent's plan, open loop (pure JAX, jitted).
 
-    Draws ``x_0 ~ N(x̂_0, P)`` and ``w_k ~ N(0, W)`` and rolls ``x_{k+1} = A x_k + B u_k + w_k``
-    through the dynamics' noise map (`_noise_map`), the same for every sample.
+    Draws ``x_0 ~ N(x̂_0, P)`` and ``w_k ~ N(0, W)`` and rolls ``x_{k+1} = A x_k + B u_k + w_k``,
+    as the mean path plus the dynamics' noise map (`_noise_map`) applied to unit normals.
 
     Args:
         x0_mean: (nx,) float64 observed state x̂_0 [m, m, m/s, m/s].
@@ -116,7 +166,7 @@ def rollout_plan(x0_mean, us, params, key, n_samples: int):
         key: a `jax.random` key; n_samples: S.
 
     Returns:
-        (S, N, nx) float64 samples of x_1..x_N.
+        (S, N, nx) float64 samples of x_1..x_N [m, m, m/s, m/s].
     """
     return rollout(jnp.asarray(x0_mean)[None], jnp.asarray(us)[None], params, key, n_samples)[:, 0]
 
@@ -124,18 +174,21 @@ def rollout_plan(x0_mean, us, params, key, n_samples: int):
 def rollout(states, us, params, key, n_samples: int):
     """Monte-Carlo sample paths of every agent's plan at one control step (independent agents).
 
-    One draw of unit noises for all agents and samples; each sample path is the noise map
-    (`_noise_map`) applied to its noises, under ``vmap`` over samples and agents.
+    Each sample path is its mean path plus the noise map (`_noise_map`) applied to ``N·nx`` fresh
+    unit normals (float32 draws, mapped in float64); samples are drawn in chunks, one matrix
+    product per chunk for all its samples and agents. The same ``key`` and shapes give the same
+    samples.
 
     Args:
-        states: (n, nx) float64 observed states x̂_0; us: (n, N, nu) [m/s²] the plans' inputs.
+        states: (n, nx) float64 observed states x̂_0 [m, m, m/s, m/s].
+        us: (n, N, nu) float64 [m/s²] the plans' inputs.
         params: `jvo.Params`; key: a `jax.random` key; n_samples: S.
 
     Returns:
-        (S, n, N, nx) float64 samples of x_1..x_N of each agent.
+        (S, n, N, nx) float64 samples of x_1..x_N of each agent [m, m, m/s, m/s].
     """
-    A, B, Ph, Wh = _model_arrays(params)
-    return _rollout_team(key, jnp.asarray(states), jnp.asarray(us), A, B, Ph, Wh, int(n_samples))
+    A, B, C1, Wh = _model_arrays(params)
+    return _rollout_team(key, jnp.asarray(states), jnp.asarray(us), A, B, C1, Wh, int(n_samples))
 
 
 class _Counts(NamedTuple):
@@ -146,35 +199,52 @@ class _Counts(NamedTuple):
     horizon: jax.Array  # (n,) samples violating some active row at some step
 
 
-def _count_block(outputs, normals, bounds, steps, active, valid, N):
-    """Violation counts of one block for a chunk of samples; outputs (S, n, N, 2)."""
-    y = jax.vmap(lambda o, s: o[:, s], in_axes=(1, 0), out_axes=1)(outputs, steps)  # (S, n, G, 2)
-    value = jnp.einsum("sigd,igmd->sigm", y, normals)
-    bad = (value < bounds) & valid  # shape: (S, n, G, M)
-    group_valid = jnp.any(valid, axis=-1)
-    inside = jnp.all(bad | ~valid, axis=-1) & group_valid  # shape: (S, n, G)
-    active_bad = jnp.any(bad & active, axis=-1)  # shape: (S, n, G)
-    onehot = jax.nn.one_hot(steps, N, dtype=outputs.dtype)  # shape: (n, G, N)
-    joint = jnp.einsum("sig,igk->sik", active_bad.astype(outputs.dtype), onehot) > 0
-    joint_groups = jnp.einsum("sig,igk->sik", inside.astype(outputs.dtype), onehot) > 0
+def _row_map(mean, G, normals, steps):
+    """Row values as an affine map of a path's unit normals: ``value = c + H z`` per agent.
+
+    Args: mean (n, N·ny) and G (N·ny, N·nx) of the output paths (`_path_map`); normals
+    (n, G, M, ny); steps (n, G). Returns c (n, G, M) and H (n, G·M, N·nx).
+    """
+    n, Gr, M, ny = normals.shape
+    N = mean.shape[1] // ny
+    at = jax.vmap(lambda a, s: a[s])  # per agent: the rows' steps
+    Gk = at(jnp.broadcast_to(G.reshape(N, ny, -1), (n, N, ny, G.shape[1])), steps)
+    H = jnp.einsum("igmd,igdk->igmk", normals, Gk)  # shape: (n, G, M, N·nx)
+    c = jnp.einsum("igmd,igd->igm", normals, at(mean.reshape(n, N, ny), steps))
+    return c, H.reshape(n, Gr * M, -1)
+
+
+def _count_block(value, bounds, steps, active, valid, N):
+    """Violation counts of one block for a chunk of samples; value (n, S, G, M) row values."""
+    bad = (value < bounds[:, None]) & valid[:, None]  # shape: (n, S, G, M)
+    group_valid = jnp.any(valid, axis=-1)[:, None]
+    inside = jnp.all(bad | ~valid[:, None], axis=-1) & group_valid  # shape: (n, S, G)
+    active_bad = jnp.any(bad & active[:, None], axis=-1)  # shape: (n, S, G)
+    onehot = jax.nn.one_hot(steps, N, dtype=jnp.float32)  # shape: (n, G, N); sums are exact
+    joint = jnp.einsum("isg,igk->isk", active_bad.astype(jnp.float32), onehot) > 0
+    joint_groups = jnp.einsum("isg,igk->isk", inside.astype(jnp.float32), onehot) > 0
     return _Counts(
-        rows=jnp.sum(bad, axis=0),
-        groups=jnp.sum(inside, axis=0),
-        joint=jnp.sum(joint, axis=0),
-        joint_groups=jnp.sum(joint_groups, axis=0),
-        horizon=jnp.sum(jnp.any(joint, axis=-1), axis=0),
+        rows=jnp.sum(bad, axis=1),
+        groups=jnp.sum(inside, axis=1),
+        joint=jnp.sum(joint, axis=1),
+        joint_groups=jnp.sum(joint_groups, axis=1),
+        horizon=jnp.sum(jnp.any(joint, axis=-1), axis=1),
     )
 
 
 @functools.partial(jax.jit, static_argnames=("n_chunks", "chunk"))
-def _count(key, states, us, A, B, Ph, Wh, L, normals, bounds, steps, active, valid, n_chunks, chunk):
-    N = us.shape[1]
-    mean, G = _path_map(states, us, A, B, Ph, Wh, L)  # once: the same for every chunk
+def _count(key, states, us, A, B, C1, Wh, L, normals, bounds, steps, active, valid, n_chunks, chunk):
+    n, N = us.shape[:2]
+    mean, G = _path_map(states, us, A, B, C1, Wh, L)
+    c, H = _row_map(mean, G, normals, steps)  # once: the same for every chunk
 
     def body(carry, k):
-        outputs = _sample_paths(jax.random.fold_in(key, k), mean, G, chunk)  # shape: (S, n, N, 2)
-        c = _count_block(outputs, normals, bounds, steps, active, valid, N)
-        return jax.tree_util.tree_map(jnp.add, carry, c), None
+        with jax.named_scope("row_values"):
+            z = _unit_normals(jax.random.fold_in(key, k), (n, chunk, H.shape[2]))
+            value = jnp.einsum("isk,irk->isr", z.astype(H.dtype), H)  # shape: (n, S, G·M)
+            value = value.reshape(n, chunk, *bounds.shape[1:]) + c[:, None]
+        counts = _count_block(value, bounds, steps, active, valid, N)
+        return jax.tree_util.tree_map(jnp.add, carry, counts), None
 
     zero = _Counts(
         rows=jnp.zeros(bounds.shape, jnp.int64),
@@ -183,7 +253,7 @@ def _count(key, states, us, A, B, Ph, Wh, L, normals, bounds, steps, active, val
         joint_groups=jnp.zeros((bounds.shape[0], N), jnp.int64),
         horizon=jnp.zeros(bounds.shape[:1], jnp.int64),
     )
-    out, _ = jax.lax.scan(body, zero, jnp.arange(n_chunks))
+    out, _ = lax.scan(body, zero, jnp.arange(n_chunks))
     return out
 
 
@@ -192,7 +262,9 @@ def violation_counts(
 ) -> dict:
     """Monte-Carlo violation counts of one `RowBlock` (one jitted call; samples in chunks).
 
-    The same ``key`` gives the same sample paths for every block (common random numbers).
+    Each row's value is an affine map of the path's unit normals (`_row_map`), so a chunk is one
+    batched product of its normals; blocks counted with the same ``key`` and ``chunk`` see the
+    same sample paths (common random numbers).
 
     Args:
         block: the rows; states: (n, nx) observed x̂_0; us: (n, N, nu) the plans' inputs.
@@ -207,7 +279,7 @@ def violation_counts(
     if chunk is None:
         chunk = int(max(64, min(n_samples, 2e7 // max(1, n * G * M + n * params.horizon * 8))))
     n_chunks = max(1, math.ceil(n_samples / chunk))
-    A, B, Ph, Wh = _model_arrays(params)
+    A, B, C1, Wh = _model_arrays(params)
     L = params.model.Lv if block.output == VELOCITY else params.model.Lp
     out = _count(
         key,
@@ -215,7 +287,7 @@ def violation_counts(
         jnp.asarray(us),
         A,
         B,
-        Ph,
+        C1,
         Wh,
         jnp.asarray(L),
         jnp.asarray(block.normals),

@@ -58,19 +58,108 @@ def test_rollout_mean_and_covariance_match_the_prediction():
     assert team.shape == (100, 2, 6, 4)
 
 
+def _joint_closed_form(params, N):
+    """(N·nx, N·nx) joint covariance of x_1..x_N: Cov(x_k, x_j) = A^{k-j} Σ_j for k ≥ j (numpy)."""
+    A, nx = params.model.A, params.model.nx
+    S, covs = params.P.copy(), []
+    for _ in range(N):
+        S = A @ S @ A.T + params.W
+        covs.append(S)
+    C = np.zeros((N, nx, N, nx))
+    for k in range(N):
+        for j in range(k + 1):
+            C[k, :, j] = np.linalg.matrix_power(A, k - j) @ covs[j]
+            C[j, :, k] = C[k, :, j].T
+    return C.reshape(N * nx, N * nx)
+
+
+def _spd(rng, scale):
+    M = rng.normal(size=(4, 4))
+    return scale * (M @ M.T / 4 + 0.1 * np.eye(4))
+
+
 def test_noise_map_equals_the_step_by_step_recursion():
-    """mean + G z (the rollout's one matrix product) against x_{k+1} = A x_k + B u_k + W^½ z_{k+1}."""
-    params = jvo.Params(horizon=7, P=(1e-2, 2e-2, 3e-2, 4e-2))
-    A, B, Ph, Wh = (np.asarray(a) for a in rollouts.sampling._model_arrays(params))
+    """mean + G z (the rollout's one matrix product) against x_1 = x̄_1 + C1 z_0,
+    x_{k+1} = A x_k + B u_k + W^½ z_k; and G Gᵀ is the closed-form joint covariance of x_1..x_N."""
     rng = np.random.default_rng(3)
-    x0, us, z = rng.normal(size=4), rng.normal(size=(7, 2)), rng.normal(size=(8, 4))
-    x, ref = x0 + Ph @ z[0], []
-    for k in range(7):
-        x = A @ x + B @ us[k] + Wh @ z[k + 1]
+    params = jvo.Params(horizon=7, P=_spd(rng, 1e-2), W=_spd(rng, 1e-3))
+    A, B, C1, Wh = (np.asarray(a) for a in rollouts.sampling._model_arrays(params))
+    np.testing.assert_allclose(C1 @ C1.T, A @ params.P @ A.T + params.W, atol=1e-15)
+    np.testing.assert_allclose(Wh @ Wh.T, params.W, atol=1e-15)
+    x0, us, z = rng.normal(size=4), rng.normal(size=(7, 2)), rng.normal(size=(7, 4))
+    x, ref = A @ x0 + B @ us[0] + C1 @ z[0], []
+    ref.append(x)
+    for k in range(1, 7):
+        x = A @ x + B @ us[k] + Wh @ z[k]
         ref.append(x)
-    G = np.asarray(rollouts.sampling._noise_map(*(jax.numpy.asarray(a) for a in (A, Ph, Wh)), 7))
+    G = np.asarray(rollouts.sampling._noise_map(*(jax.numpy.asarray(a) for a in (A, C1, Wh)), 7))
     mean = np.asarray(rollouts.sampling._mean_paths(x0[None], us[None], A, B))[0]
     np.testing.assert_allclose(mean + np.einsum("kxjy,jy->kx", G, z), np.array(ref), atol=1e-12)
+    G = G.reshape(28, 28)
+    np.testing.assert_allclose(G @ G.T, _joint_closed_form(params, 7), atol=1e-14)
+    assert np.all(np.triu(G.reshape(7, 4, 7, 4).transpose(0, 2, 1, 3).any(axis=(2, 3)), 1) == 0)
+
+
+def test_unit_normals_are_jax_normals_two_per_64_bit_word():
+    """Each 32-bit half of a word goes through jax.random.normal's transform, bit for bit; the
+    halves are uncorrelated standard normals with the right tails (tolerances from the size)."""
+    key = jax.random.key(5)
+    words = jax.random.bits(key, (4096,), jax.numpy.uint32)
+    np.testing.assert_array_equal(
+        np.asarray(rollouts.sampling._standard_normals(words)),
+        np.asarray(jax.random.normal(key, (4096,), jax.numpy.float32)),
+    )
+    n = 500_000
+    z = np.asarray(rollouts.sampling._unit_normals(key, (n, 2)), dtype=np.float64)
+    assert z.dtype == np.float64 and z.shape == (n, 2)
+    hi, lo = z[:, 0], z[:, 1]  # the two halves of the same words
+    tol = 5 / np.sqrt(n)
+    assert abs(hi.mean()) < tol and abs(lo.mean()) < tol and abs(np.mean(hi * lo)) < tol
+    assert abs(hi.var() - 1) < 5 * np.sqrt(2 / n) and abs(lo.var() - 1) < 5 * np.sqrt(2 / n)
+    for t in (1.0, 2.0, 3.0):
+        k = np.count_nonzero(np.abs(z) > t)
+        lo_, hi_ = rollouts.wilson_interval(np.array([k]), 2 * n, 0.999)
+        assert lo_[0] <= 2 * norm.sf(t) <= hi_[0], (t, k / (2 * n))
+    odd = np.asarray(rollouts.sampling._unit_normals(key, (3, 5)))
+    assert odd.shape == (3, 5) and np.all(np.isfinite(odd))
+
+
+def test_rollout_joint_distribution_matches_the_closed_form():
+    """Two agents over several chunks (the last one overlapping): the sample mean and the whole
+    joint covariance of x_1..x_N (across steps and across agents, which must be independent) are
+    within a Bonferroni-corrected normal tolerance, from the sample size, of the closed form."""
+    rng = np.random.default_rng(4)
+    params = jvo.Params(horizon=6, P=_spd(rng, 1e-2), W=_spd(rng, 1e-2))
+    x0s, us = rng.normal(size=(2, 4)), rng.normal(size=(2, 6, 2))
+    S = 50_000
+    chunk = rollouts.sampling._chunk_samples(S, 2 * 6 * 4)
+    assert chunk < S and S % chunk != 0  # more than one chunk, the last clamped
+    xs = np.asarray(rollouts.rollout(x0s, us, params, jax.random.key(11), S))
+    assert xs.shape == (S, 2, 6, 4) and xs.dtype == np.float64
+    assert np.unique(xs[:, 0, 0, 0]).size == S  # no sample drawn twice
+    C = _joint_closed_form(params, 6)
+    means = np.stack([_closed_form(params, x0, u)[0] for x0, u in zip(x0s, us, strict=True)]).reshape(2, 24)
+    d = xs.reshape(S, 2, 24) - means  # deviations from the exact means
+    Call = np.kron(np.eye(2), C)  # agents independent: block diagonal
+    v = np.diag(Call)
+    emp = np.einsum("sa,sb->ab", d.reshape(S, 48), d.reshape(S, 48)) / S
+    z = norm.ppf(1 - 0.001 / (2 * (48 + 48 * 48)))  # Bonferroni over every mean and entry
+    assert np.all(np.abs(d.reshape(S, 48).mean(0)) < z * np.sqrt(v / S))
+    sd = np.sqrt((np.outer(v, v) + Call**2) / S)  # sd of the mean of d_a d_b (exact mean)
+    assert np.all(np.abs(emp - Call) < z * sd), np.max(np.abs(emp - Call) / sd)
+
+
+def test_rollout_is_reproducible_from_its_key():
+    params = jvo.Params(horizon=5)
+    rng = np.random.default_rng(6)
+    x0s, us = rng.normal(size=(3, 4)), rng.normal(size=(3, 5, 2))
+    a = np.asarray(rollouts.rollout(x0s, us, params, jax.random.key(1), 30_000))
+    b = np.asarray(rollouts.rollout(x0s, us, params, jax.random.key(1), 30_000))
+    c = np.asarray(rollouts.rollout(x0s, us, params, jax.random.key(2), 30_000))
+    np.testing.assert_array_equal(a, b)
+    assert not np.any(a == c)
+    one = np.asarray(rollouts.rollout_plan(x0s[0], us[0], params, jax.random.key(1), 100))
+    assert one.shape == (100, 5, 4)
 
 
 @pytest.mark.parametrize("output", [rollouts.VELOCITY, rollouts.POSITION])
