@@ -25,6 +25,7 @@ from .rows import VELOCITY, RowBlock
 __all__ = ["rollout", "rollout_plan", "violation_counts"]
 
 _CHUNK_NORMALS = 2**20  # unit normals drawn per chunk of samples (4 MiB of float32)
+_CHUNK_ROWS = 2**20  # row values per chunk of `violation_counts` (8 MiB of float64)
 
 
 def _sqrt_psd(S) -> np.ndarray:
@@ -215,20 +216,20 @@ def _row_map(mean, G, normals, steps):
 
 
 def _count_block(value, bounds, steps, active, valid, N):
-    """Violation counts of one block for a chunk of samples; value (n, S, G, M) row values."""
-    bad = (value < bounds[:, None]) & valid[:, None]  # shape: (n, S, G, M)
-    group_valid = jnp.any(valid, axis=-1)[:, None]
-    inside = jnp.all(bad | ~valid[:, None], axis=-1) & group_valid  # shape: (n, S, G)
-    active_bad = jnp.any(bad & active[:, None], axis=-1)  # shape: (n, S, G)
+    """Violation counts of one block for a chunk of samples; value (n, G, M, S) row values."""
+    bad = (value < bounds[..., None]) & valid[..., None]  # shape: (n, G, M, S)
+    group_valid = jnp.any(valid, axis=-1)[..., None]
+    inside = jnp.all(bad | ~valid[..., None], axis=2) & group_valid  # shape: (n, G, S)
+    active_bad = jnp.any(bad & active[..., None], axis=2)  # shape: (n, G, S)
     onehot = jax.nn.one_hot(steps, N, dtype=jnp.float32)  # shape: (n, G, N); sums are exact
-    joint = jnp.einsum("isg,igk->isk", active_bad.astype(jnp.float32), onehot) > 0
-    joint_groups = jnp.einsum("isg,igk->isk", inside.astype(jnp.float32), onehot) > 0
+    joint = jnp.einsum("igs,igk->iks", active_bad.astype(jnp.float32), onehot) > 0
+    joint_groups = jnp.einsum("igs,igk->iks", inside.astype(jnp.float32), onehot) > 0
     return _Counts(
-        rows=jnp.sum(bad, axis=1),
-        groups=jnp.sum(inside, axis=1),
-        joint=jnp.sum(joint, axis=1),
-        joint_groups=jnp.sum(joint_groups, axis=1),
-        horizon=jnp.sum(jnp.any(joint, axis=-1), axis=1),
+        rows=jnp.sum(bad, axis=-1),
+        groups=jnp.sum(inside, axis=-1),
+        joint=jnp.sum(joint, axis=-1),
+        joint_groups=jnp.sum(joint_groups, axis=-1),
+        horizon=jnp.sum(jnp.any(joint, axis=1), axis=-1),
     )
 
 
@@ -239,10 +240,10 @@ def _count(key, states, us, A, B, C1, Wh, L, normals, bounds, steps, active, val
     c, H = _row_map(mean, G, normals, steps)  # once: the same for every chunk
 
     def body(carry, k):
-        with jax.named_scope("row_values"):
-            z = _unit_normals(jax.random.fold_in(key, k), (n, chunk, H.shape[2]))
-            value = jnp.einsum("isk,irk->isr", z.astype(H.dtype), H)  # shape: (n, S, G·M)
-            value = value.reshape(n, chunk, *bounds.shape[1:]) + c[:, None]
+        with jax.named_scope("row_values"):  # the normals of `_rollout_team`'s chunk k
+            z = _unit_normals(jax.random.fold_in(key, k), (chunk, n, H.shape[2]))
+            value = jnp.einsum("irk,sik->irs", H, z.astype(H.dtype))  # shape: (n, G·M, S)
+            value = value.reshape(*bounds.shape, chunk) + c[..., None]
         counts = _count_block(value, bounds, steps, active, valid, N)
         return jax.tree_util.tree_map(jnp.add, carry, counts), None
 
@@ -269,7 +270,8 @@ def violation_counts(
     Args:
         block: the rows; states: (n, nx) observed x̂_0; us: (n, N, nu) the plans' inputs.
         params: `jvo.Params`; key: a `jax.random` key; n_samples: S (rounded up to whole chunks).
-        chunk: samples per chunk (default: about 2·10^7 row evaluations per chunk).
+        chunk: samples per chunk (default: about `_CHUNK_ROWS` row values and at most
+            `_CHUNK_NORMALS` unit normals per chunk, at least 64 samples).
 
     Returns:
         dict of numpy int64 counts: ``rows`` (n, G, M), ``groups`` (n, G), ``joint`` (n, N),
@@ -277,7 +279,8 @@ def violation_counts(
     """
     n, G, M = block.bounds.shape
     if chunk is None:
-        chunk = int(max(64, min(n_samples, 2e7 // max(1, n * G * M + n * params.horizon * 8))))
+        per_sample = max(n * G * M / _CHUNK_ROWS, n * params.horizon * params.model.nx / _CHUNK_NORMALS)
+        chunk = int(max(64, min(n_samples, 1 / per_sample)))
     n_chunks = max(1, math.ceil(n_samples / chunk))
     A, B, C1, Wh = _model_arrays(params)
     L = params.model.Lv if block.output == VELOCITY else params.model.Lp

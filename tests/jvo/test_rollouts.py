@@ -204,6 +204,54 @@ def test_empirical_violation_of_tightened_rows_matches_the_closed_form(output):
     np.testing.assert_array_equal(counts["joint"][0, steps], counts["rows"][0, :, 0])
 
 
+def test_violation_counts_equal_numpy_counting_of_the_rollout_samples():
+    """Same key and chunk: the counting kernel (rows as affine maps of the normals) counts exactly
+    what numpy counts on `rollout`'s sample paths, for several agents, groups, sides and steps."""
+    rng = np.random.default_rng(8)
+    params = jvo.Params(horizon=6, P=_spd(rng, 1e-2), W=_spd(rng, 1e-2))
+    n, N, G, M = 2, 6, 5, 3
+    x0s, us = rng.normal(size=(n, 4)), rng.normal(size=(n, N, 2))
+    chunk = rollouts.sampling._chunk_samples(10**6, n * N * 4)
+    S = 2 * chunk  # whole chunks: rollout and counts draw the same normals
+    xs = np.asarray(rollouts.rollout(x0s, us, params, jax.random.key(9), S))
+    L = params.model.Lv
+    steps = rng.integers(0, N, size=(n, G))
+    normals = rng.normal(size=(n, G, M, 2))
+    ys = np.einsum("ax,sikx->sika", L, xs)[:, np.arange(n)[:, None], steps]  # shape: (S, n, G, 2)
+    value = np.einsum("sigd,igmd->sigm", ys, normals)
+    bounds = value.mean(0) + value.std(0) * rng.uniform(-1, 1, size=(n, G, M))
+    valid = rng.random((n, G, M)) < 0.8
+    active = np.zeros((n, G, M), bool)
+    active[np.arange(n)[:, None], np.arange(G), rng.integers(0, M, size=(n, G))] = True
+    active &= valid
+    block = rollouts.RowBlock(
+        kind="test",
+        output=rollouts.VELOCITY,
+        normals=normals,
+        bounds=bounds,
+        steps=steps,
+        others=np.zeros((n, G), int),
+        sides=np.broadcast_to(np.arange(M), (n, G, M)).copy(),
+        risk=np.full((n, G, M), 0.01),
+        active=active,
+        valid=valid,
+        budget=np.full(n, 0.1),
+    )
+    counts = rollouts.violation_counts(block, x0s, us, params, jax.random.key(9), S, chunk)
+    assert counts["n_samples"] == S
+    bad = (value < bounds) & valid
+    inside = np.all(bad | ~valid, axis=-1) & np.any(valid, axis=-1)
+    at_step = steps[None, :, :, None] == np.arange(N)  # shape: (1, n, G, N)
+    joint = np.any(np.any(bad & active, axis=-1)[..., None] & at_step, axis=2)
+    joint_groups = np.any(inside[..., None] & at_step, axis=2)
+    np.testing.assert_array_equal(counts["rows"], bad.sum(0))
+    np.testing.assert_array_equal(counts["groups"], inside.sum(0))
+    np.testing.assert_array_equal(counts["joint"], joint.sum(0))
+    np.testing.assert_array_equal(counts["joint_groups"], joint_groups.sum(0))
+    np.testing.assert_array_equal(counts["horizon"], np.any(joint, axis=-1).sum(0))
+    assert 0 < counts["rows"].sum() < bad.size and 0 < counts["groups"].sum()
+
+
 def _team_at(n, t, seed=0):
     scen = jvo.scenarios.antipodal_circle(n, 4.0, 0.2)
     params = jvo.Params(horizon=20)
