@@ -190,9 +190,11 @@ class Params:
         responsibility: the share ρ of each avoidance agent i takes: the cone's apex is
             ``v_i + ρ (v_j − v_i)`` (the generalised reciprocal VO of van den Berg et al. 2008,
             with ``v_i``, ``v_j`` the observed velocities). 1: the paper's VO (j keeps its
-            velocity, i avoids alone); 0.5: the reciprocal VO (each leaves half of the cone,
-            and two agents that both do so leave it together). Below 1 the chance guarantee
-            assumes that the neighbour takes its share.
+            velocity, i avoids alone); 0.5 (default): the reciprocal VO (each leaves half of
+            the cone, and two agents that both do so leave it together; in the suite's jams it
+            cut the least-penetration steps about eightfold, see docs/formulations.md). Below 1
+            the chance guarantee is ``Pr(v_i in RVO_ij) <= δ`` per row, and avoiding the
+            collision assumes that the neighbour takes its share.
 
     Solver:
         node_limit, time_limit [s]: B&B limits per solve.
@@ -243,7 +245,7 @@ class Params:
     ttc_window: float | None = 2.0
     vo_inflation: float = 0.1
     vo_horizon: float | None = None
-    responsibility: float = 1.0
+    responsibility: float = 0.5
     node_limit: int = 5000
     branch_by_step: bool = True
     soft_node_limit: int = 50
@@ -277,6 +279,7 @@ class Params:
             vo_inflation=0.0,
             vo_horizon=None,
             risk_allocation="paper",
+            responsibility=1.0,
         )
         literal.update(overrides)
         return cls(**literal)
