@@ -12,6 +12,7 @@ from . import geometry as geometry
 from . import limits as limits
 from . import metrics as metrics
 from . import models as models
+from . import parallel as parallel
 from . import prediction as prediction
 from . import problem as problem
 from . import protocols as protocols
@@ -28,6 +29,7 @@ from ._errors import SimulationError as SimulationError
 from ._errors import StateError as StateError
 from ._errors import StudyError as StudyError
 from ._errors import StudyWarning as StudyWarning
+from ._errors import WorkerError as WorkerError
 from .params import Params as Params
 from .planner import Planner as Planner
 from .plans import Plan as Plan
@@ -57,11 +59,13 @@ __all__ = [
     "StateError",
     "StudyError",
     "StudyWarning",
+    "WorkerError",
     "fallback",
     "geometry",
     "limits",
     "metrics",
     "models",
+    "parallel",
     "plot",
     "prediction",
     "problem",

@@ -42,3 +42,7 @@ class StudyError(JvoError, RuntimeError):
 
 class StudyWarning(UserWarning):
     """A study directory's problem that a study works around (an unreadable part, quarantined)."""
+
+
+class WorkerError(JvoError, RuntimeError):
+    """A worker process of a `jvo.parallel.SolvePool` died, or the pool is closed."""

@@ -32,7 +32,7 @@ from .problem import TeamProblems, qp_matrices, team_problems
 from .scenarios import Scenario
 from .step_one import feasible_point
 
-__all__ = ["AgentProblem", "Planner", "to_numpy"]
+__all__ = ["AgentMemory", "AgentProblem", "Planner", "to_numpy"]
 
 log = logging.getLogger(__name__)
 
@@ -88,6 +88,27 @@ class AgentProblem:
         pad = np.full((G, int(sizes.max())), -np.inf)
         pad[owner, np.arange(values.size) - self.group_ptr[owner]] = values
         return np.argmax(pad, axis=1)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class AgentMemory:
+    """What the next solves of some agents read of their previous ones (`Planner.memory`).
+
+    An agent's solve depends on the team arrays, its index and this state of its own only, so
+    the agents of a control step can be solved anywhere (`jvo.parallel`) and their memory put back
+    (`Planner.restore`).
+
+    agents: (a,) int64 agent indices; sides: (a, n, N) int64 VO side chosen against neighbour j
+    at step k (−1: none); obs_sides: (a, O, N) int64 polygon row per obstacle and step; stop_sides:
+    (a, O) int64 stop-point row per obstacle; U: a previous plans (2N,) [m/s²], None before the
+    first step.
+    """
+
+    agents: np.ndarray
+    sides: np.ndarray
+    obs_sides: np.ndarray
+    stop_sides: np.ndarray
+    U: tuple
 
 
 def _stop_groups(prob: AgentProblem) -> np.ndarray:
@@ -176,13 +197,33 @@ class Planner:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the warm-start sides (call between independent runs)."""
+        """Forget the warm-start sides and plans (call between independent runs)."""
         n, N = self.scenario.n_agents, self.params.horizon
         self._prev_sides = np.full((n, n, N), -1, dtype=np.int64)
         self._prev_obs_sides = np.full((n, len(self.scenario.obstacles), N), -1, dtype=np.int64)
         self._prev_stop_sides = np.full((n, len(self.scenario.obstacles)), -1, dtype=np.int64)
         self._prev_U: list[np.ndarray | None] = [None] * n
-        self._step = 0
+        self.step = 0  # control steps planned since the reset (names the dumped problems)
+
+    def memory(self, agents: Sequence[int]) -> AgentMemory:
+        """A copy of the warm-start state of ``agents`` (see `AgentMemory`)."""
+        a = np.asarray(agents, dtype=np.int64).reshape(-1)
+        return AgentMemory(
+            agents=a,
+            sides=self._prev_sides[a].copy(),
+            obs_sides=self._prev_obs_sides[a].copy(),
+            stop_sides=self._prev_stop_sides[a].copy(),
+            U=tuple(self._prev_U[i] for i in a),
+        )
+
+    def restore(self, memory: AgentMemory) -> None:
+        """Set the warm-start state of ``memory.agents`` to ``memory`` (from `memory`)."""
+        a = memory.agents
+        self._prev_sides[a] = memory.sides
+        self._prev_obs_sides[a] = memory.obs_sides
+        self._prev_stop_sides[a] = memory.stop_sides
+        for i, U in zip(a, memory.U, strict=True):
+            self._prev_U[int(i)] = U
 
     # ----------------------------------------------------------------- assembly
     def check_states(self, states) -> np.ndarray:
@@ -484,15 +525,31 @@ class Planner:
         """
         states = self.check_states(states)
         n = self.scenario.n_agents
-        share = assembly_time / n
+        plans = self.solve_agents(team, states, range(n), assembly_time / n)
+        self.step += 1
+        return plans
+
+    def solve_agents(
+        self, team: TeamProblems, states, agents: Sequence[int], assembly_share=0.0
+    ) -> list[Plan]:
+        """The plans of ``agents`` at this control step, in that order (numpy and bnb only).
+
+        Each agent's solve reads and updates its own memory (`AgentMemory`) only, so the agents of
+        a step may be solved in any grouping (`jvo.parallel.SolvePool`); ``plan_team`` solves all.
+
+        Args:
+            team: numpy `TeamProblems` of this planner's team at ``states`` (no batch axes).
+            states: (n, 4) float64 checked team states (`check_states`).
+            agents: the agent indices to solve.
+            assembly_share: [s] each agent's share of the batched step's time.
+        """
         plans = []
         with single_threaded_blas():
-            for i in range(n):
+            for i in agents:
                 t1 = time.perf_counter()
                 prob = self.agent_problem(team, i)
                 if self.dump_dir is not None:
                     self.dump_dir.mkdir(parents=True, exist_ok=True)
-                    prob.qp.save(self.dump_dir / f"t{self._step:05d}_a{i:03d}.npz")
-                plans.append(self._solve(prob, i, share + time.perf_counter() - t1, states[i]))
-        self._step += 1
+                    prob.qp.save(self.dump_dir / f"t{self.step:05d}_a{i:03d}.npz")
+                plans.append(self._solve(prob, i, assembly_share + time.perf_counter() - t1, states[i]))
         return plans

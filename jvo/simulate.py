@@ -337,6 +337,7 @@ def simulate(
     P: np.ndarray | None = None,
     progress: bool = False,
     record_plans: bool = False,
+    workers=1,
 ) -> Run:
     """Closed-loop run: observe with noise P, plan every agent, apply ``u_0``, step with noise W.
 
@@ -351,15 +352,21 @@ def simulate(
         progress: show a progress bar over steps (tqdm).
         record_plans: also record every plan's predicted positions (``Run.plans``, (T, n, N, 2)
             [m]; 8·T·n·N·2 bytes), which `jvo.animate` draws.
+        workers: solve the agents of each step on this many processes (1: here), or on a
+            `jvo.parallel.SolvePool`; a `jvo.Planner` only. The Run is bitwise the serial one
+            when no wall clock decides a solve (see `jvo.parallel`).
 
     Returns:
         The `Run` record.
 
     Raises:
-        ParamsError: ``steps`` is not an integer >= 1.
+        ParamsError: ``steps`` is not an integer >= 1, or ``workers`` is not valid for ``planner``.
         ResourceError: the run's memory estimate exceeds the limit (`jvo.limits`).
         SimulationError: a planner returned a non-finite input (named by agent and step).
+        WorkerError: a worker process died (`jvo.parallel.SolvePool`).
     """
+    from .parallel import solve_pool
+
     params = planner.params
     model = params.model
     W = params.W if W is None else np.asarray(W, dtype=np.float64)
@@ -375,13 +382,20 @@ def simulate(
         from tqdm.auto import tqdm
 
         iterator = tqdm(iterator, desc=f"{getattr(planner, 'name', 'plan')} {scenario.name}", unit="step")
-    t_start = time.perf_counter()
-    with single_threaded_blas():
+    with solve_pool(workers, [planner]) as pool, single_threaded_blas():
+        t_start = time.perf_counter()
         for t in iterator:
             rec.observed[t] = rec.states[t] + e[t]
-            rec.record(t, planner.plan_all(rec.observed[t]))
+            if pool is None:
+                plans = planner.plan_all(rec.observed[t])
+            else:
+                t0 = time.perf_counter()
+                team = planner.team(rec.observed[t])
+                plans = pool.plan_team(planner, team, rec.observed[t], time.perf_counter() - t0)
+            rec.record(t, plans)
             rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
-    return rec.finish(planner, seed, time.perf_counter() - t_start)
+        wall = time.perf_counter() - t_start
+    return rec.finish(planner, seed, wall, workers=1 if pool is None else pool.workers)
 
 
 # ------------------------------------------------------------------------------------- lockstep
@@ -494,6 +508,7 @@ def simulate_batch(
     W: np.ndarray | None = None,
     P: np.ndarray | None = None,
     progress: bool = False,
+    workers=1,
 ) -> list[Run]:
     """B closed-loop runs advanced in lockstep; exactly the Runs of B separate `simulate` calls.
 
@@ -513,11 +528,16 @@ def simulate_batch(
         W: plant process noise covariance (default: each planner's).
         P: plant observation noise covariance (default: each planner's).
         progress: a progress bar over steps.
+        workers: solve the agents of all runs of each step on this many processes (1: here), or
+            on a `jvo.parallel.SolvePool`; `jvo.Planner` s only. Bitwise the serial Runs when no
+            wall clock decides a solve (see `jvo.parallel`).
 
     Returns:
         B `Run` records; ``info["batch_size"]`` is B and ``info["wall_time_s"]`` the batch's wall
         time divided by B.
     """
+    from .parallel import solve_pool
+
     planners = list(planners)
     B = len(planners)
     if isinstance(scenarios, Scenario):
@@ -546,24 +566,34 @@ def simulate_batch(
         from tqdm.auto import tqdm
 
         iterator = tqdm(iterator, desc=f"batch of {B}", unit="step")
-    t_start = time.perf_counter()
-    with single_threaded_blas():
+    with solve_pool(workers, planners) as pool, single_threaded_blas():
+        t_start = time.perf_counter()
         for t in iterator:
             for rec, (_, e) in zip(recs, noise, strict=True):
                 rec.observed[t] = rec.states[t] + e[t]
-            if lockstep:
+            observed = [rec.observed[t] for rec in recs]
+            if lockstep or pool is not None:
                 t0 = time.perf_counter()
-                teams = lockstep_teams(planners, np.stack([rec.observed[t] for rec in recs]))
+                if lockstep:
+                    teams = lockstep_teams(planners, np.stack(observed))
+                else:
+                    teams = [p.team(x) for p, x in zip(planners, observed, strict=True)]
                 share = (time.perf_counter() - t0) / B
-                for planner, rec, team in zip(planners, recs, teams, strict=True):
-                    rec.record(t, planner.plan_team(team, rec.observed[t], assembly_time=share))
+                if pool is None:
+                    plans = [
+                        p.plan_team(m, x, share) for p, m, x in zip(planners, teams, observed, strict=True)
+                    ]
+                else:
+                    plans = pool.plan_teams(planners, teams, observed, [share] * B)
             else:
-                for planner, rec in zip(planners, recs, strict=True):
-                    rec.record(t, planner.plan_all(rec.observed[t]))
+                plans = [p.plan_all(x) for p, x in zip(planners, observed, strict=True)]
+            for rec, plans_b in zip(recs, plans, strict=True):
+                rec.record(t, plans_b)
             for rec, (w, _), model in zip(recs, noise, models, strict=True):
                 rec.states[t + 1] = rec.states[t] @ model.A.T + rec.inputs[t] @ model.B.T + w[t]
-    wall = (time.perf_counter() - t_start) / B
+        wall = (time.perf_counter() - t_start) / B
+        n_workers = 1 if pool is None else pool.workers
     return [
-        rec.finish(planner, seed, wall, batch_size=B, lockstep=lockstep)
+        rec.finish(planner, seed, wall, batch_size=B, lockstep=lockstep, workers=n_workers)
         for rec, planner, seed in zip(recs, planners, seeds, strict=True)
     ]
