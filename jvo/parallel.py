@@ -17,7 +17,10 @@ Bitwise equality with the serial path holds when no wall clock decides a solve: 
 but ``solve_time`` and ``info["wall_time_s"]`` is bitwise that of the serial run (tested). Under
 a wall-clock budget (the default, 0.02 s) no two runs are bitwise equal, serial ones included:
 where the budget cuts depends on the load. Statuses that a wall clock set say so (``budget``,
-``shifted``, ``fallback:limit``).
+``shifted``, ``fallback:limit``). One exception is known: ProxQP's solution can differ in the
+last bit with where its input arrays sit in memory (2 results in 30 rebuilds of one recorded
+fallback problem, in one process), so a run can then differ from its serial twin even without a
+wall clock; the tests use seeds where it does not.
 """
 
 from __future__ import annotations
