@@ -160,6 +160,15 @@ def _matrix(name, value, n):
     return m
 
 
+def _hashable(value):
+    """A field value as a hashable: arrays (and a model's arrays) by shape, dtype and bytes."""
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, value.dtype.str, value.tobytes())
+    if isinstance(value, LinearModel):
+        return ("model", *(_hashable(getattr(value, f.name)) for f in dataclasses.fields(value)))
+    return value
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Params:
     """Everything the planner needs besides the scenario.
@@ -317,6 +326,31 @@ class Params:
         if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in flat):
             raise ParamsError(f"{name} must hold numbers only, got {text!r}.")
         return value
+
+    def _key(self) -> tuple:
+        """Every field as hashable values (matrices by shape and bytes), cached."""
+        key = self.__dict__.get("_cached_key")
+        if key is None:
+            key = tuple(_hashable(getattr(self, f.name)) for f in dataclasses.fields(self))
+            object.__setattr__(self, "_cached_key", key)
+        return key
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Params):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    def formulation(self) -> Params:
+        """These parameters with the noise covariances ``W``, ``P`` at their defaults: the
+        static (jit-compiled) form of the team step, in which the covariances enter as arrays
+        (`jvo.problem.QPMatrices`). Two formulations that differ only in noise share it."""
+        defaults = Params()
+        if np.array_equal(self.W, defaults.W) and np.array_equal(self.P, defaults.P):
+            return self
+        return dataclasses.replace(self, W=defaults.W, P=defaults.P)
 
     def replace(self, **changes) -> Params:
         """A copy with some fields changed (validated again)."""

@@ -199,47 +199,7 @@ def qp_matrices(params: Params) -> QPMatrices:
     )
 
 
-class _Static(NamedTuple):
-    """Hashable formulation options (static arguments of the jitted step)."""
-
-    horizon: int
-    tau: float
-    v_max: float
-    u_max: float
-    rule: str
-    sensing_radius: float
-    k_nearest: int
-    ttc_margin: float
-    near_radius: float
-    vo_inflation: float
-    vo_horizon: float | None
-    responsibility: float
-    risk_allocation: str
-    filter_window: float
-    stop_point: bool
-
-    @classmethod
-    def of(cls, p: Params) -> _Static:
-        return cls(
-            p.horizon,
-            float(p.tau),
-            float(p.v_max),
-            float(p.u_max),
-            p.neighbours,
-            float(p.sensing_radius),
-            int(p.k_nearest),
-            float(p.ttc_margin),
-            float(p.near_radius),
-            float(p.vo_inflation),
-            None if p.vo_horizon is None else float(p.vo_horizon),
-            float(p.responsibility),
-            p.risk_allocation,
-            float(p.filter_window),
-            bool(p.stop_point),
-        )
-
-
-def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats: QPMatrices, s: _Static):
+def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats: QPMatrices, s: Params):
     """Tightened polygon-edge rows of every agent, step and polygon (see the module docstring)."""
     O = offsets.shape[0]
     p_free = jnp.einsum("kax,ix->ika", mats.LpSx, states)  # shape: (n, N, 2)
@@ -283,7 +243,7 @@ def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats
     return lower, backoff, ~always, obs_risk, usable, gain, stop_lower, stop_active, stop_usable
 
 
-def _neighbour_sets(states, radii, s: _Static, capacity) -> geometry.NeighbourSets:
+def _neighbour_sets(states, radii, s: Params, capacity) -> geometry.NeighbourSets:
     """B_i of every agent of one run in the dense (capacity None) or the grid layout."""
     pos, vel = states[:, :2], states[:, 2:4]
     rule = dict(
@@ -294,9 +254,9 @@ def _neighbour_sets(states, radii, s: _Static, capacity) -> geometry.NeighbourSe
         near_radius=s.near_radius,
     )
     if capacity is None:
-        return geometry.dense_sets(*geometry.neighbour_mask(pos, vel, radii, s.rule, **rule))
+        return geometry.dense_sets(*geometry.neighbour_mask(pos, vel, radii, s.neighbours, **rule))
     return geometry.neighbour_candidates(
-        pos, vel, radii, s.rule, cell_capacity=capacity[0], slots=capacity[1], **rule
+        pos, vel, radii, s.neighbours, cell_capacity=capacity[0], slots=capacity[1], **rule
     )
 
 
@@ -325,7 +285,7 @@ def _team(
     obs_offsets,
     obs_valid,
     mats: QPMatrices,
-    s: _Static,
+    s: Params,
     capacity: tuple[int, int] | None,
 ) -> TeamProblems:
     """One run: states (n, nx) observed, refs (n, nx), radii (n,), deltas (n,), epsilons (n,),
@@ -546,7 +506,7 @@ def team_problems(
     if capacity == "auto":
         capacity = default_capacity(jnp.shape(radii)[-1], params)
     args = (states, refs, radii, deltas, epsilons, v_max, u_max, obs_normals, obs_offsets, obs_valid, mats)
-    static = _Static.of(params)
+    static = params.formulation()  # hashable: the jit-static form
     if capacity is not None and not isinstance(states, jax.core.Tracer):
         # The sets alone are cheap: find a capacity that holds them before the whole step.
         need, overflow = jax.device_get(_layout_need(states, radii, static, capacity))

@@ -402,12 +402,6 @@ def simulate(
 _MAPPED_TEAMS: dict = {}
 
 
-def _formulation_key(params) -> str:
-    """Everything of ``params`` that is static in the team step (all but the covariances)."""
-    d = {k: v for k, v in params.to_dict().items() if k not in ("W", "P")}
-    return json.dumps(d, sort_keys=True, default=str)
-
-
 def _mapped_team_fn(params, per_run_mats: bool):
     """A jitted ``lax.map`` of `team_problems` over runs, one compilation per formulation.
 
@@ -420,7 +414,7 @@ def _mapped_team_fn(params, per_run_mats: bool):
 
     from .problem import team_problems
 
-    key = (_formulation_key(params), per_run_mats)
+    key = (params.formulation(), per_run_mats)
     fn = _MAPPED_TEAMS.get(key)
     if fn is None:
 
@@ -491,10 +485,10 @@ def can_lockstep(planners: Sequence) -> bool:
     if not all(isinstance(p, TeamPlanner) for p in planners):
         return False
     p0 = planners[0]
-    key = _formulation_key(p0.params)
+    key = p0.params.formulation()
     return all(
         p.scenario.n_agents == p0.scenario.n_agents
-        and (p.params is p0.params or _formulation_key(p.params) == key)
+        and (p.params is p0.params or p.params.formulation() == key)
         for p in planners
     )
 

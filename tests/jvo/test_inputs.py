@@ -1,5 +1,7 @@
 """Inputs refused with what they accept: `jvo.Params` field types, scenario ranges, run sizes."""
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -143,3 +145,17 @@ def test_removed_params_fields_say_what_replaced_them(name, tmp_path):
     with pytest.raises(jvo.ScenarioError) as err:
         jvo.scenarios.load(path)
     assert name in str(err.value) and note.split(":")[0] in str(err.value)
+
+
+def test_params_are_hashable_values_and_their_formulation_drops_the_noise():
+    """`jvo.Params` is the one jit-static form: equal fields (matrices by value) give equal,
+    equally hashed Params; any field change, a model's matrices included, gives another; and
+    `formulation()` is the same for parameters that differ only in the noise W, P."""
+    a, b = jvo.Params(horizon=7), jvo.Params(horizon=7, Q=[10.0, 10.0, 0.1, 0.1])
+    assert a == b and hash(a) == hash(b) and len({a, b}) == 1
+    assert a != a.replace(u_max=9.0) and a != a.replace(Q=[10.0, 10.0, 0.2, 0.1])
+    assert a != a.replace(model=jvo.models.double_integrator(0.04))
+    noisy = a.replace(W=np.diag([4e-4, 4e-4, 4e-2, 4e-2]), P=[1e-5] * 4)
+    assert noisy != a and noisy.formulation() == a.formulation() == a
+    assert noisy.formulation().W.tolist() == a.W.tolist()
+    assert pickle.loads(pickle.dumps(noisy)) == noisy
