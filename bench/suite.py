@@ -7,8 +7,9 @@
 Per run: ``params = scen.params()`` (the file's ``[planner]`` overrides), the planner from
 `jvo.registry.make_planner`, one warm-up step (JIT compilation is not timed), then
 ``jvo.simulate(scen, planner, steps, seed=seed, W=params.W)`` with ``steps = round(duration/tau)``
-(``--steps`` caps it) and `jvo.metrics.summarize`. One row per scene and planner, aggregated over
-seeds, and one overall row per planner:
+(``--steps`` caps it) and `jvo.metrics.summarize`; ``--set NAME=VALUE`` overrides a `jvo.Params`
+field in every run (after the scene's own ``[planner]`` values), to compare formulations. One
+row per scene and planner, aggregated over seeds, and one overall row per planner:
 
 - runs: completed runs (seeds; over scenes in the overall row), "k/m" when some failed.
 - safe: agents never in a collision (agent-agent overlap or obstacle penetration, continuous time)
@@ -86,7 +87,14 @@ def _levels(status: np.ndarray) -> dict:
     return {str(k): int(v) for k, v in zip(names, counts, strict=True)}
 
 
-def run_one(scen, planner_name: str, seed: int, steps: int | None, save_dir: Path | None) -> dict:
+def run_one(
+    scen,
+    planner_name: str,
+    seed: int,
+    steps: int | None,
+    save_dir: Path | None,
+    overrides: dict | None = None,
+) -> dict:
     """One closed loop; returns its record (summary, per-agent safety, pooled arrays).
 
     ``status`` is "ok", "n/a" (the planner rejects the scene's obstacles) or "error" (``error``
@@ -101,7 +109,7 @@ def run_one(scen, planner_name: str, seed: int, steps: int | None, save_dir: Pat
         "n_agents": scen.n_agents,
     }
     try:
-        params = scen.params()
+        params = scen.params(**(overrides or {}))
         n_steps = max(1, round(scen.duration / params.tau))
         if steps is not None:
             n_steps = min(n_steps, steps)
@@ -316,6 +324,13 @@ def main(argv=None) -> int:
         "--small", action="store_true", help=f"CI smoke run: {', '.join(SMALL_SCENES)}, seed 0, 40 steps"
     )
     ap.add_argument("--save-runs", action="store_true", help="write OUT/runs/<scene>/<planner>-s<seed>.npz")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a jvo.Params field for every run (after the scene's own), e.g. responsibility=1.0",
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "suite")
     ap.add_argument(
         "--dump-problems",
@@ -333,6 +348,15 @@ def main(argv=None) -> int:
     if args.steps is not None and args.steps < 1:
         raise SystemExit(f"--steps must be >= 1, got {args.steps}")
     seeds = [int(s) for s in _list(args.seeds)]
+    overrides = {}
+    for item in args.set:
+        name, sep, text = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--set takes NAME=VALUE, got {item!r}")
+        try:
+            overrides[name.strip()] = jvo.Params.parse_field(name.strip(), text.strip())
+        except jvo.ParamsError as exc:
+            raise SystemExit(f"--set {item}: {exc}") from None
     planners = _list(args.planners)
     unknown = [p for p in planners if p not in jvo.registry.PLANNER_NAMES]
     if unknown:
@@ -356,7 +380,7 @@ def main(argv=None) -> int:
 
                 dump = bnb.record(args.dump_problems / scen.name, max_problems=args.dump_max, spread=True)
             with dump:
-                recs.append(run_one(scen, p, seed, args.steps, save_dir))
+                recs.append(run_one(scen, p, seed, args.steps, save_dir, overrides))
             bar.update()
     total_s = time.perf_counter() - t0
 
