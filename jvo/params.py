@@ -11,16 +11,19 @@ import dataclasses
 import functools
 import json
 import numbers
+import statistics
 import typing
 
 import numpy as np
 
 from ._errors import ParamsError
 from .models import LinearModel, double_integrator
+from .prediction import lqr_gain
 
 __all__ = ["Params"]
 
 NEIGHBOUR_RULES = ("all", "radius", "knn", "ttc")
+FEEDBACKS = ("lqr",)
 
 
 def _positive(v) -> bool:
@@ -45,6 +48,8 @@ _RULES = {
     "vo_inflation": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
     "vo_horizon": ("a positive finite number of seconds", _positive),
     "responsibility": ("a number in (0, 1]", lambda v: bool(0.0 < v <= 1.0)),
+    "feedback": (" or ".join(map(repr, FEEDBACKS)), lambda v: v in FEEDBACKS),
+    "input_risk": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
     "node_limit": ("an integer >= 1", lambda v: v >= 1),
     "soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
     "time_limit": ("a positive finite number of seconds", _positive),
@@ -205,6 +210,29 @@ class Params:
             the chance guarantee is ``Pr(v_i in RVO_ij) <= δ`` per row, and avoiding the
             collision assumes that the neighbour takes its share.
 
+    Prediction (`jvo.prediction`):
+        feedback: None (the paper): the plan's inputs are applied open loop and the predicted
+            covariance ``Σ_{k+1} = A Σ_k Aᵀ + W`` grows like ``k³`` in position for the double
+            integrator (σ_p = 0.25 m at k = 20 with the default W), so the far steps' back-offs
+            (0.79–0.82 m for a polygon edge at ε = 0.01) close corridors of about 2 m.
+            ``"lqr"``: the plan is the nominal input sequence ``v`` of the policy ``u_0 = v_0``,
+            ``u_k = v_k + K (x_k − x̄_k)`` (k ≥ 1, x̄ the mean path, K = `lqr_gain` of
+            (A, B, Q, R)); then ``Σ_{k+1} = (A + BK) Σ_k (A + BK)ᵀ + W`` stays bounded
+            (σ_p = 0.054 m at k = 20) and every VO and polygon row is tightened with it. The
+            policy's input is random, so the input box becomes a chance constraint: per step
+            ``k ≥ 1`` and axis a, ``|v_{k,a}| ≤ u_max − Φ⁻¹(1 − η/(2 nu)) sqrt((K Σ_k Kᵀ)_aa)``
+            (``feedback_input_backoff``), which gives ``Pr(|u_k|_∞ > u_max) ≤ η`` (Boole over
+            the 2·nu one-sided bounds; η = ``input_risk``); ``v_0`` keeps the full box. A box
+            that this would empty raises `ParamsError` (never capped: a cap would void the
+            input guarantee). What holds: each plan's chance constraints (per step, SPEC §4)
+            for the policy rolled out over the horizon, unsaturated, whose input stays in the
+            box with probability ≥ 1 − η per step; `jvo.rollouts` rolls out that policy. The
+            closed loop applies ``v_0`` and replans every step (the replanning is the
+            feedback); as for the paper's propagation, nothing is claimed about the closed
+            loop beyond each plan's promise.
+        input_risk: η, the per-step probability that the feedback policy's input leaves the
+            box (used only with ``feedback``).
+
     Solver:
         node_limit, time_limit [s]: B&B limits per solve.
         branch_by_step: until the hard B&B has a plan, branch on the earliest prediction step's
@@ -255,6 +283,8 @@ class Params:
     vo_inflation: float = 0.1
     vo_horizon: float | None = None
     responsibility: float = 0.5
+    feedback: str | None = None
+    input_risk: float = 0.01
     node_limit: int = 5000
     branch_by_step: bool = True
     soft_node_limit: int = 50
@@ -279,6 +309,22 @@ class Params:
             object.__setattr__(self, name, _matrix(name, getattr(self, name), n))
         if np.linalg.eigvalsh(self.R).min() <= 0:
             raise ParamsError(f"R must be positive definite (the QP needs it), got {self.R}.")
+        if self.feedback is not None:
+            try:
+                K = lqr_gain(model.A, model.B, self.Q, self.R)
+            except ValueError as err:
+                raise ParamsError(
+                    f"feedback={self.feedback!r} needs an LQR gain of (A, B, Q, R): {err}"
+                ) from None
+            K.setflags(write=False)
+            object.__setattr__(self, "_gain", K)
+            worst = float(self.feedback_input_backoff.max(initial=0.0))
+            if worst >= self.u_max:
+                raise ParamsError(
+                    f"feedback={self.feedback!r} tightens the input box by up to {worst:.3g} m/s² "
+                    f"(input_risk={self.input_risk}), which empties the box |u| ≤ u_max = "
+                    f"{self.u_max}; raise u_max or input_risk, lower W, or use feedback=None."
+                )
 
     @classmethod
     def paper(cls, **overrides) -> Params:
@@ -367,6 +413,34 @@ class Params:
         if self.ttc_window is not None:
             return float(self.ttc_window)
         return self.horizon * self.tau + (self.vo_horizon or 0.0)
+
+    @property
+    def feedback_gain(self) -> np.ndarray | None:
+        """(nu, nx) the gain K of ``feedback`` (`jvo.prediction.lqr_gain`), None without feedback."""
+        return getattr(self, "_gain", None)
+
+    @property
+    def closed_loop(self) -> np.ndarray | None:
+        """(nx, nx) ``A + BK`` of ``feedback``, None without feedback."""
+        K = self.feedback_gain
+        return None if K is None else self.model.A + self.model.B @ K
+
+    @property
+    def feedback_input_backoff(self) -> np.ndarray:
+        """(N, nu) [m/s²] the input box's tightening per step: 0 at step 0 and without feedback,
+        else ``Φ⁻¹(1 − η/(2 nu)) sqrt(diag(K Σ_k Kᵀ))`` for step k ≥ 1 (see ``feedback``)."""
+        N, nu = self.horizon, self.model.nu
+        out = np.zeros((N, nu))
+        K = self.feedback_gain
+        if K is not None:
+            A, A_cl = self.model.A, self.closed_loop
+            S = A @ self.P @ A.T + self.W  # Σ_1
+            z = statistics.NormalDist().inv_cdf(1.0 - self.input_risk / (2 * nu))
+            for k in range(1, N):
+                out[k] = z * np.sqrt(np.clip(np.diag(K @ S @ K.T), 0.0, None))
+                S = A_cl @ S @ A_cl.T + self.W
+        out.setflags(write=False)
+        return out
 
     @property
     def n_sides(self) -> int:

@@ -20,7 +20,7 @@ import numpy as np
 
 import bnb
 
-from ._errors import ResourceError, StateError
+from ._errors import ParamsError, ResourceError, StateError
 from ._threads import single_threaded_blas
 from .fallback import Level, assess, fallback, first_step_rows
 from .guidance import Roadmap
@@ -190,8 +190,16 @@ class Planner:
         self._Su = np.asarray(self.mats.Su)
         self._Sx = np.asarray(self.mats.Sx)
         self._LpSu = np.asarray(self.mats.LpSu)  # shape: (N, 2, nU)
-        nu = params.model.nu
-        self._ub = np.repeat(self.u_max, params.horizon * nu).reshape(n, -1)  # shape: (n, nU)
+        # The input box per agent and step, tightened by the feedback's spread (zero without).
+        backoff = np.asarray(params.feedback_input_backoff).reshape(-1)  # shape: (nU,)
+        empty = np.flatnonzero(self.u_max <= backoff.max(initial=0.0))
+        if empty.size:
+            raise ParamsError(
+                f"feedback={params.feedback!r} tightens the input box by up to {backoff.max():.3g} "
+                f"m/s², which empties the box of the agents {empty.tolist()} "
+                f"(u_max {self.u_max.min():.3g} m/s²); raise their u_max or input_risk, or use feedback=None."
+            )
+        self._ub = self.u_max[:, None] - backoff[None]  # shape: (n, nU)
         self._lb = -self._ub
         self.dump_dir: Path | None = None  # when set, plan_all saves every problem (bnb npz)
         self.reset()
@@ -482,7 +490,10 @@ class Planner:
         B_v = p.model.Lv @ p.model.B  # shape: (2, nu)
         for k in range(p.horizon):
             v = p.model.Lv @ x
-            U[k] = np.clip(np.linalg.lstsq(B_v, -v, rcond=None)[0], -self.u_max[agent], self.u_max[agent])
+            box = slice(k * p.model.nu, (k + 1) * p.model.nu)
+            U[k] = np.clip(
+                np.linalg.lstsq(B_v, -v, rcond=None)[0], self._lb[agent, box], self._ub[agent, box]
+            )
             x = p.model.A @ x + p.model.B @ U[k]
         return U.ravel()
 

@@ -65,7 +65,10 @@ class QPMatrices(NamedTuple):
     velocity change reachable by step k with ``|u| ≤ u_max``; SigmaV: (N, 2, 2) velocity covariance
     used for the back-off; SigmaP: (N, 2, 2) position covariance
     (never capped: obstacle rows keep their guarantee at every step); LpSx: (N, 2, nx);
-    LpSu: (N, 2, nU).
+    LpSu: (N, 2, nU); input_backoff: (N, nu) [m/s²] the tightening of the input box per step
+    (`jvo.Params.feedback_input_backoff`; zeros without feedback); reach_loss: (N, 2) [m/s] what
+    that tightening takes off ``reach``. With ``Params.feedback`` the covariances are those of
+    the feedback policy (`jvo.prediction`).
     """
 
     Sx: jax.Array
@@ -79,6 +82,8 @@ class QPMatrices(NamedTuple):
     SigmaP: jax.Array
     LpSx: jax.Array
     LpSu: jax.Array
+    input_backoff: jax.Array
+    reach_loss: jax.Array
 
 
 class TeamProblems(NamedTuple):
@@ -173,7 +178,9 @@ def qp_matrices(params: Params) -> QPMatrices:
     N = params.horizon
     A, B = jnp.asarray(m.A), jnp.asarray(m.B)
     Sx, Su = prediction_matrices(A, B, N)
-    Sigma = covariances(A, jnp.asarray(params.W), jnp.asarray(params.P), N)
+    A_cl = None if params.closed_loop is None else jnp.asarray(params.closed_loop)
+    Sigma = covariances(A, jnp.asarray(params.W), jnp.asarray(params.P), N, A_cl)
+    input_backoff = jnp.asarray(params.feedback_input_backoff)
     Qbar = jnp.concatenate(
         [jnp.broadcast_to(jnp.asarray(params.Q), (N - 1, m.nx, m.nx)), jnp.asarray(params.QN)[None]]
     )
@@ -196,6 +203,8 @@ def qp_matrices(params: Params) -> QPMatrices:
         SigmaP=SigmaP,
         LpSx=jnp.einsum("ax,kxy->kay", Lp, Sx),
         LpSu=jnp.einsum("ax,kxu->kau", Lp, Su),
+        input_backoff=input_backoff,
+        reach_loss=jnp.einsum("kau,u->ka", jnp.abs(LvSu), input_backoff.reshape(-1)),
     )
 
 
@@ -228,7 +237,12 @@ def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats
     lower = jnp.where(valid[None, None], lower, 0.0)
     backoff = jnp.where(valid[None, None], backoff, 0.0)
     # Stop-point rows of the first step: s_1 = (LpSx_0 + c LvSx_0) x̂_0 + (LpSu_0 + c LvSu_0) U.
-    gain = stop_gain(jnp.max(jnp.abs(states[:, 2:4]), axis=-1), u_max, s.tau)  # shape: (n,)
+    # With a tightened input box the braking from x_1 has u_late per axis, after a first step
+    # of up to u_max: the gain grows by τ (u_max / u_late − 1) (0 without feedback).
+    u_late = u_max - jnp.max(mats.input_backoff)
+    gain = stop_gain(jnp.max(jnp.abs(states[:, 2:4]), axis=-1), u_late, s.tau) + s.tau * (
+        u_max / u_late - 1.0
+    )  # shape: (n,)
     s_free = p_free[:, 0] + gain[:, None] * jnp.einsum("ax,ix->ia", mats.LvSx[0], states)  # (n, 2)
     stop_lower = offsets[None] + radii[:, None, None] - jnp.einsum("oed,id->ioe", normals, s_free)
     LsSu = mats.LpSu[0][None] + gain[:, None, None] * mats.LvSu[0][None]  # shape: (n, 2, nU)
@@ -300,7 +314,8 @@ def _team(
         const = jnp.einsum("ikx,kxy,iky->i", err, mats.Qbar, err)
     with jax.named_scope("velocity_bounds"):
         v_free = jnp.einsum("kax,ix->ika", mats.LvSx, states)  # shape: (n, N, 2)
-        reach = mats.reach[None] * (u_max / s.u_max)[:, None, None]  # shape: (n, N, 2)
+        # shape: (n, N, 2); reach_loss: the input box's tightening (zeros without feedback)
+        reach = mats.reach[None] * (u_max / s.u_max)[:, None, None] - mats.reach_loss[None]
         vm = v_max[:, None, None]
         upper = jnp.maximum(vm, v_free - reach + 1e-9)
         lower = jnp.minimum(-vm, v_free + reach - 1e-9)
