@@ -2,7 +2,10 @@
 
 A plan ``U`` of agent ``i`` made from the observed state ``x̂_0`` is rolled out open loop on the
 model the planner assumed: ``x_0 ~ N(x̂_0, P)``, ``x_{k+1} = A x_k + B u_k + w_k``, ``w_k ~ N(0, W)``
-(SPEC §1). Every constraint row of the plan is a half-plane on one output ``y_{k+1} = L x_{k+1}``
+(SPEC §1). With ``Params.feedback`` the plan holds the nominal inputs ``v`` of the policy
+``u_0 = v_0``, ``u_k = v_k + K (x_k − x̄_k)`` (k ≥ 1), and the rollout is that policy's
+(unsaturated; `jvo.prediction`), the one its chance constraints are about. Every constraint row
+of the plan is a half-plane on one output ``y_{k+1} = L x_{k+1}``
 (``L = Lv`` for velocity-obstacle rows, ``Lp`` for polygon edges) whose normal ``n`` was fixed by
 the planner from the observed states:
 

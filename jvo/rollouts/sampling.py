@@ -68,7 +68,9 @@ def _noise_map(A, C1, W_half, N):
     through ``C1`` with ``C1 C1ᵀ = A P Aᵀ + W`` and ``z_j`` (j ≥ 1) the process noise
     ``w_j = W^½ z_j``, so ``G[k, :, 0] = A^k C1``, ``G[k, :, j] = A^{k-j} W^½`` (1 ≤ j ≤ k) and zero
     for j > k: the dynamics rolled once for the unit noises. ``G Gᵀ`` is the joint covariance of
-    x_1..x_N, so ``N·nx`` unit normals per path are exactly enough.
+    x_1..x_N, so ``N·nx`` unit normals per path are exactly enough. With a feedback policy
+    (`jvo.Params.feedback`) the deviation evolves by ``A + BK`` after the first step
+    (`jvo.prediction`): `_path_map` passes that matrix as ``A``.
     """
     nx = A.shape[0]
     D0 = jnp.zeros((nx, N, nx), A.dtype).at[:, 0, :].set(C1)
@@ -94,10 +96,11 @@ def _mean_paths(x0_means, us, A, B):
     return jax.vmap(one)(x0_means, us)
 
 
-def _path_map(x0_means, us, A, B, C1, W_half, L=None):
-    """Mean paths (n, N·ny) and flattened noise map (N·ny, N·nx) of x (or of L x)."""
+def _path_map(x0_means, us, A, B, C1, W_half, L=None, A_cl=None):
+    """Mean paths (n, N·ny) and flattened noise map (N·ny, N·nx) of x (or of L x); A_cl: the
+    feedback policy's ``A + BK`` (None: the plan's inputs open loop)."""
     N = us.shape[1]
-    G = _noise_map(A, C1, W_half, N)  # shape: (N, nx, N, nx)
+    G = _noise_map(A if A_cl is None else A_cl, C1, W_half, N)  # shape: (N, nx, N, nx)
     mean = _mean_paths(x0_means, us, A, B)  # shape: (n, N, nx)
     if L is not None:
         G, mean = jnp.einsum("ax,kxjy->kajy", L, G), mean @ L.T
@@ -122,14 +125,14 @@ def _chunk_samples(n_samples, per_sample):
 
 
 @functools.partial(jax.jit, static_argnames="n_samples")
-def _rollout_team(key, x0_means, us, A, B, C1, W_half, n_samples):
+def _rollout_team(key, x0_means, us, A, B, C1, W_half, n_samples, A_cl=None):
     """(S, n, N, nx) samples of x_1..x_N of every agent, drawn chunk by chunk.
 
     Chunk c draws from ``fold_in(key, c)`` into samples ``[s_c, s_c + chunk)``; the last chunk's
     start is clamped to ``S − chunk`` and it overwrites the overlap with fresh, independent draws.
     """
     n, N = us.shape[:2]
-    mean, G = _path_map(x0_means, us, A, B, C1, W_half)
+    mean, G = _path_map(x0_means, us, A, B, C1, W_half, A_cl=A_cl)
     chunk = _chunk_samples(n_samples, n * G.shape[1])
 
     def body(c, out):
@@ -140,6 +143,12 @@ def _rollout_team(key, x0_means, us, A, B, C1, W_half, n_samples):
     out = jnp.zeros((n_samples, n, G.shape[0]), mean.dtype)
     out = lax.fori_loop(0, math.ceil(n_samples / chunk), body, out)
     return out.reshape(n_samples, n, N, -1)
+
+
+def _closed_loop(params):
+    """``A + BK`` of ``params.feedback`` as a JAX array; None: the plans are open loop."""
+    A_cl = params.closed_loop
+    return None if A_cl is None else jnp.asarray(A_cl)
 
 
 def _model_arrays(params):
@@ -189,7 +198,9 @@ def rollout(states, us, params, key, n_samples: int):
         (S, n, N, nx) float64 samples of x_1..x_N of each agent [m, m, m/s, m/s].
     """
     A, B, C1, Wh = _model_arrays(params)
-    return _rollout_team(key, jnp.asarray(states), jnp.asarray(us), A, B, C1, Wh, int(n_samples))
+    return _rollout_team(
+        key, jnp.asarray(states), jnp.asarray(us), A, B, C1, Wh, int(n_samples), _closed_loop(params)
+    )
 
 
 class _Counts(NamedTuple):
@@ -234,9 +245,9 @@ def _count_block(value, bounds, steps, active, valid, N):
 
 
 @functools.partial(jax.jit, static_argnames=("n_chunks", "chunk"))
-def _count(key, states, us, A, B, C1, Wh, L, normals, bounds, steps, active, valid, n_chunks, chunk):
+def _count(key, states, us, A, B, C1, Wh, L, normals, bounds, steps, active, valid, n_chunks, chunk, A_cl):
     n, N = us.shape[:2]
-    mean, G = _path_map(states, us, A, B, C1, Wh, L)
+    mean, G = _path_map(states, us, A, B, C1, Wh, L, A_cl)
     c, H = _row_map(mean, G, normals, steps)  # once: the same for every chunk
 
     def body(carry, k):
@@ -300,6 +311,7 @@ def violation_counts(
         jnp.asarray(block.valid),
         n_chunks,
         int(chunk),
+        _closed_loop(params),
     )
     counts = {k: np.asarray(v) for k, v in out._asdict().items()}
     counts["n_samples"] = n_chunks * int(chunk)
