@@ -214,7 +214,8 @@ class PBMPCPlanner:
         nU = self._nU
         G = np.concatenate([vel_rows, -vel_rows, -A])
         h = np.concatenate([vel_upper, -vel_lower, -b])
-        lb, ub = np.full(nU, -p.u_max), np.full(nU, p.u_max)
+        ub = p.u_max - np.asarray(p.feedback_input_backoff).reshape(-1)  # the feedback's box
+        lb = -ub
         init = None
         if self._prev[i] is not None:
             init = np.concatenate([self._prev[i][2:], self._prev[i][-2:]])
