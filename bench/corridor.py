@@ -99,7 +99,7 @@ def run_one(job) -> dict:
     name, option, seed, small, budget = job
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     scen = scenarios(small)[name]
-    extra = {} if budget is None else {"time_budget": budget}
+    extra = {} if budget is None else {"solver.time_budget": budget}
     params = scen.params(feedback=OPTIONS[option], **extra)
     planner = jvo.Planner(params, scen)
     steps = int(round(scen.duration / params.tau))
@@ -144,7 +144,7 @@ def _policy_inputs_out(params, x0, vs, n_samples, rng) -> float:
 def risk_rows(name, option, observed, ts, n_samples) -> dict:
     """Empirical risk of the plans at the observed states ``observed[t]``, t in ts."""
     scen = scenarios(False)[name] if name != "corridor" else scenarios(True)[name]
-    params = scen.params(feedback=OPTIONS[option], time_budget=60.0)
+    params = scen.params(feedback=OPTIONS[option], **{"solver.time_budget": 60.0})
     planner = jvo.Planner(params, scen)
     out = {"rows": 0, "above": 0, "max_ratio": 0.0, "joint_max": 0.0, "hard_plans": 0, "input_out": None}
     if params.feedback is not None:
@@ -270,7 +270,7 @@ def main(argv=None) -> int:
         "--time-budget",
         type=float,
         default=None,
-        help="Params.time_budget of the closed-loop runs [s] (default: the real-time 0.02 s, whose "
+        help="Params.solver.time_budget of the closed-loop runs [s] (default: the real-time 0.02 s, whose "
         "outcome depends on the machine's load; a large one makes the runs reproducible)",
     )
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))

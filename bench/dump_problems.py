@@ -8,9 +8,9 @@ circle, or ``--steps``) inside `bnb.record`, which saves every ``--every``-th pr
 `bnb.solve` (the hard B&B and the fallback's feasibility checks alike), at most
 ``--max-per-scene`` per scene spread evenly over the run (``spread=True``), as
 ``OUT/<scene>/NNNNNN.npz`` plus its ``.options.npz`` (warm sides, priorities, limits). The
-wall-clock limits of the planner (``time_budget``, ``time_limit``) are raised to ``--time-limit``
-so that only node limits (``--node-limit``, ``--fallback-node-limit``, lowered to keep the run
-short) stop a solve: the run, and so the dumped set, is the same on every machine (for one
+wall-clock limits of the planner (``solver.time_budget``, ``solver.time_limit``) are raised to
+``--time-limit`` so that only node limits (``--node-limit``, ``--fallback-node-limit``, lowered to
+keep the run short) stop a solve: the run, and so the dumped set, is the same on every machine (for one
 version of bnb: its plans feed the closed loop). Writes ``OUT/stats.md`` (variables, rows,
 groups, sides per scene) and ``OUT/stats.json``; ``--stats-only`` rewrites them from the files.
 
@@ -88,10 +88,12 @@ def dump_scene(name: str, out: Path, args) -> list[dict]:
     """Run one scene with recording on; returns the statistics of the problems saved."""
     scen = scenario(name)
     params = scen.params(
-        time_budget=args.time_limit,
-        time_limit=args.time_limit,
-        node_limit=args.node_limit,
-        fallback_node_limit=args.fallback_node_limit,
+        solver=dict(
+            time_budget=args.time_limit,
+            time_limit=args.time_limit,
+            node_limit=args.node_limit,
+            fallback_node_limit=args.fallback_node_limit,
+        )
     )
     n_steps = max(1, round(scen.duration / params.tau))
     n_steps = min(n_steps, args.steps or STEPS.get(name, DEFAULT_STEPS))

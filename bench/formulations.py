@@ -30,23 +30,30 @@ TASKS = {
 
 def options(horizon: int) -> dict:
     """Named planner options (keyword changes to `jvo.Params.paper`)."""
+    import jvo
+
     T = horizon * 0.05
-    lead = dict(neighbours="ttc", vo_inflation=0.1, ttc_margin=0.1, ttc_window=horizon * 0.05)
+
+    def ttc(margin: float, window: float) -> jvo.Neighbours:
+        return jvo.Neighbours(rule="ttc", margin=margin, window=window)
+
+    lead = dict(neighbours=ttc(0.1, horizon * 0.05), vo_inflation=0.1)
+    early = ttc(0.3, 2.0)
     return {
         "paper": {},
-        "radius-1m": dict(neighbours="radius", sensing_radius=1.0),
-        "radius-4m": dict(neighbours="radius", sensing_radius=4.0),
-        "knn-4": dict(neighbours="knn", k_nearest=4),
+        "radius-1m": dict(neighbours=jvo.Neighbours(rule="radius", radius=1.0)),
+        "radius-4m": dict(neighbours=jvo.Neighbours(rule="radius", radius=4.0)),
+        "knn-4": dict(neighbours=jvo.Neighbours(rule="knn", k=4)),
         "ttc": lead,
-        "ttc-trunc": dict(lead, vo_horizon=T, ttc_window=horizon * 0.05 + T),
+        "ttc-trunc": dict(lead, vo_horizon=T, neighbours=ttc(0.1, horizon * 0.05 + T)),
         "ttc-trunc-nrisk": dict(
-            lead, vo_horizon=T, ttc_window=horizon * 0.05 + T, risk_allocation="neighbour"
+            lead, vo_horizon=T, neighbours=ttc(0.1, horizon * 0.05 + T), risk_allocation="neighbour"
         ),
         "ttc-nrisk": dict(lead, risk_allocation="neighbour"),
-        "ttc-early": dict(lead, ttc_margin=0.3, ttc_window=2.0),
-        "ttc-early-nrisk": dict(lead, ttc_margin=0.3, ttc_window=2.0, risk_allocation="neighbour"),
+        "ttc-early": dict(lead, neighbours=early),
+        "ttc-early-nrisk": dict(lead, neighbours=early, risk_allocation="neighbour"),
         "ttc-early-nrisk-trunc": dict(
-            lead, ttc_margin=0.3, ttc_window=2.0 + T, risk_allocation="neighbour", vo_horizon=T
+            lead, neighbours=ttc(0.3, 2.0 + T), risk_allocation="neighbour", vo_horizon=T
         ),
         "default": None,  # jvo.Params() as shipped
     }

@@ -130,7 +130,7 @@ def check_plans(n: int, steps: int) -> float:
     from jvo.planner import to_numpy
     from jvo.problem import team_problems
 
-    params = jvo.Params(time_budget=120.0, time_limit=60.0)
+    params = jvo.Params(solver=jvo.SolverOptions(time_budget=120.0, time_limit=60.0))
     scen = _scene(n)
     A, B = params.model.A, params.model.B
     runs = {}

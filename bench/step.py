@@ -48,7 +48,8 @@ def numpy_agent(states, refs, radii, deltas, params, mats, i):
     t_star = np.clip(-np.sum(p0 * w, 1) / ww, 0, params.filter_window)
     d_min = np.linalg.norm(p0 + t_star[:, None] * w, axis=1)
     dist = np.linalg.norm(p0, axis=1)
-    mask = (d_min < radii[i] + radii + params.ttc_margin) | (dist < params.near_radius)
+    nb = params.neighbours
+    mask = (d_min < radii[i] + radii + nb.margin) | (dist < nb.radius)
     mask[i] = False
     row_risk = deltas[i] / (2 * max(mask.sum(), 1))
     t = tau * np.arange(1, N + 1)

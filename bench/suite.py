@@ -18,7 +18,7 @@ row per scene and planner, aggregated over seeds, and one overall row per planne
 - reached: agents that came within 0.1 m of their goal; soft %: agent-steps on the soft fallback;
   brake %: agent-steps whose status names the last resorts ("brake", "penetration").
 - ms per agent-step (mean / p99 / max of ``run.solve_time``, pooled over seeds); > budget %: the
-  agent-steps whose solve overran ``Params.time_budget`` (the real-time contract); wall ÷ sim: the
+  agent-steps whose solve overran ``Params.solver.time_budget`` (the real-time contract); wall ÷ sim: the
   closed loop's wall time over the simulated time; deadlocked: summed ``deadlocked_agents`` of the
   summary ("—" where `summarize` does not report it).
 
@@ -146,7 +146,7 @@ def run_one(
             wall_s=float(run.info["wall_time_s"]),
             sim_s=float(run.n_steps * run.tau),
             deadlocked=None if deadlocked is None else int(np.sum(deadlocked)),
-            over_budget_steps=int(np.sum(run.solve_time > params.time_budget)),
+            over_budget_steps=int(np.sum(run.solve_time > params.solver.time_budget)),
             fallback_levels=_levels(run.status),
         )
         rec["_solve_ms"] = 1e3 * np.asarray(run.solve_time, dtype=np.float64).ravel()

@@ -30,7 +30,9 @@ from ._errors import StateError as StateError
 from ._errors import StudyError as StudyError
 from ._errors import StudyWarning as StudyWarning
 from ._errors import WorkerError as WorkerError
+from .params import Neighbours as Neighbours
 from .params import Params as Params
+from .params import SolverOptions as SolverOptions
 from .planner import Planner as Planner
 from .plans import Plan as Plan
 from .plans import PlanStatus as PlanStatus
@@ -46,6 +48,7 @@ except _metadata.PackageNotFoundError:  # pragma: no cover - running from a sour
 __all__ = [
     "DataFileError",
     "JvoError",
+    "Neighbours",
     "Params",
     "ParamsError",
     "Plan",
@@ -56,6 +59,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SimulationError",
+    "SolverOptions",
     "StateError",
     "StudyError",
     "StudyWarning",

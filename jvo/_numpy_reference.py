@@ -70,16 +70,17 @@ def agent_arrays(states, refs, radii, deltas, params: Params, agent: int) -> dic
         t_star = 0.0 if wr @ wr == 0 else float(np.clip(-(pr @ wr) / (wr @ wr), 0.0, p.filter_window))
         ttc[j] = t_star
         d_min = np.linalg.norm(pr + t_star * wr)
-        if p.neighbours == "all":
+        nb = p.neighbours
+        if nb.rule == "all":
             mask[j] = True
-        elif p.neighbours == "radius":
-            mask[j] = dists[j] <= p.sensing_radius
-        elif p.neighbours == "knn":
+        elif nb.rule == "radius":
+            mask[j] = dists[j] <= nb.radius
+        elif nb.rule == "knn":
             ranked = np.where(np.arange(n) == agent, np.inf, dists)
-            mask[j] = np.argsort(ranked, kind="stable").tolist().index(j) < p.k_nearest
+            mask[j] = np.argsort(ranked, kind="stable").tolist().index(j) < nb.k
         else:
             r = radii[agent] + radii[j]
-            mask[j] = d_min < r + p.ttc_margin or dists[j] < p.near_radius
+            mask[j] = d_min < r + nb.margin or dists[j] < nb.radius
     count = max(int(mask.sum()), 1)
     row_risk = deltas[agent] / (2 * count if p.risk_allocation == "paper" else count)
     z = norm.ppf(1.0 - row_risk)

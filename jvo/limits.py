@@ -138,7 +138,7 @@ def check_run(
 def check_scenario(scenario, params, steps: int, runs: int = 1) -> float:
     """`check_run` for ``scenario`` (a `jvo.Scenario`) planned with ``params`` (a `jvo.Params`).
 
-    The neighbour count is the worst case of the rule (``k_nearest`` for ``"knn"``, else every
+    The neighbour count is the worst case of the rule (``neighbours.k`` for ``"knn"``, else every
     other agent), and so are the slots of the team step's layout (`jvo.problem.default_capacity`:
     n for the dense layout, else the neighbour count); each polygon of m vertices adds 2m rows
     per step (edges and corners).
@@ -146,7 +146,7 @@ def check_scenario(scenario, params, steps: int, runs: int = 1) -> float:
     from .problem import default_capacity
 
     n = scenario.n_agents
-    nb = min(params.k_nearest, n - 1) if params.neighbours == "knn" else n - 1
+    nb = min(params.neighbours.k, n - 1) if params.neighbours.rule == "knn" else n - 1
     slots = n if default_capacity(n, params) is None else max(nb, 1)
     rows = sum(2 * len(poly) for poly in scenario.obstacles)
     return check_run(

@@ -12,8 +12,8 @@ with one BLAS/OpenMP thread each; they solve with numpy and `bnb` and never run 
 worker's copy of a planner is taken at the planner's first parallel step.
 
 Bitwise equality with the serial path holds when no wall clock decides a solve: with
-``Params.time_budget`` and ``time_limit`` larger than any solve takes, node limits
-(``node_limit``, ``fallback_node_limit``) are the only limits, and every field of a `jvo.Run`
+``Params.solver.time_budget`` and ``time_limit`` larger than any solve takes, node limits
+(``solver.node_limit``, ``solver.fallback_node_limit``) are the only limits, and every field of a `jvo.Run`
 but ``solve_time`` and ``info["wall_time_s"]`` is bitwise that of the serial run (tested). Under
 a wall-clock budget (the default, 0.02 s) no two runs are bitwise equal, serial ones included:
 where the budget cuts depends on the load. Statuses that a wall clock set say so (``budget``,

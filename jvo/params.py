@@ -13,6 +13,7 @@ import json
 import numbers
 import statistics
 import typing
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from ._errors import ParamsError
 from .models import LinearModel, double_integrator
 from .prediction import lqr_gain
 
-__all__ = ["Params"]
+__all__ = ["Neighbours", "Params", "SolverOptions"]
 
 NEIGHBOUR_RULES = ("all", "radius", "knn", "ttc")
 FEEDBACKS = ("lqr",)
@@ -39,55 +40,88 @@ _RULES = {
     "delta": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
     "epsilon": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
     "risk_allocation": ("'paper' or 'neighbour'", lambda v: v in ("paper", "neighbour")),
-    "neighbours": (f"one of {', '.join(map(repr, NEIGHBOUR_RULES))}", lambda v: v in NEIGHBOUR_RULES),
-    "sensing_radius": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
-    "k_nearest": ("an integer >= 1", lambda v: v >= 1),
-    "ttc_margin": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
-    "near_radius": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
-    "ttc_window": ("a positive finite number of seconds", _positive),
     "vo_inflation": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
     "vo_horizon": ("a positive finite number of seconds", _positive),
     "responsibility": ("a number in (0, 1]", lambda v: bool(0.0 < v <= 1.0)),
     "feedback": (" or ".join(map(repr, FEEDBACKS)), lambda v: v in FEEDBACKS),
     "input_risk": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
-    "node_limit": ("an integer >= 1", lambda v: v >= 1),
-    "soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
-    "time_limit": ("a positive finite number of seconds", _positive),
-    "soft_weight": ("a positive finite number", _positive),
-    "time_budget": ("a positive finite number of seconds", _positive),
     "guide_lookahead": ("a positive finite number of metres", _positive),
-    "fallback_node_limit": ("an integer >= 1", lambda v: v >= 1),
+    # The groups' fields, by their dotted names (`Neighbours`, `SolverOptions`).
+    "neighbours.rule": (f"one of {', '.join(map(repr, NEIGHBOUR_RULES))}", lambda v: v in NEIGHBOUR_RULES),
+    "neighbours.radius": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
+    "neighbours.k": ("an integer >= 1", lambda v: v >= 1),
+    "neighbours.margin": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
+    "neighbours.window": ("a positive finite number of seconds", _positive),
+    "solver.node_limit": ("an integer >= 1", lambda v: v >= 1),
+    "solver.time_limit": ("a positive finite number of seconds", _positive),
+    "solver.time_budget": ("a positive finite number of seconds", _positive),
+    "solver.fallback_node_limit": ("an integer >= 1", lambda v: v >= 1),
+    "solver.soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
+    "solver.soft_weight": ("a positive finite number", _positive),
+}
+_GROUP_CLASS_NAMES = {"neighbours": "Neighbours", "solver": "SolverOptions"}
+_MOVED_FIELDS = {
+    "sensing_radius": "neighbours.radius",
+    "near_radius": "neighbours.radius",
+    "k_nearest": "neighbours.k",
+    "ttc_margin": "neighbours.margin",
+    "ttc_window": "neighbours.window",
+    "node_limit": "solver.node_limit",
+    "time_limit": "solver.time_limit",
+    "time_budget": "solver.time_budget",
+    "branch_by_step": "solver.branch_by_step",
+    "fallback_node_limit": "solver.fallback_node_limit",
+    "soft_node_limit": "solver.soft_node_limit",
+    "soft_weight": "solver.soft_weight",
 }
 REMOVED_FIELDS = {
     "big_m": "removed: the big-M export takes its M as an argument (`bnb.to_big_m(prob, M)`)",
     "feasibility_node_limit": (
-        "removed: the real-time budget `time_budget` now ends the hard search, and `node_limit` bounds it"
+        "removed: the real-time budget `solver.time_budget` now ends the hard search, and "
+        "`solver.node_limit` bounds it"
     ),
     "tightening_steps": (
         "removed: capping the covariance of the back-off held no risk guarantee beyond the cap; "
         "the tightening follows the propagated covariance at every step"
     ),
+    **{
+        old: f"moved: use `{new}` (`jvo.{_GROUP_CLASS_NAMES[new.split('.')[0]]}`; "
+        f"`[planner.{new.split('.')[0]}]` in scenario files, `--set {new}=...` on the command line)"
+        for old, new in _MOVED_FIELDS.items()
+    },
 }
 """Fields of earlier versions, with what replaced them (scenario files and ``--set`` name them)."""
 
 
-def check_field_name(name: str, names) -> None:
-    """Raise `ParamsError` unless ``name`` is one of ``names``; a removed field gets its own note."""
+def check_field_name(name: str) -> tuple[str, str | None]:
+    """``name`` (a `Params` field or a dotted group field, ``"solver.time_budget"``) as
+    (field, group field or None); `ParamsError` for an unknown name, and a removed or moved
+    field gets its own note."""
     if name in REMOVED_FIELDS:
         raise ParamsError(f"jvo.Params.{name} was {REMOVED_FIELDS[name]}.")
-    if name not in names:
+    names = [f.name for f in dataclasses.fields(Params) if f.name != "model"]
+    field, dot, sub = name.partition(".")
+    if field not in names or (dot and field not in GROUPS):
         raise ParamsError(f"unknown Params field {name!r}; the fields are: {', '.join(names)}.")
+    if dot:
+        subs = [f.name for f in dataclasses.fields(GROUPS[field])]
+        if sub not in subs:
+            raise ParamsError(
+                f"unknown Params field {name!r}; the fields of {field} are: "
+                f"{', '.join(f'{field}.{s}' for s in subs)}."
+            )
+    return field, sub or None
 
 
 _KIND_WORDS = {int: "an integer", float: "a number", bool: "True or False", str: "a string"}
 
 
 @functools.cache
-def _scalar_fields() -> dict[str, tuple[type, bool]]:
-    """{name: (kind, optional)} of the fields typed int, float, bool or str (or ``X | None``)."""
-    hints = typing.get_type_hints(Params)
+def _scalar_fields(cls) -> dict[str, tuple[type, bool]]:
+    """{name: (kind, optional)} of the fields of ``cls`` typed int, float, bool or str (or ``X | None``)."""
+    hints = typing.get_type_hints(cls)
     out = {}
-    for f in dataclasses.fields(Params):
+    for f in dataclasses.fields(cls):
         args = typing.get_args(hints[f.name]) or (hints[f.name],)
         kinds = [a for a in args if a is not type(None)]
         if len(kinds) == 1 and kinds[0] in _KIND_WORDS:
@@ -134,7 +168,7 @@ def _parse_text(name: str, text: str, kind, optional: bool):
             raise ParamsError(f"{name} must be true or false, got {text!r}.")
         return words[t.lower()]
     if kind is str:
-        return t
+        return _scalar(name, t, kind, optional)
     try:
         number = int(t) if kind is int else float(t)
     except ValueError:
@@ -174,6 +208,102 @@ def _hashable(value):
     return value
 
 
+def _check_scalars(obj, prefix: str) -> None:
+    """Validate and normalise (`_scalar`) the scalar fields of group ``obj`` in place."""
+    for name, (kind, optional) in _scalar_fields(type(obj)).items():
+        value = _scalar(f"{prefix}.{name}", getattr(obj, name), kind, optional)
+        object.__setattr__(obj, name, value)
+
+
+def _updated(group, prefix: str, changes):
+    """Group ``group`` with the fields of mapping ``changes`` replaced (each name checked)."""
+    for name in changes:
+        check_field_name(f"{prefix}.{name}")
+    return dataclasses.replace(group, **changes)
+
+
+@dataclasses.dataclass(frozen=True)
+class Neighbours:
+    """The neighbour filter: which other agents j enter agent i's set B_i (SPEC §3).
+
+    Computed from the observed positions ``p`` and velocities ``v`` at the start of the step;
+    ``d_ij = |p_j − p_i|``, ``r = r_i + r_j``.
+
+    rule: ``"all"``: every other agent (the paper). ``"radius"``: ``d_ij <= radius``.
+        ``"knn"``: the ``k`` nearest by ``d_ij`` (ties by index). ``"ttc"`` (default): j counts
+        when, at constant velocity, the two discs come within ``r + margin`` during
+        ``[0, window]`` (``min_t |p_ij + t v_ij| < r + margin``), or ``d_ij < radius`` already.
+    radius: [m] the sensing radius of ``"radius"``; for ``"ttc"``, agents this close always count.
+    k: neighbours kept by ``"knn"`` (>= 1).
+    margin: [m] added to ``r`` by ``"ttc"``.
+    window: look-ahead [s] of ``"ttc"``; None means ``N·tau``, plus ``vo_horizon`` when the VO is
+        truncated (a neighbour then enters B_i while its third row, "close the gap slower than
+        in T", is still satisfiable at every horizon step); see `Params.filter_window`.
+    """
+
+    rule: str = "ttc"
+    radius: float = 1.0
+    k: int = 6
+    margin: float = 0.3
+    window: float | None = 2.0
+
+    def __post_init__(self):
+        _check_scalars(self, "neighbours")
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverOptions:
+    """Limits of the branch-and-bound solves and of the real-time contract (SPEC §6).
+
+    node_limit, time_limit [s]: B&B limits per solve.
+    time_budget: wall time [s] per agent-step of the real-time contract: the hard B&B may use
+        half of it (at most ``time_limit``); when it ends without a plan the previous plan
+        shifted by one step is used if it still satisfies the applied step's rows, else the
+        prioritised fallback (`jvo.fallback`) runs until the budget is spent and returns the
+        best plan it has. The budget is checked between B&B nodes, so a step can overrun it by
+        one node's relaxation; `bench/suite.py` reports overruns.
+    branch_by_step: until the hard B&B has a plan, branch on the earliest prediction step's
+        violated groups first (`bnb.solve` ``priorities``). An infeasible problem is then
+        usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
+        that took 1 s, the time limit, without it) and the first plan is found in time
+        order. Never changes an optimum; False: the search order of `bnb.solve` alone.
+    fallback_node_limit: B&B node limit of each feasibility check of the fallback.
+    soft_node_limit, soft_weight: node limit and slack weight [cost per m/s] of the pure-VO
+        baseline's soft problem (`jvo.baselines.VOPlanner`); not used by `jvo.Planner`.
+    """
+
+    node_limit: int = 5000
+    time_limit: float = 1.0
+    time_budget: float = 0.02
+    branch_by_step: bool = True
+    fallback_node_limit: int = 200
+    soft_node_limit: int = 50
+    soft_weight: float = 1e3
+
+    def __post_init__(self):
+        _check_scalars(self, "solver")
+
+
+GROUPS = {"neighbours": Neighbours, "solver": SolverOptions}
+"""The `Params` fields that group options, with their classes."""
+
+
+def _group_value(name: str, value, current):
+    """Field ``name`` of `Params` given as ``value``: a group instance as it is; a mapping of
+    its fields (a TOML table) updates ``current``; for ``neighbours``, a rule string too."""
+    cls = GROUPS[name]
+    if name == "neighbours" and isinstance(value, str):
+        value = {"rule": value}
+    if isinstance(value, Mapping):
+        return _updated(current, name, value)
+    if not isinstance(value, cls):
+        extra = ", a rule string" if name == "neighbours" else ""
+        raise ParamsError(
+            f"{name} must be a jvo.{cls.__name__}{extra} or a table of its fields, got {value!r}."
+        )
+    return value
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Params:
     """Everything the planner needs besides the scenario.
@@ -191,13 +321,11 @@ class Params:
         risk_allocation: ``"paper"`` (δ_i / 2|B_i|) or ``"neighbour"`` (δ_i / |B_i|); see `jvo.risk`.
 
     Neighbour set B_i (SPEC §3):
-        neighbours: ``"all"`` (the paper), ``"radius"`` (within ``sensing_radius``), ``"knn"``
-            (``k_nearest`` closest), or ``"ttc"``: j counts when, at constant velocity from the
-            observed states, the two discs come within ``r_i + r_j + ttc_margin`` during
-            ``[0, ttc_window]``, or are already within ``near_radius``.
-        ttc_window: look-ahead [s] of the ``"ttc"`` filter; None means ``N·tau``, plus
-            ``vo_horizon`` when the VO is truncated (a neighbour then enters B_i while its third
-            row, "close the gap slower than in T", is still satisfiable at every horizon step).
+        neighbours: the filter (`Neighbours`: rule ``"all"``, ``"radius"``, ``"knn"`` or
+            ``"ttc"``, the default, with its radius, k, margin and window). A rule string or a
+            mapping of its fields is accepted too: ``Params(neighbours="knn")`` is
+            ``Params(neighbours=Neighbours(rule="knn"))``, and in `replace` (as in a scenario's
+            ``[planner.neighbours]`` table) a string or mapping changes only the fields it names.
         vo_inflation: added to ``r_i + r_j`` in the VO discs [m], to cover motion between samples.
         vo_horizon: time-truncated VO [s]: a third half-plane ``p̂·(v_i − v_j) ≥ −(d − r)/T`` per
             disjunction ("no collision within T at constant velocity"). None: the paper's cone.
@@ -234,19 +362,10 @@ class Params:
             box (used only with ``feedback``).
 
     Solver:
-        node_limit, time_limit [s]: B&B limits per solve.
-        branch_by_step: until the hard B&B has a plan, branch on the earliest prediction step's
-            violated groups first (`bnb.solve` ``priorities``). An infeasible problem is then
-            usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
-            that took 1 s, the time limit, without it) and the first plan is found in time
-            order. Never changes an optimum; False: the search order of `bnb.solve` alone.
-        time_budget: wall time [s] per agent-step of the real-time contract (SPEC §6): the hard
-            B&B may use half of it (at most ``time_limit``); when it ends without a plan the
-            previous plan shifted by one step is used if it still satisfies the applied step's
-            rows, else the prioritised fallback (`jvo.fallback`) runs until the budget is spent
-            and returns the best plan it has. The budget is checked between B&B nodes, so a
-            step can overrun it by one node's relaxation; `bench/suite.py` reports overruns.
-        fallback_node_limit: B&B node limit of each feasibility check of the fallback.
+        solver: B&B limits and the real-time budget (`SolverOptions`: ``node_limit``,
+            ``time_limit``, ``time_budget``, ``branch_by_step``, ``fallback_node_limit``, and the
+            pure-VO baseline's ``soft_node_limit``, ``soft_weight``); a mapping of its fields is
+            accepted as for ``neighbours``.
 
     Guidance (maps):
         guide: in scenarios with obstacles, the MPC reference follows the shortest path over a
@@ -258,8 +377,9 @@ class Params:
         stop_point: add the first step's stop-point rows per polygon (`jvo.problem.stop_gain`):
             the braking path from x_1 must clear the polygon too, so the first step's polygon
             rows stay satisfiable at the next step. False: positions only (the paper).
-        soft_node_limit, soft_weight: node limit and slack weight [cost per m/s] of the pure-VO
-            baseline's soft problem (`jvo.baselines.VOPlanner`); not used by `jvo.Planner`.
+
+    Fields of earlier versions (`REMOVED_FIELDS`: ``time_budget`` is now ``solver.time_budget``)
+    are refused with a note that says what replaced them.
     """
 
     horizon: int = 20
@@ -274,32 +394,30 @@ class Params:
     delta: float = 0.1
     epsilon: float = 0.01
     risk_allocation: str = "neighbour"
-    neighbours: str = "ttc"
-    sensing_radius: float = 1.0
-    k_nearest: int = 6
-    ttc_margin: float = 0.3
-    near_radius: float = 1.0
-    ttc_window: float | None = 2.0
+    neighbours: Neighbours = Neighbours()
     vo_inflation: float = 0.1
     vo_horizon: float | None = None
     responsibility: float = 0.5
     feedback: str | None = None
     input_risk: float = 0.01
-    node_limit: int = 5000
-    branch_by_step: bool = True
-    soft_node_limit: int = 50
-    time_limit: float = 1.0
-    soft_weight: float = 1e3
-    time_budget: float = 0.02
+    solver: SolverOptions = SolverOptions()
     guide: bool = True
     guide_lookahead: float = 3.0
     stop_point: bool = True
-    fallback_node_limit: int = 200
     model: LinearModel | None = None
 
+    def __new__(cls, *args, **kwargs):
+        # The dataclass __init__ would call a removed field an unexpected keyword: say what replaced it.
+        for name in kwargs:
+            if name in REMOVED_FIELDS:
+                raise ParamsError(f"jvo.Params.{name} was {REMOVED_FIELDS[name]}.")
+        return super().__new__(cls)
+
     def __post_init__(self):
-        for name, (kind, optional) in _scalar_fields().items():
+        for name, (kind, optional) in _scalar_fields(Params).items():
             object.__setattr__(self, name, _scalar(name, getattr(self, name), kind, optional))
+        for name, cls in GROUPS.items():
+            object.__setattr__(self, name, _group_value(name, getattr(self, name), cls()))
         model = self.model if self.model is not None else double_integrator(self.tau)
         if not isinstance(model, LinearModel):
             raise ParamsError(f"model must be a jvo.models.LinearModel, got {type(model).__name__}.")
@@ -329,15 +447,14 @@ class Params:
     @classmethod
     def paper(cls, **overrides) -> Params:
         """The paper's literal formulation (SPEC §3–4 without deviations), with keyword overrides."""
-        literal = dict(
-            neighbours="all",
+        literal = cls(
+            neighbours=Neighbours(rule="all"),
             vo_inflation=0.0,
             vo_horizon=None,
             risk_allocation="paper",
             responsibility=1.0,
         )
-        literal.update(overrides)
-        return cls(**literal)
+        return literal.replace(**overrides) if overrides else literal
 
     @classmethod
     def parse_field(cls, name: str, text: str):
@@ -348,15 +465,22 @@ class Params:
         ``none`` for optional fields, and matrices as a JSON list (``[10,10,0.1,0.1]`` for a
         diagonal, ``[[…], […]]`` in full), returned as nested tuples so that the value is
         hashable. Scalars are checked against the field's range; matrices against its shape
-        when a `Params` is built.
+        when a `Params` is built. A group's fields have dotted names (``solver.time_budget``,
+        ``neighbours.rule``); ``neighbours`` alone takes a rule string (``knn``).
 
         Raises:
             ParamsError: an unknown field, or a value that is not of its type or range; the
                 message names the field and what it accepts.
         """
-        names = [f.name for f in dataclasses.fields(cls) if f.name != "model"]
-        check_field_name(name, names)
-        scalar = _scalar_fields().get(name)
+        field, sub = check_field_name(name)
+        if sub is not None:
+            return _parse_text(name, text, *_scalar_fields(GROUPS[field])[sub])
+        if field == "neighbours":
+            return _parse_text("neighbours.rule", text, str, False)
+        if field in GROUPS:
+            fields = ", ".join(f"{field}.{f.name}" for f in dataclasses.fields(GROUPS[field]))
+            raise ParamsError(f"{field} is a group of fields: set one of {fields}.")
+        scalar = _scalar_fields(cls).get(name)
         if scalar is not None:
             return _parse_text(name, text, *scalar)
         try:
@@ -399,19 +523,32 @@ class Params:
         return dataclasses.replace(self, W=defaults.W, P=defaults.P)
 
     def replace(self, **changes) -> Params:
-        """A copy with some fields changed (validated again)."""
-        names = [f.name for f in dataclasses.fields(self)]
-        for name in changes:
-            check_field_name(name, names)
-        if "tau" in changes and "model" not in changes:
-            changes["model"] = None
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields changed (validated again).
+
+        A group (``neighbours``, ``solver``) takes an instance, or a mapping of the fields to
+        change (``solver={"time_budget": 0.05}``; for ``neighbours`` a rule string too), and its
+        fields can be named dotted, as in scenario files and on the command line:
+        ``p.replace(**{"solver.time_budget": 0.05})``; dotted names apply after the group's value.
+        """
+        direct, dotted = {}, {}
+        for name, value in changes.items():
+            field, sub = check_field_name(name) if name != "model" else (name, None)
+            if sub is None:
+                direct[field] = value
+            else:
+                dotted.setdefault(field, {})[sub] = value
+        for name in GROUPS.keys() & (direct.keys() | dotted.keys()):
+            group = _group_value(name, direct.get(name, getattr(self, name)), getattr(self, name))
+            direct[name] = _updated(group, name, dotted.get(name, {}))
+        if "tau" in direct and "model" not in direct:
+            direct["model"] = None
+        return dataclasses.replace(self, **direct)
 
     @property
     def filter_window(self) -> float:
-        """The look-ahead [s] of the ``"ttc"`` neighbour filter (see ``ttc_window``)."""
-        if self.ttc_window is not None:
-            return float(self.ttc_window)
+        """The look-ahead [s] of the ``"ttc"`` neighbour filter (see `Neighbours` ``window``)."""
+        if self.neighbours.window is not None:
+            return float(self.neighbours.window)
         return self.horizon * self.tau + (self.vo_horizon or 0.0)
 
     @property
@@ -448,7 +585,7 @@ class Params:
         return 2 if self.vo_horizon is None else 3
 
     def to_dict(self) -> dict:
-        """JSON-able summary of the parameters (matrices as nested lists)."""
+        """JSON-able summary of the parameters (matrices as nested lists, groups as dicts)."""
         out = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
@@ -456,5 +593,7 @@ class Params:
                 value = value.tolist()
             elif isinstance(value, LinearModel):
                 value = {k: getattr(value, k).tolist() for k in ("A", "B", "Lp", "Lv")}
+            elif isinstance(value, tuple(GROUPS.values())):
+                value = dataclasses.asdict(value)
             out[f.name] = value
         return out

@@ -396,11 +396,11 @@ class Planner:
         return np.concatenate([prev[nu:], prev[-nu:]])
 
     def _solve(self, prob: AgentProblem, agent: int, t_assembly: float, x0: np.ndarray) -> Plan:
-        """The real-time contract of SPEC §6 for one agent problem (see `Params.time_budget`)."""
-        p = self.params
+        """The real-time contract of SPEC §6 for one agent problem (see `SolverOptions.time_budget`)."""
+        p, opt = self.params, self.params.solver
         nu = p.model.nu
         t0 = time.perf_counter()
-        deadline = t0 + p.time_budget
+        deadline = t0 + opt.time_budget
         warm = self._warm_sides(agent, prob)
         shifted = self._shifted(agent)
         # The exact first-step check: when no u_0 satisfies the first step's hard rows, neither
@@ -416,9 +416,9 @@ class Planner:
             sol = bnb.solve(
                 prob.qp,
                 warm_sides=warm,
-                node_limit=p.node_limit,
-                time_limit=min(p.time_limit, 0.5 * p.time_budget),
-                priorities=prob.group_step if p.branch_by_step else None,
+                node_limit=opt.node_limit,
+                time_limit=min(opt.time_limit, 0.5 * opt.time_budget),
+                priorities=prob.group_step if opt.branch_by_step else None,
             )
             nodes, qp_solves = sol.nodes, sol.qp_solves
             warm_optimal = getattr(sol.stats, "warm_sides_optimal", None)
@@ -441,9 +441,9 @@ class Planner:
                 p.horizon,
                 warm,
                 deadline,
-                p.fallback_node_limit,
+                opt.fallback_node_limit,
                 brake=self._brake(agent, x0),
-                branch_by_step=p.branch_by_step,
+                branch_by_step=opt.branch_by_step,
                 tight_first_feasible=first_ok,
                 proved_infeasible=ending is not Ending.LIMIT,
             )

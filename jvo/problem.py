@@ -260,17 +260,18 @@ def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats
 def _neighbour_sets(states, radii, s: Params, capacity) -> geometry.NeighbourSets:
     """B_i of every agent of one run in the dense (capacity None) or the grid layout."""
     pos, vel = states[:, :2], states[:, 2:4]
+    nb = s.neighbours
     rule = dict(
         horizon_time=s.filter_window,
-        sensing_radius=s.sensing_radius,
-        k_nearest=s.k_nearest,
-        ttc_margin=s.ttc_margin,
-        near_radius=s.near_radius,
+        sensing_radius=nb.radius,
+        k_nearest=nb.k,
+        ttc_margin=nb.margin,
+        near_radius=nb.radius,
     )
     if capacity is None:
-        return geometry.dense_sets(*geometry.neighbour_mask(pos, vel, radii, s.neighbours, **rule))
+        return geometry.dense_sets(*geometry.neighbour_mask(pos, vel, radii, nb.rule, **rule))
     return geometry.neighbour_candidates(
-        pos, vel, radii, s.neighbours, cell_capacity=capacity[0], slots=capacity[1], **rule
+        pos, vel, radii, nb.rule, cell_capacity=capacity[0], slots=capacity[1], **rule
     )
 
 
@@ -412,12 +413,13 @@ def default_capacity(n_agents: int, params: Params) -> tuple[int, int] | None:
     """The first layout `team_problems` tries for a team of ``n_agents``.
 
     None (dense, K = n) for rule ``"all"`` and for teams of at most `DENSE_MAX_AGENTS`; else the
-    grid's (cell capacity, slots K): 8 agents per cell and ``min(k_nearest, n − 1)`` slots for
+    grid's (cell capacity, slots K): 8 agents per cell and ``min(neighbours.k, n − 1)`` slots for
     ``"knn"``, else ``min(8, n − 1)``. `grow_capacity` enlarges it when a step needs more.
     """
-    if params.neighbours == "all" or n_agents <= DENSE_MAX_AGENTS:
+    rule = params.neighbours.rule
+    if rule == "all" or n_agents <= DENSE_MAX_AGENTS:
         return None
-    cap = params.k_nearest if params.neighbours == "knn" else 8
+    cap = params.neighbours.k if rule == "knn" else 8
     return _fit(8, n_agents), max(1, min(cap, n_agents - 1))
 
 

@@ -511,8 +511,8 @@ def simulate_batch(
     every run. Planners without ``plan_team`` (the baselines) fall back to ``plan_all`` per run.
     Every field of ``out[b]`` equals ``simulate(scenarios[b], planners[b], steps, seeds[b])``
     bitwise, except the wall-clock measurements (``solve_time``, ``info["wall_time_s"]``), as long
-    as no solve stops at its wall clock (``Params.time_budget``, ``time_limit``; the status then
-    says so: ``budget``, ``shifted`` or ``fallback:limit``).
+    as no solve stops at its wall clock (``Params.solver``'s ``time_budget`` and ``time_limit``; the
+    status then says so: ``budget``, ``shifted`` or ``fallback:limit``).
 
     Args:
         scenarios: one `Scenario` for every run, or a sequence of B (same team size).

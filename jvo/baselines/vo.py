@@ -137,7 +137,8 @@ class VOPlanner:
 
     Args:
         params: shared parameters (``v_max``, ``tau``, ``u_max``, ``horizon`` for the plan's
-            length, ``soft_weight``, ``node_limit``, ``time_limit``); the noise model is not used.
+            length; ``solver``'s ``soft_weight``, ``soft_node_limit``, ``node_limit``,
+            ``time_limit``); the noise model is not used.
         scenario: goals and radii (obstacles are not supported: `ScenarioError`).
         neighbours: ``"all"`` other agents (default) or ``"radius"`` (within ``sensing_radius`` m).
         sensing_radius: [m], for ``neighbours="radius"``.
@@ -155,7 +156,7 @@ class VOPlanner:
             unclipped) or ``"clipped"`` (``|u_0| ≤ u_max``).
 
     When every velocity of the speed set is inside some VO, the planner solves the soft problem
-    of `vo_problem` (slack [m/s] per neighbour, weight ``params.soft_weight``) and marks the step
+    of `vo_problem` (slack [m/s] per neighbour, weight ``params.solver.soft_weight``) and marks the step
     soft, as `jvo.Planner` does.
     """
 
@@ -224,7 +225,7 @@ class VOPlanner:
             v_pref, normals[js], offsets[js], p.v_max, speed=self.speed, disc_sides=self.disc_sides
         )
         warm = self._prev_sides[i, js]
-        sol = bnb.solve(prob, warm_sides=warm, node_limit=p.node_limit, time_limit=p.time_limit)
+        sol = bnb.solve(prob, warm_sides=warm, node_limit=p.solver.node_limit, time_limit=p.solver.time_limit)
         nodes, qp_solves, soft, max_slack = sol.nodes, sol.qp_solves, False, 0.0
         status = sol.status.name.lower()
         if sol.x is None:
@@ -235,10 +236,12 @@ class VOPlanner:
                 p.v_max,
                 speed=self.speed,
                 disc_sides=self.disc_sides,
-                soft_weight=p.soft_weight,
+                soft_weight=p.solver.soft_weight,
             )
             full = np.where(warm >= 0, warm, 0)
-            ssol = bnb.solve(sprob, warm_sides=full, node_limit=p.soft_node_limit, time_limit=p.time_limit)
+            ssol = bnb.solve(
+                sprob, warm_sides=full, node_limit=p.solver.soft_node_limit, time_limit=p.solver.time_limit
+            )
             nodes, qp_solves, soft = nodes + ssol.nodes, qp_solves + ssol.qp_solves, True
             status = PlanStatus.soft(ssol.status.name.lower())
             if ssol.x is not None:

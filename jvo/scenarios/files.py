@@ -97,6 +97,8 @@ def load(path) -> Scenario:
         duration = 8.0                     # [s] default simulated time
 
         [planner]                          # jvo.Params overrides, e.g. horizon = 20, epsilon = 0.01
+        [planner.neighbours]               # jvo.Neighbours fields, e.g. rule = "knn", k = 4
+        [planner.solver]                   # jvo.SolverOptions fields, e.g. time_budget = 0.05
         [noise]
         scale = 1.0                        # W is scaled by this (plant and planner)
 
@@ -232,11 +234,7 @@ def load(path) -> Scenario:
             except ScenarioError as exc:
                 raise ScenarioError(f"{path}: {exc}") from None
     planner = data.get("planner", {})
-    from ..params import REMOVED_FIELDS
-
-    for name in set(planner) & set(REMOVED_FIELDS) if isinstance(planner, dict) else ():
-        rd.fail(f"planner.{name}", f"jvo.Params.{name} was {REMOVED_FIELDS[name]}")
-    rd.keys(planner, set(_params_fields()), "planner")
+    _check_planner(rd, planner)
     noise = data.get("noise", {})
     rd.keys(noise, _NOISE_KEYS, "noise")
     try:
@@ -261,10 +259,18 @@ def load(path) -> Scenario:
     return scen
 
 
-def _params_fields() -> list[str]:
-    from ..params import Params
+def _check_planner(rd: _Reader, planner) -> None:
+    """The keys of the ``[planner]`` table and of its group tables (``[planner.solver]``,
+    ``[planner.neighbours]``): fields of earlier versions get the note of what replaced them."""
+    from ..params import GROUPS, REMOVED_FIELDS, Params
 
-    return [f.name for f in dataclasses.fields(Params) if f.name != "model"]
+    for name in sorted(set(planner) & set(REMOVED_FIELDS)) if isinstance(planner, dict) else ():
+        rd.fail(f"planner.{name}", f"jvo.Params.{name} was {REMOVED_FIELDS[name]}")
+    rd.keys(planner, {f.name for f in dataclasses.fields(Params) if f.name != "model"}, "planner")
+    for name, cls in GROUPS.items():
+        table = planner.get(name)
+        if isinstance(table, dict):
+            rd.keys(table, {f.name for f in dataclasses.fields(cls)}, f"planner.{name}")
 
 
 def save(scenario: Scenario, path) -> Path:

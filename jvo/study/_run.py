@@ -24,7 +24,7 @@ Resuming: ``out`` records the resolved specification (``jvo.study._spec``); a st
 with another one is refused, unless ``force``, which adds it as a new configuration beside the
 old one. Unreadable parts are moved to ``out/quarantine`` and their runs redone.
 
-Wall-clock solver limits (``Params.time_limit``) are the one source of run-to-run differences:
+Wall-clock solver limits (``Params.solver.time_limit``) are the one source of run-to-run differences:
 rows count the agent-steps stopped by it (``time_limited_steps``).
 """
 

@@ -222,6 +222,19 @@ def _show(value) -> str:
     return "none" if value is None else json.dumps(value)
 
 
+def _flat(params: dict) -> dict:
+    """Resolved parameters with the groups' fields by dotted name (``solver.time_budget``)."""
+    from ..params import GROUPS
+
+    out = {}
+    for name, value in params.items():
+        if name in GROUPS and isinstance(value, dict):
+            out.update({f"{name}.{k}": v for k, v in value.items()})
+        else:
+            out[name] = value
+    return out
+
+
 def _cell_key(cell: dict) -> str:
     return _canonical([cell[k] for k in ("scenario", "planner", "noise", "params", "steps")])
 
@@ -257,8 +270,9 @@ def differences(old: dict, new: dict, where: str) -> list[str]:
                 continue
             if o["resolved_steps"] != c["resolved_steps"]:
                 seen.add(("steps of each run", _show(o["resolved_steps"]), _show(c["resolved_steps"])))
-            for field in sorted(set(o["resolved_params"]) | set(c["resolved_params"])):
-                a, b = o["resolved_params"].get(field), c["resolved_params"].get(field)
+            old_params, new_params = _flat(o["resolved_params"]), _flat(c["resolved_params"])
+            for field in sorted(set(old_params) | set(new_params)):
+                a, b = old_params.get(field), new_params.get(field)
                 if a != b:
                     seen.add((f"jvo.Params.{field}", _show(a), _show(b)))
         out.extend(f"{label}: {a} in {where}, {b} requested" for label, a, b in sorted(seen, key=str))
@@ -272,7 +286,8 @@ class StudySpec:
     """The grid of a study.
 
     scenarios, planners: names; noise: W scales; grid: ``(field, values)`` pairs of `jvo.Params`
-    overrides, crossed; fixed: ``(field, value)`` overrides of every configuration; runs: runs
+    overrides, crossed (a group's fields by dotted name, ``"solver.time_budget"``); fixed:
+    ``(field, value)`` overrides of every configuration; runs: runs
     per configuration (run indices 0..runs-1); seed: the study seed; steps: control steps per
     run (None: each scenario's duration); batch_size: runs per lockstep batch (one task).
     """

@@ -169,7 +169,7 @@ def test_feedback_plans_keep_their_rows_and_box_under_the_policy_rollout():
     """A corridor plan with feedback: its box is the tightened one, and 10^5 rollouts of the
     policy keep every active row of the hard plan within its allocated risk."""
     scen = jvo.scenarios.load(ROOT / "scenarios" / "corridor.toml")
-    params = scen.params(time_budget=60.0, feedback="lqr")
+    params = scen.params(solver=jvo.SolverOptions(time_budget=60.0), feedback="lqr")
     planner = jvo.Planner(params, scen)
     states = scen.initial_states.copy()
     states[:, 1] = 2.0

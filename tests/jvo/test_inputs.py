@@ -1,12 +1,13 @@
 """Inputs refused with what they accept: `jvo.Params` field types, scenario ranges, run sizes."""
 
 import pickle
+import re
 
 import numpy as np
 import pytest
 
 import jvo
-from jvo import limits
+from jvo import limits, study
 from jvo.params import REMOVED_FIELDS
 
 
@@ -16,13 +17,16 @@ from jvo.params import REMOVED_FIELDS
         (dict(horizon="ten"), r"horizon must be an integer >= 1, got 'ten'"),
         (dict(horizon=True), r"horizon must be an integer >= 1, got True"),
         (dict(horizon=2.5), r"horizon must be an integer >= 1"),
-        (dict(node_limit=False), r"node_limit must be an integer >= 1"),
+        (dict(solver=dict(node_limit=False)), r"solver.node_limit must be an integer >= 1"),
+        (dict(solver=3), r"solver must be a jvo.SolverOptions or a table of its fields, got 3"),
+        (dict(solver=dict(budget=1)), r"unknown Params field 'solver.budget'; the fields of solver are"),
         (dict(delta="abc"), r"delta must be a number in \(0, 0.5\), got 'abc'"),
         (dict(delta=np.nan), r"delta must be a number in \(0, 0.5\)"),
         (dict(tau=True), r"tau must be a positive finite number"),
         (dict(vo_horizon="1"), r"vo_horizon must be None or a positive finite number"),
-        (dict(ttc_window=0.0), r"ttc_window must be None or a positive finite number"),
-        (dict(neighbours=3), r"neighbours must be one of 'all', 'radius', 'knn', 'ttc'"),
+        (dict(neighbours=dict(window=0.0)), r"neighbours.window must be None or a positive finite number"),
+        (dict(neighbours="some"), r"neighbours.rule must be one of 'all', 'radius', 'knn', 'ttc'"),
+        (dict(neighbours=3), r"neighbours must be a jvo.Neighbours, a rule string or a table"),
         (dict(guide=1), r"guide must be True or False"),
         (dict(Q="abc"), r"Q must be a \(4, 4\) matrix or a diagonal of 4 numbers"),
         (dict(Q=[[1, 2], [3]]), r"Q must be a \(4, 4\) matrix"),
@@ -34,8 +38,14 @@ def test_params_refuse_values_of_the_wrong_type(change, match):
 
 
 def test_params_keep_accepting_numbers_of_any_numeric_type():
-    p = jvo.Params(horizon=np.int64(7), node_limit=50.0, delta=np.float32(0.25), vo_horizon=None)
-    assert p.horizon == 7 and type(p.horizon) is int and p.node_limit == 50
+    p = jvo.Params(
+        horizon=np.int64(7),
+        solver=jvo.SolverOptions(node_limit=50.0),
+        delta=np.float32(0.25),
+        vo_horizon=None,
+    )
+    assert p.horizon == 7 and type(p.horizon) is int and p.solver.node_limit == 50
+    assert type(p.solver.node_limit) is int
     assert p.delta == pytest.approx(0.25)
 
 
@@ -48,6 +58,11 @@ def test_params_keep_accepting_numbers_of_any_numeric_type():
         ("guide", "1", True),
         ("vo_horizon", "none", None),
         ("neighbours", "knn", "knn"),
+        ("neighbours.rule", "radius", "radius"),
+        ("neighbours.window", "none", None),
+        ("neighbours.k", "3", 3),
+        ("solver.time_budget", "0.05", 0.05),
+        ("solver.branch_by_step", "false", False),
         ("Q", "[10,10,0.1,0.1]", (10, 10, 0.1, 0.1)),
         ("R", "[[1,0],[0,2]]", ((1, 0), (0, 2))),
     ],
@@ -70,6 +85,11 @@ def test_parse_field_uses_the_field_types(name, text, value):
         ("Q", "[1, true]", "numbers only"),
         ("Q", "{}", "JSON list"),
         ("model", "x", "unknown Params field 'model'"),
+        ("neighbours", "some", "neighbours.rule must be one of 'all'"),
+        ("solver", "1", "solver is a group of fields: set one of solver.node_limit"),
+        ("solver.budget", "1", "unknown Params field 'solver.budget'; the fields of solver are"),
+        ("horizon.x", "1", r"unknown Params field 'horizon.x'"),
+        ("solver.node_limit", "1.5", "solver.node_limit must be an integer >= 1"),
         ("colour", "red", "unknown Params field 'colour'"),
     ],
 )
@@ -133,18 +153,63 @@ def test_scenario_save_writes_through_a_unique_temporary_file(tmp_path):
 
 @pytest.mark.parametrize("name", sorted(REMOVED_FIELDS))
 def test_removed_params_fields_say_what_replaced_them(name, tmp_path):
-    """A field of an earlier version, in ``replace``, ``--set`` text or a scenario file, is
-    refused with the note of `jvo.params.REMOVED_FIELDS`, not as an unknown name."""
+    """A field of an earlier version, in ``Params(...)``, ``replace``, ``--set`` text, a study's
+    fixed parameters or a scenario file, is refused with the note of
+    `jvo.params.REMOVED_FIELDS` (removed, or moved into a group), not as an unknown name."""
     note = REMOVED_FIELDS[name]
-    with pytest.raises(jvo.ParamsError, match=f"jvo.Params.{name} was removed"):
+    verb = note.split(":")[0]  # "removed" or "moved"
+    said = f"jvo.Params.{name} was {verb}"
+    if verb == "moved":
+        assert re.search(r"use `(neighbours|solver)\.\w+`", note)
+    with pytest.raises(jvo.ParamsError, match=said):
+        jvo.Params(**{name: 1})
+    with pytest.raises(jvo.ParamsError, match=said):
+        jvo.Params.paper(**{name: 1})
+    with pytest.raises(jvo.ParamsError, match=said):
         jvo.Params().replace(**{name: 1})
-    with pytest.raises(jvo.ParamsError, match="was removed"):
+    with pytest.raises(jvo.ParamsError, match=said):
         jvo.Params.parse_field(name, "1")
+    spec = study.StudySpec(scenarios=("circle2",), fixed=((name, 1),))
+    with pytest.raises(jvo.ParamsError, match=said):
+        spec.resolve()
     path = tmp_path / "old.toml"
     path.write_text(f"[planner]\n{name} = 1\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [1.0, 0.0]\n")
     with pytest.raises(jvo.ScenarioError) as err:
         jvo.scenarios.load(path)
-    assert name in str(err.value) and note.split(":")[0] in str(err.value)
+    assert f"planner.{name}" in str(err.value) and said in str(err.value)
+
+
+def test_params_groups_by_instance_mapping_rule_string_or_dotted_name(tmp_path):
+    """`jvo.Neighbours` and `jvo.SolverOptions` are set whole, by a mapping of their fields
+    (which in `replace` changes only those), by a rule string (neighbours), or field by field
+    under dotted names, as scenario files (``[planner.solver]``) and ``--set`` write them."""
+    base = jvo.Params(solver=jvo.SolverOptions(time_budget=60.0))
+    assert jvo.Params(neighbours="knn").neighbours == jvo.Neighbours(rule="knn")
+    assert jvo.Params.paper().neighbours == jvo.Neighbours(rule="all")
+    p = base.replace(neighbours="knn", **{"neighbours.k": 3, "solver.node_limit": 9})
+    assert p.neighbours == jvo.Neighbours(rule="knn", k=3)
+    assert p.solver == jvo.SolverOptions(time_budget=60.0, node_limit=9)  # the rest kept
+    assert base.replace(solver={"node_limit": 9}) == p.replace(neighbours=jvo.Neighbours())
+    assert p.to_dict()["solver"]["node_limit"] == 9 and p.to_dict()["neighbours"]["rule"] == "knn"
+    # The groups take part in equality and hashing: Params stays the one jit-static form.
+    assert p != base and len({p, base, p.replace(neighbours="knn")}) == 2
+    assert hash(p.formulation()) == hash(p.replace(W=p.W * 2).formulation())
+    path = tmp_path / "groups.toml"
+    path.write_text(
+        "[planner]\nhorizon = 4\nsolver.time_budget = 60.0\n\n[planner.neighbours]\n"
+        'rule = "radius"\nradius = 2.0\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [1.0, 0.0]\n'
+    )
+    scen = jvo.scenarios.load(path)
+    q = scen.params(**{"solver.node_limit": 7})
+    assert q.neighbours == jvo.Neighbours(rule="radius", radius=2.0)
+    assert q.solver == jvo.SolverOptions(time_budget=60.0, node_limit=7)
+    again = jvo.scenarios.load(jvo.scenarios.save(scen, tmp_path / "again.toml"))
+    assert again.params() == scen.params()
+    path.write_text("[planner.solver]\nbudget = 1\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [1.0, 0.0]\n")
+    with pytest.raises(
+        jvo.ScenarioError, match=r"planner.solver.budget: unknown key \(allowed: branch_by_step"
+    ):
+        jvo.scenarios.load(path)
 
 
 def test_params_are_hashable_values_and_their_formulation_drops_the_noise():

@@ -137,7 +137,7 @@ def test_planner_plans_the_same_through_both_layouts(scene):
     layout and once from the grid's. The arrays agree to the last bits (XLA may round a
     differently shaped array differently), so the plans agree to solver tolerance; the loop
     follows the dense plans, since an ulp can flip a B&B side and two separate loops diverge."""
-    params = jvo.Params(horizon=6, time_budget=60.0, time_limit=30.0)
+    params = jvo.Params(horizon=6, solver=jvo.SolverOptions(time_budget=60.0, time_limit=30.0))
     if scene == "circle":
         scen = jvo.scenarios.antipodal_circle(40, 4.0, 0.2)
     else:

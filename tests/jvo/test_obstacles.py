@@ -337,7 +337,7 @@ def test_corridor_plan_meets_each_allocated_edge_risk_by_monte_carlo():
     """Sample the open-loop noise of one corridor plan: every chosen (tightened) edge is violated
     with frequency ≤ its ε_on, up to a 99.9 % binomial upper confidence bound."""
     scen = jvo.scenarios.load("scenarios/corridor.toml")
-    params = scen.params(jvo.Params(horizon=20, time_budget=60.0, time_limit=30.0))
+    params = scen.params(jvo.Params(horizon=20, solver=jvo.SolverOptions(time_budget=60.0, time_limit=30.0)))
     planner = jvo.Planner(params, scen)
     # Mid-way to the corridor, moving towards it: many active polygon groups.
     x0 = np.array([[scen.starts[0, 0], 2.0, 0.0, 3.0]])
@@ -382,7 +382,9 @@ def test_fallback_keeps_polygon_geometry_and_only_drops_its_tightening():
     stop-point rows that speed is already a level-1 failure, see the next test.)"""
     wall = np.array([[-30.0, 4.0], [30.0, 4.0], [30.0, 6.0], [-30.0, 6.0]])
     scen = jvo.Scenario(starts=[[0.0, 0.0]], goals=[[0.0, 3.0]], radii=[0.2], obstacles=(wall,))
-    params = jvo.Params(horizon=20, epsilon=0.01, stop_point=False, time_budget=60.0)
+    params = jvo.Params(
+        horizon=20, epsilon=0.01, stop_point=False, solver=jvo.SolverOptions(time_budget=60.0)
+    )
     planner = jvo.Planner(params, scen)
     x0 = np.array([[0.0, 2.23, 0.0, 5.5]])
     prob = planner.agent_problem(planner.team(x0), 0)
@@ -414,7 +416,7 @@ def test_stop_point_rows_brake_before_the_wall_is_unavoidable(y, speed):
     and brakes at full authority; closed loop without noise, the agent never touches the wall."""
     wall = np.array([[-30.0, 4.0], [30.0, 4.0], [30.0, 6.0], [-30.0, 6.0]])
     scen = jvo.Scenario(starts=[[0.0, y]], goals=[[0.0, 3.0]], radii=[0.2], obstacles=(wall,))
-    params = jvo.Params(horizon=20, epsilon=0.01, time_budget=60.0)
+    params = jvo.Params(horizon=20, epsilon=0.01, solver=jvo.SolverOptions(time_budget=60.0))
     planner = jvo.Planner(params, scen)
     x0 = np.array([[0.0, y, 0.0, speed]])
     plan = planner.plan(x0, 0)
@@ -490,7 +492,7 @@ def _square_clearance(points):
 @functools.cache
 def _square_planner():
     scen = jvo.Scenario(starts=[[3.0, 0.0]], goals=[[-3.0, 0.5]], radii=[0.2], obstacles=(SQUARE,))
-    return jvo.Planner(jvo.Params(horizon=20, time_budget=60.0), scen)
+    return jvo.Planner(jvo.Params(horizon=20, solver=jvo.SolverOptions(time_budget=60.0)), scen)
 
 
 @settings(max_examples=60, deadline=None)

@@ -12,7 +12,7 @@ from jvo.simulate import simulate_batch
 from .test_simulate import assert_same_run
 
 # No wall clock decides a solve: node limits are the only limits (the bitwise regime).
-DETERMINISTIC = jvo.Params(horizon=8, time_budget=60.0, time_limit=30.0)
+DETERMINISTIC = jvo.Params(horizon=8, solver=jvo.SolverOptions(time_budget=60.0, time_limit=30.0))
 
 
 @pytest.fixture(scope="module")

@@ -31,9 +31,9 @@ def _crossing_states(rng, n, speed=(0.5, 3.0), radius=(0.8, 2.0)):
 @pytest.mark.parametrize(
     "params",
     [
-        jvo.Params(horizon=6, time_budget=60.0, time_limit=30.0),
-        jvo.Params.paper(horizon=6, time_budget=60.0, time_limit=30.0),
-        jvo.Params(horizon=6, vo_horizon=0.5, time_budget=60.0, time_limit=30.0),
+        jvo.Params(horizon=6, solver=jvo.SolverOptions(time_budget=60.0, time_limit=30.0)),
+        jvo.Params.paper(horizon=6, solver=jvo.SolverOptions(time_budget=60.0, time_limit=30.0)),
+        jvo.Params(horizon=6, vo_horizon=0.5, solver=jvo.SolverOptions(time_budget=60.0, time_limit=30.0)),
     ],
     ids=["default", "paper", "truncated"],
 )
@@ -104,9 +104,9 @@ def _fuzz_planner(kind):
     if kind not in _FUZZ_PLANNERS:
         scen = jvo.scenarios.antipodal_circle(_FUZZ_N, 1.5, 0.2)
         params = {
-            "default": jvo.Params(horizon=5, time_limit=0.5),
-            "paper": jvo.Params.paper(horizon=5, time_limit=0.5),
-            "truncated": jvo.Params(horizon=5, vo_horizon=1.0, time_limit=0.5),
+            "default": jvo.Params(horizon=5, solver=jvo.SolverOptions(time_limit=0.5)),
+            "paper": jvo.Params.paper(horizon=5, solver=jvo.SolverOptions(time_limit=0.5)),
+            "truncated": jvo.Params(horizon=5, vo_horizon=1.0, solver=jvo.SolverOptions(time_limit=0.5)),
         }[kind]
         _FUZZ_PLANNERS[kind] = jvo.Planner(params, scen)
     return _FUZZ_PLANNERS[kind]
@@ -194,16 +194,16 @@ def test_without_any_b_and_b_answer_the_plan_is_the_exact_first_step_then_brakin
 
 def test_branch_by_step_is_validated_and_never_changes_an_optimum():
     with pytest.raises(jvo.ParamsError, match="branch_by_step"):
-        jvo.Params(branch_by_step="yes")
+        jvo.Params(solver=jvo.SolverOptions(branch_by_step="yes"))
     scen = jvo.scenarios.antipodal_circle(6, 4.0, 0.2)
     rng = np.random.default_rng(5)
     states = scen.initial_states.copy()
     states[:, :2] *= 0.35  # a crowded ring: several neighbours in every agent's B_i
     states[:, 2:] = rng.normal(scale=2.0, size=(6, 2))
     plans = {
-        flag: jvo.Planner(jvo.Params(branch_by_step=flag, time_budget=60.0, time_limit=30.0), scen).plan_all(
-            states
-        )
+        flag: jvo.Planner(
+            jvo.Params(solver=jvo.SolverOptions(branch_by_step=flag, time_budget=60.0, time_limit=30.0)), scen
+        ).plan_all(states)
         for flag in (True, False)
     }
     for a, b in zip(plans[True], plans[False], strict=True):

@@ -28,7 +28,7 @@ def test_the_team_step_splits_as_the_protocol_says():
     from jvo.planner import to_numpy
     from jvo.problem import team_problems
 
-    planner = jvo.Planner(jvo.Params(horizon=5, time_budget=60.0), SCENE)
+    planner = jvo.Planner(jvo.Params(horizon=5, solver=jvo.SolverOptions(time_budget=60.0)), SCENE)
     states = planner.check_states(SCENE.initial_states)
     direct = to_numpy(
         team_problems(states, mats=planner.mats, params=planner.params, **planner.team_inputs(states))

@@ -99,7 +99,7 @@ def test_a_time_limited_braking_step_keeps_its_cause_and_is_counted(tmp_path):
     # A time budget no B&B node fits in: at the first step the unconstrained optimum collides, so
     # no hard plan exists when the budget ends and the fallback brakes.
     scen, path = _head_on(tmp_path)
-    params = jvo.Params(horizon=6, time_budget=1e-9)
+    params = jvo.Params(horizon=6, solver=jvo.SolverOptions(time_budget=1e-9))
     plans = jvo.Planner(params, scen).plan_all(scen.initial_states)
     for plan in plans:
         assert plan.status == "fallback:limit"
@@ -111,7 +111,7 @@ def test_a_time_limited_braking_step_keeps_its_cause_and_is_counted(tmp_path):
         runs=1,
         steps=4,
         batch_size=1,
-        fixed=(("horizon", 6), ("time_budget", 1e-9)),
+        fixed=(("horizon", 6), ("solver.time_budget", 1e-9)),
     )
     result = study.run_study(spec, tmp_path / "study", progress=False, trajectories=True)
     [row] = result.table.to_pylist()

@@ -295,7 +295,9 @@ def test_rows_of_an_obstacle_map_are_within_their_bounds():
     from pathlib import Path
 
     scen = jvo.scenarios.load(Path(__file__).resolve().parents[2] / "scenarios" / "corridor.toml")
-    params = scen.params(time_budget=60.0)  # the hard optimum, however loaded the machine
+    params = scen.params(
+        solver=jvo.SolverOptions(time_budget=60.0)
+    )  # the hard optimum, however loaded the machine
     planner = jvo.Planner(params, scen)
     states = scen.initial_states.copy()
     states[:, 3] = 1.0  # moving into the corridor

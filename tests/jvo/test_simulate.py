@@ -46,7 +46,9 @@ def test_lockstep_teams_are_bitwise_the_separate_team_calls():
 
 def test_simulate_batch_equals_separate_simulate_calls():
     scen = jvo.scenarios.antipodal_circle(3, 1.2, 0.2)
-    params = jvo.Params(horizon=8, time_budget=60.0, time_limit=30.0)  # no wall-clock stops
+    params = jvo.Params(
+        horizon=8, solver=jvo.SolverOptions(time_budget=60.0, time_limit=30.0)
+    )  # no wall-clock stops
     seeds = [0, 5, 11]
     runs = simulate_batch(scen, [jvo.Planner(params, scen) for _ in seeds], 30, seeds)
     assert all(r.info["lockstep"] and r.info["batch_size"] == 3 for r in runs)

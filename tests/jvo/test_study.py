@@ -24,7 +24,7 @@ TINY = dict(
     noise=(1.0, 4.0),
     runs=3,
     steps=12,
-    fixed=(("horizon", 6), ("time_budget", 60.0)),
+    fixed=(("horizon", 6), ("solver.time_budget", 60.0)),
     seed=7,
 )
 
@@ -105,7 +105,7 @@ SCRIPT = textwrap.dedent("""
     jax.config.update("jax_enable_x64", True)
     from jvo import study
     spec = study.StudySpec(scenarios=("circle2",), planners=("ours",), noise=(1.0,), runs=int(sys.argv[2]),
-                           steps=40, fixed=(("horizon", 6), ("time_budget", 60.0)), seed=3,
+                           steps=40, fixed=(("horizon", 6), ("solver.time_budget", 60.0)), seed=3,
                            batch_size=1)
     study.run_study(spec, sys.argv[1], progress=False)
 """)
@@ -136,7 +136,7 @@ def test_resume_after_kill_gives_the_rows_of_an_uninterrupted_study(tmp_path):
         noise=(1.0,),
         runs=runs,
         steps=40,
-        fixed=(("horizon", 6), ("time_budget", 60.0)),
+        fixed=(("horizon", 6), ("solver.time_budget", 60.0)),
         seed=3,
         batch_size=1,
     )

@@ -19,7 +19,7 @@ TINY = dict(
     noise=(1.0,),
     runs=1,
     steps=6,
-    fixed=(("horizon", 4), ("time_budget", 60.0)),
+    fixed=(("horizon", 4), ("solver.time_budget", 60.0)),
     seed=7,
     batch_size=1,
 )
@@ -30,7 +30,7 @@ duration = 1.0
 
 [planner]
 horizon = 4
-time_budget = 60.0
+solver.time_budget = 60.0
 
 [[agents]]
 start = [-1.0, 0.0]
@@ -145,7 +145,7 @@ def test_the_configuration_id_covers_resolved_params_defaults_included():
     spec = study.StudySpec(**TINY)
     a = spec.resolve()
     (cell,) = a.record["cells"]
-    assert cell["resolved_params"]["time_limit"] == jvo.Params().time_limit  # a default
+    assert cell["resolved_params"]["solver"]["time_limit"] == jvo.Params().solver.time_limit  # a default
     assert cell["resolved_params"]["horizon"] == 4 and cell["resolved_steps"] == 6
     assert spec.resolve().id == a.id  # deterministic
     assert study.StudySpec(**{**TINY, "runs": 5, "batch_size": 3}).resolve().id == a.id
@@ -172,7 +172,7 @@ def test_corrupt_parts_are_quarantined_and_their_runs_redone(tmp_path, capsys):
         assert study.load_table(out).num_rows == 1  # the summary reads what it can
     with pytest.warns(study.StudyWarning, match="unreadable, skipped"):
         assert main(["study", "summary", str(out), "--no-figures"]) == 0
-    assert "| circle2 | ours | 1W | horizon=4, time_budget=60.0 | 1 |" in capsys.readouterr().out
+    assert "| circle2 | ours | 1W | horizon=4, solver.time_budget=60.0 | 1 |" in capsys.readouterr().out
     with pytest.warns(study.StudyWarning, match="moved to") as caught:
         resumed = study.run_study(spec, out, progress=False)
     assert len(caught) == 3
