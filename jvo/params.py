@@ -8,16 +8,14 @@ See the README ("Making the 20-agent swap safe") for why the defaults differ and
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
-import numbers
 import statistics
-import typing
 from collections.abc import Mapping
 
 import numpy as np
 
 from ._errors import ParamsError
+from ._fields import hashable, matrix, parse_text, positive, scalar, scalar_fields
 from .models import LinearModel, double_integrator
 from .prediction import lqr_gain
 
@@ -27,37 +25,33 @@ NEIGHBOUR_RULES = ("all", "radius", "knn", "ttc")
 FEEDBACKS = ("lqr",)
 
 
-def _positive(v) -> bool:
-    return bool(np.isfinite(v) and v > 0)
-
-
 # The accepted range of every scalar field: (words for messages, test of a value of the field's type).
 _RULES = {
     "horizon": ("an integer >= 1", lambda v: v >= 1),
-    "tau": ("a positive finite number of seconds", _positive),
-    "v_max": ("a positive finite number [m/s]", _positive),
-    "u_max": ("a positive finite number [m/s²]", _positive),
+    "tau": ("a positive finite number of seconds", positive),
+    "v_max": ("a positive finite number [m/s]", positive),
+    "u_max": ("a positive finite number [m/s²]", positive),
     "delta": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
     "epsilon": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
     "risk_allocation": ("'paper' or 'neighbour'", lambda v: v in ("paper", "neighbour")),
     "vo_inflation": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
-    "vo_horizon": ("a positive finite number of seconds", _positive),
+    "vo_horizon": ("a positive finite number of seconds", positive),
     "responsibility": ("a number in (0, 1]", lambda v: bool(0.0 < v <= 1.0)),
     "feedback": (" or ".join(map(repr, FEEDBACKS)), lambda v: v in FEEDBACKS),
     "input_risk": ("a number in (0, 0.5)", lambda v: 0.0 < v < 0.5),
-    "guide_lookahead": ("a positive finite number of metres", _positive),
+    "guide_lookahead": ("a positive finite number of metres", positive),
     # The groups' fields, by their dotted names (`Neighbours`, `SolverOptions`).
     "neighbours.rule": (f"one of {', '.join(map(repr, NEIGHBOUR_RULES))}", lambda v: v in NEIGHBOUR_RULES),
     "neighbours.radius": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
     "neighbours.k": ("an integer >= 1", lambda v: v >= 1),
     "neighbours.margin": ("a finite number >= 0 m", lambda v: bool(np.isfinite(v) and v >= 0)),
-    "neighbours.window": ("a positive finite number of seconds", _positive),
+    "neighbours.window": ("a positive finite number of seconds", positive),
     "solver.node_limit": ("an integer >= 1", lambda v: v >= 1),
-    "solver.time_limit": ("a positive finite number of seconds", _positive),
-    "solver.time_budget": ("a positive finite number of seconds", _positive),
+    "solver.time_limit": ("a positive finite number of seconds", positive),
+    "solver.time_budget": ("a positive finite number of seconds", positive),
     "solver.fallback_node_limit": ("an integer >= 1", lambda v: v >= 1),
     "solver.soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
-    "solver.soft_weight": ("a positive finite number", _positive),
+    "solver.soft_weight": ("a positive finite number", positive),
 }
 _GROUP_CLASS_NAMES = {"neighbours": "Neighbours", "solver": "SolverOptions"}
 _MOVED_FIELDS = {
@@ -113,105 +107,10 @@ def check_field_name(name: str) -> tuple[str, str | None]:
     return field, sub or None
 
 
-_KIND_WORDS = {int: "an integer", float: "a number", bool: "True or False", str: "a string"}
-
-
-@functools.cache
-def _scalar_fields(cls) -> dict[str, tuple[type, bool]]:
-    """{name: (kind, optional)} of the fields of ``cls`` typed int, float, bool or str (or ``X | None``)."""
-    hints = typing.get_type_hints(cls)
-    out = {}
-    for f in dataclasses.fields(cls):
-        args = typing.get_args(hints[f.name]) or (hints[f.name],)
-        kinds = [a for a in args if a is not type(None)]
-        if len(kinds) == 1 and kinds[0] in _KIND_WORDS:
-            out[f.name] = (kinds[0], len(kinds) < len(args))
-    return out
-
-
-def _scalar(name: str, value, kind: type, optional: bool):
-    """``value`` of scalar field ``name`` as a ``kind`` (int, float, bool, str), or ParamsError.
-
-    Booleans are not numbers here (``horizon = true`` is refused), integers given as floats must
-    be whole (``20.0``), and strings are never converted.
-    """
-    if value is None and optional:
-        return None
-    words, test = _RULES.get(name, (_KIND_WORDS[kind], lambda v: True))
-    is_bool = isinstance(value, bool | np.bool_)
-    if kind is bool:
-        ok = is_bool
-        value = bool(value) if ok else value
-    elif kind is str:
-        ok = isinstance(value, str) and test(value)
-    else:
-        ok = isinstance(value, numbers.Real) and not is_bool
-        if ok and kind is int:
-            ok = isinstance(value, numbers.Integral) or bool(np.isfinite(value) and float(value).is_integer())
-            value = int(value) if ok else value
-        elif ok:
-            value = float(value)
-        ok = ok and bool(test(value))
-    if not ok:
-        raise ParamsError(f"{name} must be {'None or ' if optional else ''}{words}, got {value!r}.")
-    return value
-
-
-def _parse_text(name: str, text: str, kind, optional: bool):
-    """A command-line string as a value of field ``name`` (see `Params.parse_field`)."""
-    t = text.strip()
-    if optional and t.lower() in ("none", "null"):
-        return None
-    if kind is bool:
-        words = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
-        if t.lower() not in words:
-            raise ParamsError(f"{name} must be true or false, got {text!r}.")
-        return words[t.lower()]
-    if kind is str:
-        return _scalar(name, t, kind, optional)
-    try:
-        number = int(t) if kind is int else float(t)
-    except ValueError:
-        words = _RULES.get(name, (_KIND_WORDS[kind],))[0]
-        raise ParamsError(f"{name} must be {'None or ' if optional else ''}{words}, got {text!r}.") from None
-    return _scalar(name, number, kind, optional)
-
-
-def _matrix(name, value, n):
-    try:
-        m = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ParamsError(
-            f"{name} must be a ({n}, {n}) matrix or a diagonal of {n} numbers, got {value!r}."
-        ) from None
-    if m.ndim == 1:
-        m = np.diag(m)
-    if m.shape != (n, n):
-        raise ParamsError(f"{name} must be ({n}, {n}) or a diagonal of length {n}, got {m.shape}.")
-    if not np.all(np.isfinite(m)):
-        raise ParamsError(f"{name} contains NaN or inf: {m}.")
-    if not np.allclose(m, m.T, atol=1e-12):
-        raise ParamsError(f"{name} must be symmetric, got {m}.")
-    lo = np.linalg.eigvalsh(m).min()
-    if lo < -1e-12:
-        raise ParamsError(f"{name} must be positive semidefinite; its smallest eigenvalue is {lo:.3g}.")
-    m.setflags(write=False)
-    return m
-
-
-def _hashable(value):
-    """A field value as a hashable: arrays (and a model's arrays) by shape, dtype and bytes."""
-    if isinstance(value, np.ndarray):
-        return ("array", value.shape, value.dtype.str, value.tobytes())
-    if isinstance(value, LinearModel):
-        return ("model", *(_hashable(getattr(value, f.name)) for f in dataclasses.fields(value)))
-    return value
-
-
 def _check_scalars(obj, prefix: str) -> None:
-    """Validate and normalise (`_scalar`) the scalar fields of group ``obj`` in place."""
-    for name, (kind, optional) in _scalar_fields(type(obj)).items():
-        value = _scalar(f"{prefix}.{name}", getattr(obj, name), kind, optional)
+    """Validate and normalise (`jvo._fields.scalar`) the scalar fields of group ``obj`` in place."""
+    for name, (kind, optional) in scalar_fields(type(obj)).items():
+        value = scalar(f"{prefix}.{name}", getattr(obj, name), kind, optional, _RULES)
         object.__setattr__(obj, name, value)
 
 
@@ -414,8 +313,8 @@ class Params:
         return super().__new__(cls)
 
     def __post_init__(self):
-        for name, (kind, optional) in _scalar_fields(Params).items():
-            object.__setattr__(self, name, _scalar(name, getattr(self, name), kind, optional))
+        for name, (kind, optional) in scalar_fields(Params).items():
+            object.__setattr__(self, name, scalar(name, getattr(self, name), kind, optional, _RULES))
         for name, cls in GROUPS.items():
             object.__setattr__(self, name, _group_value(name, getattr(self, name), cls()))
         model = self.model if self.model is not None else double_integrator(self.tau)
@@ -424,7 +323,7 @@ class Params:
         object.__setattr__(self, "model", model)
         nx, nu = model.nx, model.nu
         for name, n in (("Q", nx), ("QN", nx), ("R", nu), ("W", nx), ("P", nx)):
-            object.__setattr__(self, name, _matrix(name, getattr(self, name), n))
+            object.__setattr__(self, name, matrix(name, getattr(self, name), n))
         if np.linalg.eigvalsh(self.R).min() <= 0:
             raise ParamsError(f"R must be positive definite (the QP needs it), got {self.R}.")
         if self.feedback is not None:
@@ -474,15 +373,15 @@ class Params:
         """
         field, sub = check_field_name(name)
         if sub is not None:
-            return _parse_text(name, text, *_scalar_fields(GROUPS[field])[sub])
+            return parse_text(name, text, *scalar_fields(GROUPS[field])[sub], _RULES)
         if field == "neighbours":
-            return _parse_text("neighbours.rule", text, str, False)
+            return parse_text("neighbours.rule", text, str, False, _RULES)
         if field in GROUPS:
             fields = ", ".join(f"{field}.{f.name}" for f in dataclasses.fields(GROUPS[field]))
             raise ParamsError(f"{field} is a group of fields: set one of {fields}.")
-        scalar = _scalar_fields(cls).get(name)
-        if scalar is not None:
-            return _parse_text(name, text, *scalar)
+        typed = scalar_fields(cls).get(name)
+        if typed is not None:
+            return parse_text(name, text, *typed, _RULES)
         try:
             value = json.loads(text)
         except json.JSONDecodeError:
@@ -501,7 +400,7 @@ class Params:
         """Every field as hashable values (matrices by shape and bytes), cached."""
         key = self.__dict__.get("_cached_key")
         if key is None:
-            key = tuple(_hashable(getattr(self, f.name)) for f in dataclasses.fields(self))
+            key = tuple(hashable(getattr(self, f.name)) for f in dataclasses.fields(self))
             object.__setattr__(self, "_cached_key", key)
         return key
 

@@ -153,6 +153,10 @@ def test_the_configuration_id_covers_resolved_params_defaults_included():
     b["cells"][0]["resolved_params"]["tau"] = 0.1  # e.g. another default behind Params()
     (what,) = jvo.study._spec.differences(b, a.record, "OUT/study.json")
     assert what == "jvo.Params.tau: 0.1 in OUT/study.json, 0.05 requested"
+    c = json.loads(json.dumps(a.record))
+    c["cells"][0]["resolved_params"]["solver"]["time_limit"] = 2.0  # a group's field, by its dotted name
+    (what,) = jvo.study._spec.differences(c, a.record, "OUT/study.json")
+    assert what == "jvo.Params.solver.time_limit: 2.0 in OUT/study.json, 1.0 requested"
     # run ids derive from the configuration: another seed names other runs
     other = study.StudySpec(**{**TINY, "seed": 8})
     assert not set(spec.tasks()[0].run_ids) & set(other.tasks()[0].run_ids)
