@@ -254,7 +254,9 @@ def test_violation_counts_equal_numpy_counting_of_the_rollout_samples():
 
 def _team_at(n, t, seed=0):
     scen = jvo.scenarios.antipodal_circle(n, 4.0, 0.2)
-    params = jvo.Params(horizon=20)
+    # no wall-clock budget: the same hard plans however loaded the machine (at 20 ms and a load
+    # of 6-7 on 2 cores the 6-agent step 9 had no hard plan left to check)
+    params = jvo.Params(horizon=20, solver=jvo.SolverOptions(time_budget=60.0))
     run = jvo.simulate(scen, jvo.Planner(params, scen), steps=t + 1, seed=seed)
     planner = jvo.Planner(params, scen)
     return planner, run.observed[t]

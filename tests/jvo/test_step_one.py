@@ -89,7 +89,9 @@ def _dense_problems(seed: int, n: int = 5, count: int = 12, horizon: int = 6):
     """Agent problems of random crowded teams moving fast (many infeasible first steps)."""
     rng = np.random.default_rng(seed)
     scen = jvo.scenarios.antipodal_circle(n, 2.0, 0.2)
-    planner = jvo.Planner(jvo.Params(horizon=horizon), scen)
+    # The paper's VO (responsibility 1): the reciprocal default leaves half as much of each
+    # cone to avoid, and fewer of these first steps would be infeasible.
+    planner = jvo.Planner(jvo.Params(horizon=horizon, responsibility=1.0), scen)
     out = []
     while len(out) < count:
         pos = rng.uniform(-1.2, 1.2, (n, 2))
