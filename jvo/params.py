@@ -155,8 +155,10 @@ class SolverOptions:
     """Limits of the branch-and-bound solves and of the real-time contract (SPEC §6).
 
     node_limit, time_limit [s]: B&B limits per solve.
-    time_budget: wall time [s] per agent-step of the real-time contract: the hard B&B may use
-        half of it (at most ``time_limit``); when it ends without a plan the previous plan
+    time_budget: wall time [s] per agent-step of the real-time contract, counted from the
+        start of the agent's step (its share of the batched team step and the assembly of its
+        QP included, as `PlanStats.time` reports it): the hard B&B may use half of what is
+        left (at most ``time_limit``); when it ends without a plan the previous plan
         shifted by one step is used if it still satisfies the applied step's rows, else the
         prioritised fallback (`jvo.fallback`) runs until the budget is spent and returns the
         best plan it has. The budget is checked between B&B nodes, so a step can overrun it by

@@ -400,7 +400,8 @@ class Planner:
         p, opt = self.params, self.params.solver
         nu = p.model.nu
         t0 = time.perf_counter()
-        deadline = t0 + opt.time_budget
+        left = opt.time_budget - t_assembly  # the budget counts the agent's assembly too
+        deadline = t0 + max(left, 0.0)
         warm = self._warm_sides(agent, prob)
         shifted = self._shifted(agent)
         # The exact first-step check: when no u_0 satisfies the first step's hard rows, neither
@@ -417,7 +418,7 @@ class Planner:
                 prob.qp,
                 warm_sides=warm,
                 node_limit=opt.node_limit,
-                time_limit=min(opt.time_limit, 0.5 * opt.time_budget),
+                time_limit=min(opt.time_limit, max(0.5 * left, 1e-4)),
                 priorities=prob.group_step if opt.branch_by_step else None,
             )
             nodes, qp_solves = sol.nodes, sol.qp_solves
