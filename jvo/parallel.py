@@ -40,6 +40,7 @@ from multiprocessing.connection import wait
 import numpy as np
 
 from ._errors import ParamsError, WorkerError
+from ._threads import environment
 
 __all__ = ["SolvePool", "solve_pool"]
 
@@ -156,25 +157,18 @@ class SolvePool:
         self.chunks_per_worker = int(chunks_per_worker)
         ctx = multiprocessing.get_context("spawn")
         self._conns, self._procs = [], []
-        old = {k: os.environ.get(k) for k in WORKER_ENV}
-        os.environ.update(WORKER_ENV)  # inherited by the spawned interpreters
-        try:
-            for _ in range(self.workers):
-                parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_worker_main, args=(child,), daemon=True, name="jvo-solver")
-                proc.start()
-                child.close()
-                self._conns.append(parent)
-                self._procs.append(proc)
-        except BaseException:
-            _shutdown(self._procs, self._conns)
-            raise
-        finally:
-            for k, v in old.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+        with environment(WORKER_ENV):  # inherited by the spawned interpreters
+            try:
+                for _ in range(self.workers):
+                    parent, child = ctx.Pipe()
+                    proc = ctx.Process(target=_worker_main, args=(child,), daemon=True, name="jvo-solver")
+                    proc.start()
+                    child.close()
+                    self._conns.append(parent)
+                    self._procs.append(proc)
+            except BaseException:
+                _shutdown(self._procs, self._conns)
+                raise
         self._finalizer = weakref.finalize(self, _shutdown, self._procs, self._conns)
         self._tokens: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self._known = [collections.OrderedDict() for _ in range(self.workers)]

@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 
 from .._errors import JvoError
 from .figures import trajectories
-from .layers import _agent, _new_ax
+from .layers import _agent, _new_ax, _Saver
 
 __all__ = ["compare_profile", "compare_solve_times", "compare_trajectories", "save_comparison"]
 
@@ -118,14 +118,7 @@ def save_comparison(runs, out_dir: str | Path, agent: int = 0, dpi: int = 120) -
     (agent ``agent``), ``compare_solve_times.png``. Returns the paths in that order.
     """
     runs = dict(runs)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-
-    def save(fig: Figure, name: str) -> None:
-        path = out / name
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
+    save = _Saver(out_dir, dpi)
 
     fig = Figure(figsize=(4 * len(runs), 4.2), layout="constrained")
     compare_trajectories(runs, fig.subplots(1, len(runs), squeeze=False))
@@ -137,4 +130,4 @@ def save_comparison(runs, out_dir: str | Path, agent: int = 0, dpi: int = 120) -
     fig = Figure(figsize=(7, 3.5), layout="constrained")
     compare_solve_times(runs, fig.add_subplot())
     save(fig, "compare_solve_times.png")
-    return paths
+    return save.paths

@@ -11,7 +11,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .interaction import interaction_times, snapshots
-from .layers import _agent, _discs, _finish_map, _new_ax, agent_colors, obstacles
+from .layers import _agent, _discs, _finish_map, _new_ax, _Saver, agent_colors, obstacles
 
 __all__ = ["input_profile", "save_figures", "solve_times", "trajectories", "velocity_profile"]
 
@@ -110,14 +110,7 @@ def save_figures(run, out_dir: str | Path, agent: int = 0, dpi: int = 120) -> li
     Returns:
         The paths written, in that order, under ``out_dir`` (created if missing).
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-
-    def save(fig: Figure, name: str) -> None:
-        path = out / name
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
+    save = _Saver(out_dir, dpi)
 
     fig = Figure(figsize=(6, 6), layout="constrained")
     trajectories(run, fig.add_subplot())
@@ -133,5 +126,5 @@ def save_figures(run, out_dir: str | Path, agent: int = 0, dpi: int = 120) -> li
     fig = Figure(figsize=(7, 3.5), layout="constrained")
     solve_times(run, fig.add_subplot())
     save(fig, "solve_times.png")
-    logger.info("wrote %d figures under %s", len(paths), out)
-    return paths
+    logger.info("wrote %d figures under %s", len(save.paths), save.out)
+    return save.paths

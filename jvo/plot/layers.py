@@ -65,3 +65,18 @@ def _finish_map(ax, title: str):
     ax.set_ylabel("y [m]")
     ax.set_title(title)
     return ax
+
+
+class _Saver:
+    """Writes figures as PNGs under one folder (created if missing) and keeps their paths."""
+
+    def __init__(self, out_dir, dpi: int):
+        from pathlib import Path
+
+        self.out, self.dpi, self.paths = Path(out_dir), dpi, []
+        self.out.mkdir(parents=True, exist_ok=True)
+
+    def __call__(self, fig, name: str) -> None:
+        path = self.out / name
+        fig.savefig(path, dpi=self.dpi)
+        self.paths.append(path)

@@ -30,14 +30,13 @@ rows count the agent-steps stopped by it (``time_limited_steps``).
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import logging
-import os
 import time
 import uuid
 from pathlib import Path
 
+from .._threads import environment
 from ._spec import StudySpec
 from ._store import ResultStore
 from ._worker import WORKER_ENV, init_worker, run_task
@@ -63,22 +62,9 @@ class StudyResult:
     study_config_id: str
 
 
-@contextlib.contextmanager
 def _worker_env():
     """Worker processes inherit one-thread BLAS/OpenMP/XLA and float64 JAX from this environment."""
-    old = {k: os.environ.get(k) for k in WORKER_ENV}
-    env = dict(WORKER_ENV)
-    if old["XLA_FLAGS"]:
-        env["XLA_FLAGS"] = f"{old['XLA_FLAGS']} {env['XLA_FLAGS']}"
-    os.environ.update(env)
-    try:
-        yield env
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    return environment(WORKER_ENV)
 
 
 def _inprocess(payloads, **_):
