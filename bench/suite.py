@@ -50,6 +50,7 @@ jax.config.update("jax_platforms", "cpu")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import jvo  # noqa: E402
 from jvo import metrics  # noqa: E402
+from jvo.cli.study import parse_assignment  # noqa: E402
 from jvo.plans import PlanStatus  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -328,6 +329,7 @@ def main(argv=None) -> int:
         "--set",
         action="append",
         default=[],
+        type=lambda text: parse_assignment(text, False),  # the parser of `jvo study --set`
         metavar="NAME=VALUE",
         help="override a jvo.Params field for every run (after the scene's own), e.g. responsibility=1.0",
     )
@@ -348,15 +350,7 @@ def main(argv=None) -> int:
     if args.steps is not None and args.steps < 1:
         raise SystemExit(f"--steps must be >= 1, got {args.steps}")
     seeds = [int(s) for s in _list(args.seeds)]
-    overrides = {}
-    for item in args.set:
-        name, sep, text = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set takes NAME=VALUE, got {item!r}")
-        try:
-            overrides[name.strip()] = jvo.Params.parse_field(name.strip(), text.strip())
-        except jvo.ParamsError as exc:
-            raise SystemExit(f"--set {item}: {exc}") from None
+    overrides = dict(args.set)
     planners = _list(args.planners)
     unknown = [p for p in planners if p not in jvo.registry.PLANNER_NAMES]
     if unknown:
