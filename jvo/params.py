@@ -8,6 +8,7 @@ See the README ("Making the 20-agent swap safe") for why the defaults differ and
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import statistics
 from collections.abc import Mapping
@@ -418,10 +419,15 @@ class Params:
         """These parameters with the noise covariances ``W``, ``P`` at their defaults: the
         static (jit-compiled) form of the team step, in which the covariances enter as arrays
         (`jvo.problem.QPMatrices`). Two formulations that differ only in noise share it."""
-        defaults = Params()
-        if np.array_equal(self.W, defaults.W) and np.array_equal(self.P, defaults.P):
-            return self
-        return dataclasses.replace(self, W=defaults.W, P=defaults.P)
+        form = self.__dict__.get("_formulation")  # cached: the team step asks at every call
+        if form is None:
+            defaults = _default_params()
+            if np.array_equal(self.W, defaults.W) and np.array_equal(self.P, defaults.P):
+                form = self
+            else:
+                form = dataclasses.replace(self, W=defaults.W, P=defaults.P)
+            object.__setattr__(self, "_formulation", form)
+        return form
 
     def replace(self, **changes) -> Params:
         """A copy with some fields changed (validated again).
@@ -498,3 +504,9 @@ class Params:
                 value = dataclasses.asdict(value)
             out[f.name] = value
         return out
+
+
+@functools.cache
+def _default_params() -> Params:
+    """`Params()`, built once (its W and P are the noise of every formulation)."""
+    return Params()
