@@ -13,6 +13,7 @@ from ._errors import BnBError as BnBError
 from ._errors import InputError as InputError
 from .bigm import BigM as BigM
 from .bigm import to_big_m as to_big_m
+from .dive import Links as Links
 from .presolve import PresolveReport as PresolveReport
 from .problem import DisjunctiveQP as DisjunctiveQP
 from .problem import Groups as Groups
@@ -34,6 +35,7 @@ __all__ = [
     "DisjunctiveQP",
     "Groups",
     "InputError",
+    "Links",
     "PresolveReport",
     "Solution",
     "Stats",

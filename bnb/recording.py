@@ -7,7 +7,8 @@ or, without touching the caller, ``BNB_DUMP_DIR=dumps/door python ...`` (``BNB_D
 the count). A recorded call writes ``DIR/NNNNNN.npz`` with `DisjunctiveQP.save` and
 ``DIR/NNNNNN.options.npz`` with the options that shape the search: ``warm_sides`` (n_groups,)
 and ``priorities`` (n_groups,) int (absent when not given), ``node_limit``, ``time_limit`` [s],
-``first_feasible`` (bool) and ``incumbent_node_limit`` (-1 for None). NNNNNN is the call's index
+``first_feasible`` (bool), ``incumbent_node_limit`` (-1 for None) and, when given, the
+`bnb.Links` as ``links_class`` (n_groups,) and ``links_label`` (R,) int. NNNNNN is the call's index
 in the recording, counted on from the highest number already in DIR, so several recordings can
 share a folder. Saving happens before the solve and is not part of its time.
 """
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import BnBError
+from .dive import Links
 from .problem import DisjunctiveQP
 
 logger = logging.getLogger(__name__)
@@ -66,6 +68,11 @@ class Recorder:
         prob.save(path)
         arrays = {}
         for key, value in options.items():
+            if key == "links":
+                if value is not None:
+                    arrays["links_class"] = np.asarray(value.group_class)
+                    arrays["links_label"] = np.asarray(value.row_label)
+                continue
             if value is None:
                 if key == "incumbent_node_limit":
                     arrays[key] = np.int64(-1)
@@ -161,7 +168,7 @@ def load_options(path: str | os.PathLike) -> dict:
 
     Returns a dict of `bnb.solve` keyword arguments: warm_sides, priorities (int arrays),
     node_limit (int), time_limit (float, s), first_feasible (bool), incumbent_node_limit
-    (int or None).
+    (int or None), links (`bnb.Links`, when recorded).
     """
     p = Path(path)
     side = p.with_name(p.stem + ".options.npz")
@@ -181,4 +188,6 @@ def load_options(path: str | os.PathLike) -> dict:
                 out[key] = int(value)
             elif key == "time_limit":
                 out[key] = float(value)
+        if "links_class" in f.files and "links_label" in f.files:
+            out["links"] = Links(f["links_class"].astype(np.int64), f["links_label"].astype(np.int64))
     return out

@@ -27,6 +27,7 @@ from . import presolve as _presolve
 from . import recording as _record
 from ._errors import BnBError
 from ._threads import single_threaded_blas
+from .dive import Links, check_links
 from .problem import DisjunctiveQP
 from .solution import Solution, Stats, Status
 from .tree import Tree
@@ -88,6 +89,9 @@ def solve(
     incumbent_node_limit: int | None = None,
     priorities: np.ndarray | None = None,
     first_feasible: bool = False,
+    links: Links | None = None,
+    dive_qp_limit: int = 8,
+    dive_after: int = 0,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -130,6 +134,14 @@ def solve(
             the dive towards a first plan follows the dynamics. Never changes the optimum.
         first_feasible: stop at the first feasible point with `Status.FEASIBLE` (a feasibility
             check: callers that only need to know whether some point exists, and one of them).
+        links: families of groups that tend to choose the same row (`bnb.Links`, e.g. one
+            neighbour's groups over the prediction steps). When the search has no incumbent
+            after ``dive_after`` nodes, the linked dive of `bnb.dive` looks for a feasible
+            point, fixing a row in a whole family at a time. A heuristic: never changes the
+            optimum.
+        dive_qp_limit: most relaxations the linked dive may solve (it runs once).
+        dive_after: nodes without an incumbent before the dive (0: before the search, right
+            after the warm sides).
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
@@ -148,6 +160,7 @@ def solve(
             time_limit=time_limit,
             first_feasible=first_feasible,
             incumbent_node_limit=incumbent_node_limit,
+            links=links,
         ),
     )
     with single_threaded_blas():
@@ -167,6 +180,9 @@ def solve(
             incumbent_node_limit=incumbent_node_limit,
             priorities=priorities,
             first_feasible=first_feasible,
+            links=links,
+            dive_qp_limit=dive_qp_limit,
+            dive_after=dive_after,
         )
 
 
@@ -199,12 +215,16 @@ def _solve(
     incumbent_node_limit,
     priorities,
     first_feasible,
+    links=None,
+    dive_qp_limit=8,
+    dive_after=0,
 ):
     t0 = time.perf_counter()
     warm = _check_options(
         prob, warm_sides, node_limit, time_limit, gap_tol, node_selection, feas_tol, branching
     )
     priorities = _check_priorities(prob, priorities)
+    links = check_links(prob, links)
     if incumbent_node_limit is not None and not (
         isinstance(incumbent_node_limit, int | np.integer) and incumbent_node_limit >= 1
     ):
@@ -236,7 +256,11 @@ def _solve(
     dive = None
     lower_dropped = math.inf  # bounds of nodes left unresolved
     status = None
+    linked = links is not None and dive_qp_limit > 0  # the linked dive is still to run
     while stack or heap or dive is not None:
+        if linked and not tree.has_incumbent and tree.nodes >= dive_after:
+            linked = False
+            tree.linked_dive(links, t0, dive_qp_limit)
         if first_feasible and tree.has_incumbent:
             status = Status.FEASIBLE
             break

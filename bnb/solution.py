@@ -48,7 +48,11 @@ class Status(Enum):
 
 @dataclass(frozen=True)
 class Stats:
-    """Search statistics. Times in seconds; `python_time` is `time - qp_time`."""
+    """Search statistics. Times in seconds; `python_time` is `time - qp_time`.
+
+    dive_qps: relaxations solved by the linked dive (`bnb.dive`); dive_found: it gave the first
+    incumbent.
+    """
 
     qp_iterations: int
     qp_time: float
@@ -67,6 +71,8 @@ class Stats:
     unresolved_nodes: int
     lp_checks: int
     polish_failures: int
+    dive_qps: int = 0
+    dive_found: bool = False
 
 
 @dataclass(frozen=True, eq=False)

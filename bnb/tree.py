@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bounds import ChildBounds, dual_bound, proves_infeasible
+from .dive import LinkedDive
 from .polish import polish
 from .presolve import Reduced
 from .problem import DisjunctiveQP, row_ranges
@@ -51,7 +52,7 @@ _NODE_GAP = 1e-3
 the point is taken as the node's optimum (its leaf test and branching use it)."""
 
 
-class Tree:
+class Tree(LinkedDive):
     """State of one search; see module docstring."""
 
     def __init__(
@@ -506,6 +507,8 @@ class Tree:
             unresolved_nodes=self.unresolved,
             lp_checks=self.lp_checks,
             polish_failures=self.polish_failures,
+            dive_qps=self.dive_qps,
+            dive_found=self.dive_found,
         )
         return Solution(
             x=self.x,

@@ -197,10 +197,17 @@ def assess(prob, U: np.ndarray, tol: float = 1e-6) -> tuple[int, float, float]:
 
 
 # ------------------------------------------------------------------------------------ the search
+_CHECK_DIVE_QPS = 5
+"""Relaxations of the linked dive (`bnb.dive`) in each feasibility check: the bisection's checks
+are often infeasible, where a dive only spends the budget, so it gets a short one."""
+
+
 class _Search:
     """Feasibility checks of prefix problems of one agent problem (a sub-`DisjunctiveQP` each)."""
 
-    def __init__(self, prob, warm: np.ndarray, node_limit: int, deadline: float, priorities: bool):
+    def __init__(
+        self, prob, warm: np.ndarray, node_limit: int, deadline: float, priorities: bool, dive: int = 0
+    ):
         self.prob, self.deadline, self.node_limit = prob, deadline, node_limit
         self.priorities = priorities
         self.owner, self.row_step, self.row_poly = _row_info(prob)
@@ -211,7 +218,15 @@ class _Search:
         self.sides = np.asarray(warm, dtype=np.int64).copy()
         self.checks = self.nodes = self.qp_solves = 0
         self.best = None  # (U, sides) of the last feasible check
+        self.links = prob.links if dive > 0 else None
+        self.dive = min(dive, _CHECK_DIVE_QPS)
         self.budget_out = False
+
+    def _links(self, groups: np.ndarray, rows: np.ndarray) -> bnb.Links | None:
+        """The `bnb.Links` of the sub-problem of ``groups`` (G',) and their ``rows`` (R',)."""
+        if self.links is None:
+            return None
+        return bnb.Links(self.links.group_class[groups], self.links.row_label[rows])
 
     def _lower(self, K4p: int, K4v: int) -> np.ndarray:
         """Row bounds: polygon rows tightened at steps < K4p, VO rows at steps < K4v (the first
@@ -256,6 +271,8 @@ class _Search:
             time_limit=left,
             first_feasible=not optimal,
             priorities=prob.group_step[g] if self.priorities else None,
+            links=self._links(g, rows),
+            dive_qp_limit=self.dive,
         )
         self.checks += 1
         self.nodes += sol.nodes
@@ -309,6 +326,7 @@ def fallback(
     branch_by_step: bool = True,
     tight_first_feasible: bool = True,
     proved_infeasible: bool = True,
+    linked_dive: int = 0,
 ) -> FallbackPlan:
     """The prioritised fallback plan of an agent problem (see the module docstring).
 
@@ -325,12 +343,14 @@ def fallback(
             infeasible (`jvo.step_one.feasible_point` said so): no tightening is then tried.
         proved_infeasible: the hard problem is known to be infeasible (not only unsolved within
             the limits), so the whole tightening is not tried again.
+        linked_dive: relaxations of the linked dive (`bnb.dive`) allowed in each check, at most
+            `_CHECK_DIVE_QPS` (0: none).
 
     Returns:
         `FallbackPlan`; it always has a plan: at worst the exact first-step answer followed by
         ``brake``'s later inputs.
     """
-    s = _Search(prob, warm, node_limit, deadline, branch_by_step)
+    s = _Search(prob, warm, node_limit, deadline, branch_by_step, linked_dive)
     row_step, row_poly = s.row_step, s.row_poly
     first_rows = row_step == 0
     # Levels 1 and 2 at the first step, exactly in the plane of u_0.

@@ -52,6 +52,7 @@ _RULES = {
     "solver.time_budget": ("a positive finite number of seconds", positive),
     "solver.fallback_node_limit": ("an integer >= 1", lambda v: v >= 1),
     "solver.soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
+    "solver.linked_dive": ("an integer >= 0", lambda v: v >= 0),
     "solver.soft_weight": ("a positive finite number", positive),
 }
 _GROUP_CLASS_NAMES = {"neighbours": "Neighbours", "solver": "SolverOptions"}
@@ -170,6 +171,10 @@ class SolverOptions:
         that took 1 s, the time limit, without it) and the first plan is found in time
         order. Never changes an optimum; False: the search order of `bnb.solve` alone.
     fallback_node_limit: B&B node limit of each feasibility check of the fallback.
+    linked_dive: most relaxations of the linked dive (`bnb.dive`: a first plan found one
+        neighbour or polygon at a time, all its steps on one side) before the hard B&B
+        searches; 0 turns it off. A heuristic: it changes which plan a limited search returns,
+        never an optimum.
     soft_node_limit, soft_weight: node limit and slack weight [cost per m/s] of the pure-VO
         baseline's soft problem (`jvo.baselines.VOPlanner`); not used by `jvo.Planner`.
     """
@@ -179,6 +184,7 @@ class SolverOptions:
     time_budget: float = 0.02
     branch_by_step: bool = True
     fallback_node_limit: int = 200
+    linked_dive: int = 8
     soft_node_limit: int = 50
     soft_weight: float = 1e3
 

@@ -72,6 +72,17 @@ class AgentProblem:
     row_side: np.ndarray | None = None
     group_stop: np.ndarray | None = None
 
+    @property
+    def links(self) -> bnb.Links | None:
+        """The families of groups for `bnb.solve`'s linked dive: one per neighbour (its VO
+        groups over the steps, labelled by side) and one per polygon (its edge groups and stop
+        point, labelled by row); None without row ids."""
+        if self.row_side is None:
+            return None
+        # neighbour j ↦ 2j, polygon o ↦ 2o + 1
+        family = np.where(self.group_neighbour >= 0, 2 * self.group_neighbour, 2 * self.group_obstacle + 1)
+        return bnb.Links(family.astype(np.int64), self.row_side.astype(np.int64))
+
     def group_max(self, values: np.ndarray) -> np.ndarray:
         """(G,) maximum of per-grouped-row ``values`` (R,) within each group."""
         if self.group_step.size == 0:
@@ -420,6 +431,8 @@ class Planner:
                 node_limit=opt.node_limit,
                 time_limit=min(opt.time_limit, max(0.5 * left, 1e-4)),
                 priorities=prob.group_step if opt.branch_by_step else None,
+                links=prob.links if opt.linked_dive else None,
+                dive_qp_limit=opt.linked_dive,
             )
             nodes, qp_solves = sol.nodes, sol.qp_solves
             warm_optimal = getattr(sol.stats, "warm_sides_optimal", None)
@@ -447,6 +460,7 @@ class Planner:
                 branch_by_step=opt.branch_by_step,
                 tight_first_feasible=first_ok,
                 proved_infeasible=ending is not Ending.LIMIT,
+                linked_dive=opt.linked_dive,
             )
             U, sides, report = fb.U, fb.sides, fb.report
             nodes, qp_solves = nodes + fb.nodes, qp_solves + fb.qp_solves
