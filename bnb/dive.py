@@ -22,7 +22,6 @@ of them within 8 relaxations (median 3), where wider backtracking only spent mor
 
 from __future__ import annotations
 
-import time
 from typing import NamedTuple
 
 import numpy as np
@@ -84,7 +83,7 @@ class LinkedDive:
         count = [0]
 
         def spent() -> bool:
-            return count[0] >= qp_limit or time.perf_counter() > self.deadline
+            return count[0] >= qp_limit or self.clock() > self.deadline
 
         def settle(fixed, warm):
             count[0] += 1

@@ -92,6 +92,7 @@ def solve(
     links: Links | None = None,
     dive_qp_limit: int = 8,
     dive_after: int = 0,
+    clock=time.perf_counter,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -102,7 +103,7 @@ def solve(
             first as one QP to seed the incumbent, and tried first when branching. Never changes the
             optimum.
         node_limit: most node relaxations to solve before returning `Status.NODE_LIMIT`.
-        time_limit: wall seconds before returning `Status.TIME_LIMIT` (checked between nodes, and
+        time_limit: seconds (on ``clock``) before returning `Status.TIME_LIMIT` (checked between nodes, and
             before a node's long relaxation runs, which are shortened to fit what is left).
         gap_tol: prune nodes whose bound is within gap_tol · max(1, |incumbent|) of the incumbent.
         presolve: drop groups and rows the box decides (see `bnb.presolve`).
@@ -142,6 +143,10 @@ def solve(
         dive_qp_limit: most relaxations the linked dive may solve (it runs once).
         dive_after: nodes without an incumbent before the dive (0: before the search, right
             after the warm sides).
+        clock: the clock ``time_limit`` is counted on, a callable returning seconds (default
+            wall time); ``time.thread_time`` counts this thread's CPU time only, so that a
+            limited search does the same work on a loaded machine as on an idle one.
+            `Solution.time` is wall time either way.
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
@@ -183,6 +188,7 @@ def solve(
             links=links,
             dive_qp_limit=dive_qp_limit,
             dive_after=dive_after,
+            clock=clock,
         )
 
 
@@ -218,8 +224,10 @@ def _solve(
     links=None,
     dive_qp_limit=8,
     dive_after=0,
+    clock=time.perf_counter,
 ):
     t0 = time.perf_counter()
+    start = clock()
     warm = _check_options(
         prob, warm_sides, node_limit, time_limit, gap_tol, node_selection, feas_tol, branching
     )
@@ -240,7 +248,8 @@ def _solve(
         max_iter=qp_max_iter,
         priorities=None if priorities is None else priorities[red.group_ids],
     )
-    tree.deadline = t0 + time_limit
+    tree.clock = clock
+    tree.deadline = start + time_limit
     if red.report.infeasible:
         logger.debug("%s", red.report.summary())
         return tree.solution(Status.INFEASIBLE, t0, -math.inf, warm)
@@ -269,7 +278,7 @@ def _solve(
         ):
             status = Status.NODE_LIMIT
             break
-        if time.perf_counter() - t0 > time_limit:
+        if clock() > tree.deadline:
             status = Status.TIME_LIMIT
             break
         if dive is not None:

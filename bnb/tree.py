@@ -104,7 +104,8 @@ class Tree(LinkedDive):
         self.first_stage = min(max_iter, 15)
         self.second_stage = min(max_iter, 50)
         self.max_iter = max_iter
-        self.deadline = math.inf  # `bnb.solve` sets it from its time limit
+        self.deadline = math.inf  # `bnb.solve` sets it from its time limit, on `clock`
+        self.clock = time.perf_counter
         self.timed_out = False
         finite = np.isfinite(prob.lb) & np.isfinite(prob.ub)
         self.box_centre = 0.5 * (prob.lb + prob.ub) if finite.all() else None
@@ -260,7 +261,7 @@ class Tree(LinkedDive):
                 continue
             if budget is None and math.isfinite(self.deadline):
                 # The long runs fit in what is left of the time limit, or are not started.
-                left = self.deadline - time.perf_counter()
+                left = self.deadline - self.clock()
                 per_iteration = res.seconds / max(self.second_stage, 1)
                 budget = min(self.max_iter, int(left / per_iteration)) if per_iteration > 0 else None
                 if budget is not None and budget < self.first_stage:

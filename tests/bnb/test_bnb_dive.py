@@ -1,4 +1,5 @@
-"""The linked dive (`bnb.dive`): it finds first plans family by family and never changes the optimum."""
+"""The linked dive (`bnb.dive`): it finds first plans family by family and never changes the optimum;
+and the clock a time limit is counted on."""
 
 import math
 
@@ -102,3 +103,13 @@ def test_links_are_recorded_and_replayed(tmp_path):
     opts = bnb.load_options(path)
     np.testing.assert_array_equal(opts["links"].group_class, links.group_class)
     np.testing.assert_array_equal(opts["links"].row_label, links.row_label)
+
+
+def test_the_time_limit_is_counted_on_the_given_clock():
+    """A frozen clock never ends the search; a clock that jumps ends it at once."""
+    prob, _ = _chain(10)
+    frozen = bnb.solve(prob, time_limit=1e-9, clock=lambda: 0.0)
+    assert frozen.status is bnb.Status.OPTIMAL
+    ticks = iter(range(0, 10**6, 10))
+    jumping = bnb.solve(prob, time_limit=5.0, heuristics=False, clock=lambda: float(next(ticks)))
+    assert jumping.status is bnb.Status.TIME_LIMIT
