@@ -436,48 +436,6 @@ class Roadmap:
         status[rest[has_path]] = 2  # NEAREST_NODE
         status[rest[~has_path]] = 3  # NO_PATH
         return hop, status
-        gx = p[:, :1] - self._nodes[None, :, 0]
-        gy = p[:, 1:] - self._nodes[None, :, 1]
-        gap = np.sqrt(gx * gx + gy * gy)  # shape: (a, M) [m]
-        cost = gap + self._to_goal[agents]
-        order = np.argsort(cost, axis=1)
-        n_finite = np.sum(np.isfinite(cost), axis=1)
-        found = ~_near(p, self._points[goal], need, self._packed).any(axis=1)  # goal in sight
-        M = self._nodes.shape[0]
-        start, size = 0, _CANDIDATES
-        while start < M:
-            live = np.flatnonzero(~found & ~stuck & (n_finite > start))
-            cand = order[live, start : start + size]  # shape: (l, c)
-            valid = np.arange(start, start + cand.shape[1])[None] < n_finite[live, None]
-            rr, cc = np.nonzero(valid)
-            pa, pb, pn = p[live[rr]], self._nodes[cand[rr, cc]], need[live[rr]]
-            if start == 0:  # the goals too
-                pa, pb, pn = (np.concatenate(x) for x in ((p, pa), (self._points[goal], pb), (need, pn)))
-            ok_all = _clear(pa, pb, pn, self._packed)
-            if start == 0:
-                see_goal, ok_all = ok_all[:a], ok_all[a:]
-                found |= see_goal
-                keep = ~see_goal[live]
-                live, cand = live[keep], cand[keep]
-                rr_keep = keep[rr]
-                rr, cc, ok_all = np.cumsum(keep)[rr[rr_keep]] - 1, cc[rr_keep], ok_all[rr_keep]
-            ok = np.zeros(cand.shape, dtype=bool)
-            ok[rr, cc] = ok_all
-            hit = ok.any(axis=1)
-            first = cand[np.arange(live.size), np.argmax(ok, axis=1)]
-            hop[live[hit]] = first[hit]
-            status[live[hit]] = 1  # ROADMAP
-            found[live[hit]] = True
-            start += size
-            if not np.any(~found & (n_finite > start)):
-                break
-        rest = np.flatnonzero(~found)
-        has_path = n_finite[rest] > 0
-        near = np.where(np.isfinite(cost[rest]), gap[rest], np.inf).argmin(axis=1)
-        hop[rest[has_path]] = near[has_path]
-        status[rest[has_path]] = 2  # NEAREST_NODE
-        status[rest[~has_path]] = 3  # NO_PATH
-        return hop, status
 
     def plan(self, agent: int, position) -> Route:
         """The route of ``agent`` from ``position`` (2,) [m] to its goal (see the module rules).
