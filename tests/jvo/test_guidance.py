@@ -6,9 +6,9 @@ from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 
-from jvo import guidance
 from jvo._errors import ScenarioError, StateError
 from jvo.guidance import Roadmap, RouteStatus, segment_distance
+from jvo.guidance._segments import clear, pack
 from jvo.obstacles import signed_distance
 
 coord = st.floats(-4.0, 4.0, allow_nan=False, allow_infinity=False)
@@ -106,7 +106,7 @@ def test_clear_agrees_with_the_exact_distance(seed):
     b[:20] = a[:20]  # points
     need = rng.uniform(0.0, 1.0, 300)
     d = segment_distance(a, b, polys).min(axis=1)
-    got = guidance._clear(a, b, need, guidance._pack(polys))
+    got = clear(a, b, need, pack(polys))
     decided = np.abs(d - need) > 1e-9  # ties are rounding either way
     np.testing.assert_array_equal(got[decided], (d >= np.maximum(need, 1e-9))[decided])
 
