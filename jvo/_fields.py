@@ -1,11 +1,12 @@
 """Typed values of configuration fields: scalars checked against a range, matrices against a
 shape, command-line text parsed by a field's type, and field values as hashables. The ranges
-(``rules``: name -> (words for messages, test)) belong to the caller (`jvo.params`)."""
+(``rules``: name -> (words for messages, test)) belong to the caller (`jvo._options.RULES`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import numbers
 import typing
 
@@ -83,6 +84,25 @@ def parse_text(name: str, text: str, kind, optional: bool, rules: dict):
         words = rules.get(name, (KIND_WORDS[kind],))[0]
         raise ParamsError(f"{name} must be {'None or ' if optional else ''}{words}, got {text!r}.") from None
     return scalar(name, number, kind, optional, rules)
+
+
+def parse_matrix_text(name: str, text: str) -> tuple:
+    """A command-line JSON list as the value of matrix field ``name`` (see `jvo.Params.parse_field`):
+    a diagonal ``[a, b, ...]`` or rows ``[[...], ...]``, as nested tuples (hashable); the shape is
+    checked by `matrix` when a `Params` is built."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        value = None
+    if not isinstance(value, list) or not value:
+        raise ParamsError(
+            f"{name} must be a JSON list: a diagonal [a, b, ...] or a matrix [[...], ...], got {text!r}."
+        )
+    value = tuple(tuple(row) if isinstance(row, list) else row for row in value)
+    flat = [x for row in value for x in (row if isinstance(row, tuple) else (row,))]
+    if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in flat):
+        raise ParamsError(f"{name} must hold numbers only, got {text!r}.")
+    return value
 
 
 def matrix(name, value, n):
