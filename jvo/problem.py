@@ -29,15 +29,18 @@ Per agent ``i`` (decision ``U = [u_0; …; u_{N-1}]``, ``2N`` entries):
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import geometry, risk
+from ._condensed import QPMatrices as QPMatrices
+from ._condensed import TeamProblems as TeamProblems
+from ._condensed import qp_matrices as qp_matrices
+from ._polygon_rows import obstacle_rows
+from ._polygon_rows import stop_gain as stop_gain
 from .params import Params
-from .prediction import covariances, prediction_matrices
 
 __all__ = [
     "DENSE_MAX_AGENTS",
@@ -55,206 +58,6 @@ DENSE_MAX_AGENTS = 32
 """Teams of at most this many agents use the dense layout (K = n): up to 20 agents both layouts
 cost the same within the timing noise, from 50 the grid's is several times cheaper
 (``bench/results/scale``); the dense layout also keeps one compiled step per team size."""
-
-
-class QPMatrices(NamedTuple):
-    """Per-model, per-horizon matrices shared by every agent and step (computed once).
-
-    Sx: (N, nx, nx); Su: (N, nx, nU); H: (nU, nU) cost Hessian; Qbar: (N, nx, nx) stage weights
-    (Q for k < N, QN at k = N); LvSx: (N, 2, nx); LvSu: (N, 2, nU); reach: (N, 2) [m/s] largest
-    velocity change reachable by step k with ``|u| ≤ u_max``; SigmaV: (N, 2, 2) velocity covariance
-    used for the back-off; SigmaP: (N, 2, 2) position covariance
-    (never capped: obstacle rows keep their guarantee at every step); LpSx: (N, 2, nx);
-    LpSu: (N, 2, nU); input_backoff: (N, nu) [m/s²] the tightening of the input box per step
-    (`jvo.Params.feedback_input_backoff`; zeros without feedback); reach_loss: (N, 2) [m/s] what
-    that tightening takes off ``reach``. With ``Params.feedback`` the covariances are those of
-    the feedback policy (`jvo.prediction`).
-    """
-
-    Sx: jax.Array
-    Su: jax.Array
-    H: jax.Array
-    Qbar: jax.Array
-    LvSx: jax.Array
-    LvSu: jax.Array
-    reach: jax.Array
-    SigmaV: jax.Array
-    SigmaP: jax.Array
-    LpSx: jax.Array
-    LpSu: jax.Array
-    input_backoff: jax.Array
-    reach_loss: jax.Array
-
-
-class TeamProblems(NamedTuple):
-    """Every agent's QP data for one control step; leading axes ``...`` are runs.
-
-    q: (..., n, nU); const: (..., n); vel_lower, vel_upper: (..., n, 2N) bounds of the always-on
-    rows ``LvSu U``.
-
-    Velocity obstacles, in K slots per agent (`jvo.geometry.NeighbourSets`): neighbours:
-    (..., n, K) int, the agent j of slot s of ego i (K = n and slot s = agent s in the dense
-    layout); vo_normals: (..., n, K, N, M, 2) unit normals of ego i, slot s, step k;
-    vo_lower: (..., n, K, N, M) lower bounds of the rows ``(n_m · LvSu_k) U``;
-    vo_backoff: (..., n, K, N, M) [m/s] chance tightening g included in ``vo_lower``;
-    mask: (..., n, K) slot s holds a member of B_i (members in increasing j); overlap:
-    (..., n, K, N) predicted overlaps (SPEC §3 fallback); ttc: (..., n, K) [s] time of closest
-    approach; row_risk: (..., n) δ_ij of each agent; layout_need: (..., 2) int the largest grid
-    cell load and the largest |B_i| (`jvo.geometry.NeighbourSets.need`); overflow: (...) bool,
-    the capacity was too small and the sets are incomplete (`team_problems` recomputes with a
-    larger one unless it is traced).
-
-    Polygon rows (O convex polygons padded to E edges; absent when the scenario has none, O = 0):
-    obs_normals: (..., O, E, 2) unit outward edge normals a_n; obs_valid: (..., O, E) False on
-    padding; obs_lower: (..., n, N, O, E) [m] lower bounds of the rows ``(a_n · LpSu_k) U``;
-    obs_backoff: (..., n, N, O, E) [m] the tightening g_n included in ``obs_lower``;
-    obs_active: (..., n, N, O) the group can be violated by some input in the box;
-    obs_risk: (..., n, O) ε_on of each agent's rows on polygon o;
-    obs_usable: (..., n, N, O, E) rows the group may choose: the valid ones, and at the first step
-    only those the current position already satisfies when it satisfies any (the chord rule).
-
-    Stop-point rows (`stop_gain`): stop_gain: (..., n) [s] the gain c of ``s_1 = p_1 + c v_1``;
-    obs_stop_lower: (..., n, O, E) [m] lower bounds of the rows ``(a_n · (LpSu_0 + c LvSu_0)) U``;
-    obs_stop_active: (..., n, O) the group can be violated by some input in the box (all False
-    when ``Params.stop_point`` is off); obs_stop_usable: (..., n, O, E) its rows: the first
-    step's usable rows (the chord rule's: those ``p_0`` satisfies), as for ``p_1``.
-    """
-
-    q: jax.Array
-    const: jax.Array
-    vel_lower: jax.Array
-    vel_upper: jax.Array
-    vo_normals: jax.Array
-    vo_lower: jax.Array
-    vo_backoff: jax.Array
-    mask: jax.Array
-    overlap: jax.Array
-    ttc: jax.Array
-    row_risk: jax.Array
-    neighbours: jax.Array
-    layout_need: jax.Array
-    overflow: jax.Array
-    obs_normals: jax.Array
-    obs_valid: jax.Array
-    obs_lower: jax.Array
-    obs_backoff: jax.Array
-    obs_active: jax.Array
-    obs_risk: jax.Array
-    obs_usable: jax.Array
-    stop_gain: jax.Array
-    obs_stop_lower: jax.Array
-    obs_stop_active: jax.Array
-    obs_stop_usable: jax.Array
-
-
-def stop_gain(speed_inf, u_max, tau):
-    """The stop-point gain ``c = |v_0|_∞ / u_max + 3τ/2`` [s] (any array shapes broadcast).
-
-    The first step's stop point is ``s_1 = p_1 + c v_1``. What it certifies, for the double
-    integrator without noise: let p_1 and s_1 lie on the free side of one edge, H. With
-    ``c̃ = |v_1|_∞ / u_max + τ/2 ≤ c`` (because ``|v_1|_∞ ≤ |v_0|_∞ + τ u_max``), the constant
-    braking law ``u = −v / (c̃ + τ/2)`` is in the box at every later step (the speed only falls) and
-    keeps ``p + c̃ v`` fixed:
-
-        p_2 + c̃ v_2 = p_1 + c̃ v_1 + τ (v_1 + (c̃ + τ/2) u) = p_1 + c̃ v_1 ∈ [p_1, s_1] ⊂ H,
-
-    while the path runs straight along v_1 and stops short of that point (c̃ ≥ τ/2). So from x_1
-    a manoeuvre exists whose every position, sampled or continuous, clears the edge: the next
-    step's polygon position rows are feasible at every prediction step. The next step's own stop
-    rows use the gain of v_1, which exceeds c̃ by τ, so after a step that sped up toward the edge
-    they can miss by up to about ``τ |v_1|``; `jvo.fallback` then holds the positions and relaxes
-    the stop rows by the least amount, i.e. brakes. (The gain ``v_max/u_max + τ/2`` would make the
-    rows themselves invariant, at the price of a stop point a full second ahead at any speed.)
-
-    Args:
-        speed_inf: ``|v_0|_∞`` [m/s] observed; u_max: [m/s²] per axis; tau: sampling time [s].
-    """
-    return speed_inf / u_max + 1.5 * tau
-
-
-def qp_matrices(params: Params) -> QPMatrices:
-    """The shared matrices of `QPMatrices` for ``params`` (float64)."""
-    m = params.model
-    N = params.horizon
-    A, B = jnp.asarray(m.A), jnp.asarray(m.B)
-    Sx, Su = prediction_matrices(A, B, N)
-    A_cl = None if params.closed_loop is None else jnp.asarray(params.closed_loop)
-    Sigma = covariances(A, jnp.asarray(params.W), jnp.asarray(params.P), N, A_cl)
-    input_backoff = jnp.asarray(params.feedback_input_backoff)
-    Qbar = jnp.concatenate(
-        [jnp.broadcast_to(jnp.asarray(params.Q), (N - 1, m.nx, m.nx)), jnp.asarray(params.QN)[None]]
-    )
-    Rbar = jnp.kron(jnp.eye(N), jnp.asarray(params.R))
-    H = 2.0 * (jnp.einsum("kai,kab,kbj->ij", Su, Qbar, Su) + Rbar)
-    H = 0.5 * (H + H.T)
-    Lv, Lp = jnp.asarray(m.Lv), jnp.asarray(m.Lp)
-    LvSu = jnp.einsum("ax,kxu->kau", Lv, Su)
-    SigmaV = jnp.einsum("ax,kxy,by->kab", Lv, Sigma, Lv)
-    SigmaP = jnp.einsum("ax,kxy,by->kab", Lp, Sigma, Lp)
-    return QPMatrices(
-        Sx=Sx,
-        Su=Su,
-        H=H,
-        Qbar=Qbar,
-        LvSx=jnp.einsum("ax,kxy->kay", Lv, Sx),
-        LvSu=LvSu,
-        reach=params.u_max * jnp.sum(jnp.abs(LvSu), axis=-1),
-        SigmaV=SigmaV,
-        SigmaP=SigmaP,
-        LpSx=jnp.einsum("ax,kxy->kay", Lp, Sx),
-        LpSu=jnp.einsum("ax,kxu->kau", Lp, Su),
-        input_backoff=input_backoff,
-        reach_loss=jnp.einsum("kau,u->ka", jnp.abs(LvSu), input_backoff.reshape(-1)),
-    )
-
-
-def _obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats: QPMatrices, s: Params):
-    """Tightened polygon-edge rows of every agent, step and polygon (see the module docstring)."""
-    O = offsets.shape[0]
-    p_free = jnp.einsum("kax,ix->ika", mats.LpSx, states)  # shape: (n, N, 2)
-    n_edges = jnp.maximum(jnp.sum(valid[:, : valid.shape[1] // 2], axis=1), 1)  # (O,): edges, `pack`
-    obs_risk = epsilons[:, None] / (n_edges[None, :] * max(O, 1))  # shape: (n, O)
-    backoff = risk.tightening(
-        normals[None, None], mats.SigmaP[None, :, None, None], obs_risk[:, None, :, None]
-    )  # shape: (n, N, O, E)
-    lower = (
-        offsets[None, None]
-        + radii[:, None, None, None]
-        + backoff
-        - jnp.einsum("oed,ikd->ikoe", normals, p_free)
-    )
-    # Smallest value of the row over the input box: -u_max,i Σ_u |(a_n · LpSu_k)_u|.
-    spread = jnp.sum(jnp.abs(jnp.einsum("oed,kdu->koeu", normals, mats.LpSu)), axis=-1)  # (N, O, E)
-    row_min = -u_max[:, None, None, None] * spread[None]
-    # The applied step moves straight from p_0 to p_1: at the first step only rows that p_0
-    # already satisfies (untightened) may be chosen, when there is one, so that the whole chord
-    # stays in that row's half-plane (no corner cutting, no tunnelling through a thin wall).
-    now = jnp.einsum("oed,id->ioe", normals, states[:, :2]) - offsets[None] - radii[:, None, None]
-    holds = valid[None] & (now >= 0.0)  # shape: (n, O, E)
-    first = jnp.where(jnp.any(holds, axis=-1, keepdims=True), holds, valid[None])
-    usable = jnp.broadcast_to(valid[None, None], lower.shape).at[:, 0].set(first)
-    always = jnp.any(usable & (row_min >= lower), axis=-1)  # shape: (n, N, O)
-    lower = jnp.where(valid[None, None], lower, 0.0)
-    backoff = jnp.where(valid[None, None], backoff, 0.0)
-    # Stop-point rows of the first step: s_1 = (LpSx_0 + c LvSx_0) x̂_0 + (LpSu_0 + c LvSu_0) U.
-    # With a tightened input box the braking from x_1 has u_late per axis, after a first step
-    # of up to u_max: the gain grows by τ (u_max / u_late − 1) (0 without feedback).
-    u_late = u_max - jnp.max(mats.input_backoff)
-    gain = stop_gain(jnp.max(jnp.abs(states[:, 2:4]), axis=-1), u_late, s.tau) + s.tau * (
-        u_max / u_late - 1.0
-    )  # shape: (n,)
-    s_free = p_free[:, 0] + gain[:, None] * jnp.einsum("ax,ix->ia", mats.LvSx[0], states)  # (n, 2)
-    stop_lower = offsets[None] + radii[:, None, None] - jnp.einsum("oed,id->ioe", normals, s_free)
-    LsSu = mats.LpSu[0][None] + gain[:, None, None] * mats.LvSu[0][None]  # shape: (n, 2, nU)
-    stop_spread = jnp.sum(jnp.abs(jnp.einsum("oed,idu->ioeu", normals, LsSu)), axis=-1)
-    stop_min = -u_max[:, None, None] * stop_spread  # shape: (n, O, E)
-    # The rows of the positions' chord rule only: with the rows beside them by angle as well, a
-    # stop point past a corner (beside the next edge) accepts a braking path through the corner.
-    stop_usable = first  # shape: (n, O, E)
-    stop_always = jnp.any(stop_usable & (stop_min >= stop_lower), axis=-1)  # shape: (n, O)
-    stop_active = ~stop_always & s.stop_point
-    stop_lower = jnp.where(valid[None], stop_lower, 0.0)
-    return lower, backoff, ~always, obs_risk, usable, gain, stop_lower, stop_active, stop_usable
 
 
 def _neighbour_sets(states, radii, s: Params, capacity) -> geometry.NeighbourSets:
@@ -357,7 +160,7 @@ def _team(
             stop_lower,
             stop_active,
             stop_usable,
-        ) = _obstacle_rows(states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s)
+        ) = obstacle_rows(states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s)
     return TeamProblems(
         q=q,
         const=const,
