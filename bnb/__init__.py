@@ -3,8 +3,10 @@
     minimise ½ xᵀPx + qᵀx + const  s.t.  lb ≤ x ≤ ub,  l ≤ A x ≤ u on rows in no group,
     and for every group at least one of its rows holds.
 
->>> prob = bnb.DisjunctiveQP(P, q, A, l, u, groups, lb, ub)
->>> sol = bnb.solve(prob)            # sol.x, sol.objective, sol.status, sol.sides, sol.stats
+```python
+prob = bnb.DisjunctiveQP(P, q, A, l, u, groups, lb, ub)
+sol = bnb.solve(prob)  # sol.x, sol.objective, sol.status, sol.sides, sol.stats
+```
 """
 
 from importlib import metadata as _metadata
