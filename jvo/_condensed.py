@@ -20,15 +20,24 @@ __all__ = ["QPMatrices", "TeamProblems", "qp_matrices"]
 class QPMatrices(NamedTuple):
     """Per-model, per-horizon matrices shared by every agent and step (computed once).
 
-    Sx: (N, nx, nx); Su: (N, nx, nU); H: (nU, nU) cost Hessian; Qbar: (N, nx, nx) stage weights
-    (Q for k < N, QN at k = N); LvSx: (N, 2, nx); LvSu: (N, 2, nU); reach: (N, 2) [m/s] largest
-    velocity change reachable by step k with ``|u| ≤ u_max``; SigmaV: (N, 2, 2) velocity covariance
-    used for the back-off; SigmaP: (N, 2, 2) position covariance
-    (never capped: obstacle rows keep their guarantee at every step); LpSx: (N, 2, nx);
-    LpSu: (N, 2, nU); input_backoff: (N, nu) [m/s²] the tightening of the input box per step
-    (`jvo.Params.feedback_input_backoff`; zeros without feedback); reach_loss: (N, 2) [m/s] what
-    that tightening takes off ``reach``. With ``Params.feedback`` the covariances are those of
-    the feedback policy (`jvo.prediction`).
+    With ``Params.feedback`` the covariances are those of the feedback policy (`jvo.prediction`).
+
+    Attributes:
+        Sx: (N, nx, nx) state prediction matrices.
+        Su: (N, nx, nU) input prediction matrices.
+        H: (nU, nU) cost Hessian.
+        Qbar: (N, nx, nx) stage weights (Q for k < N, QN at k = N).
+        LvSx: (N, 2, nx) velocity rows of ``Sx``.
+        LvSu: (N, 2, nU) velocity rows of ``Su``.
+        reach: (N, 2) [m/s] largest velocity change reachable by step k with ``|u| ≤ u_max``.
+        SigmaV: (N, 2, 2) velocity covariance used for the back-off.
+        SigmaP: (N, 2, 2) position covariance (never capped: obstacle rows keep their
+            guarantee at every step).
+        LpSx: (N, 2, nx) position rows of ``Sx``.
+        LpSu: (N, 2, nU) position rows of ``Su``.
+        input_backoff: (N, nu) [m/s²] the tightening of the input box per step
+            (`jvo.Params.feedback_input_backoff`; zeros without feedback).
+        reach_loss: (N, 2) [m/s] what that tightening takes off ``reach``.
     """
 
     Sx: jax.Array
@@ -49,35 +58,43 @@ class QPMatrices(NamedTuple):
 class TeamProblems(NamedTuple):
     """Every agent's QP data for one control step; leading axes ``...`` are runs.
 
-    q: (..., n, nU); const: (..., n); vel_lower, vel_upper: (..., n, 2N) bounds of the always-on
-    rows ``LvSu U``.
+    Velocity obstacles come in K slots per agent (`jvo.geometry.NeighbourSets`; K = n and slot
+    s = agent s in the dense layout). Polygon rows: O convex polygons padded to E edges (O = 0
+    when the scenario has none). Stop-point rows: see `stop_gain`.
 
-    Velocity obstacles, in K slots per agent (`jvo.geometry.NeighbourSets`): neighbours:
-    (..., n, K) int, the agent j of slot s of ego i (K = n and slot s = agent s in the dense
-    layout); vo_normals: (..., n, K, N, M, 2) unit normals of ego i, slot s, step k;
-    vo_lower: (..., n, K, N, M) lower bounds of the rows ``(n_m · LvSu_k) U``;
-    vo_backoff: (..., n, K, N, M) [m/s] chance tightening g included in ``vo_lower``;
-    mask: (..., n, K) slot s holds a member of B_i (members in increasing j); overlap:
-    (..., n, K, N) predicted overlaps (SPEC §3 fallback); ttc: (..., n, K) [s] time of closest
-    approach; row_risk: (..., n) δ_ij of each agent; layout_need: (..., 2) int the largest grid
-    cell load and the largest |B_i| (`jvo.geometry.NeighbourSets.need`); overflow: (...) bool,
-    the capacity was too small and the sets are incomplete (`team_problems` recomputes with a
-    larger one unless it is traced).
-
-    Polygon rows (O convex polygons padded to E edges; absent when the scenario has none, O = 0):
-    obs_normals: (..., O, E, 2) unit outward edge normals a_n; obs_valid: (..., O, E) False on
-    padding; obs_lower: (..., n, N, O, E) [m] lower bounds of the rows ``(a_n · LpSu_k) U``;
-    obs_backoff: (..., n, N, O, E) [m] the tightening g_n included in ``obs_lower``;
-    obs_active: (..., n, N, O) the group can be violated by some input in the box;
-    obs_risk: (..., n, O) ε_on of each agent's rows on polygon o;
-    obs_usable: (..., n, N, O, E) rows the group may choose: the valid ones, and at the first step
-    only those the current position already satisfies when it satisfies any (the chord rule).
-
-    Stop-point rows (`stop_gain`): stop_gain: (..., n) [s] the gain c of ``s_1 = p_1 + c v_1``;
-    obs_stop_lower: (..., n, O, E) [m] lower bounds of the rows ``(a_n · (LpSu_0 + c LvSu_0)) U``;
-    obs_stop_active: (..., n, O) the group can be violated by some input in the box (all False
-    when ``Params.stop_point`` is off); obs_stop_usable: (..., n, O, E) its rows: the first
-    step's usable rows (the chord rule's: those ``p_0`` satisfies), as for ``p_1``.
+    Attributes:
+        q: (..., n, nU) linear cost terms.
+        const: (..., n) cost constants.
+        vel_lower: (..., n, 2N) lower bounds of the always-on rows ``LvSu U``.
+        vel_upper: (..., n, 2N) their upper bounds.
+        vo_normals: (..., n, K, N, M, 2) unit normals of ego i, slot s, step k.
+        vo_lower: (..., n, K, N, M) lower bounds of the rows ``(n_m · LvSu_k) U``.
+        vo_backoff: (..., n, K, N, M) [m/s] chance tightening g included in ``vo_lower``.
+        mask: (..., n, K) slot s holds a member of B_i (members in increasing j).
+        overlap: (..., n, K, N) predicted overlaps (SPEC §3 fallback).
+        ttc: (..., n, K) [s] time of closest approach.
+        row_risk: (..., n) δ_ij of each agent.
+        neighbours: (..., n, K) int, the agent j of slot s of ego i.
+        layout_need: (..., 2) int the largest grid cell load and the largest |B_i|
+            (`jvo.geometry.NeighbourSets.need`).
+        overflow: (...) bool, the capacity was too small and the sets are incomplete
+            (`team_problems` recomputes with a larger one unless it is traced).
+        obs_normals: (..., O, E, 2) unit outward edge normals a_n.
+        obs_valid: (..., O, E) False on padding.
+        obs_lower: (..., n, N, O, E) [m] lower bounds of the rows ``(a_n · LpSu_k) U``.
+        obs_backoff: (..., n, N, O, E) [m] the tightening g_n included in ``obs_lower``.
+        obs_active: (..., n, N, O) the group can be violated by some input in the box.
+        obs_risk: (..., n, O) ε_on of each agent's rows on polygon o.
+        obs_usable: (..., n, N, O, E) rows the group may choose: the valid ones, and at the
+            first step only those the current position already satisfies when it satisfies
+            any (the chord rule).
+        stop_gain: (..., n) [s] the gain c of ``s_1 = p_1 + c v_1``.
+        obs_stop_lower: (..., n, O, E) [m] lower bounds of the rows
+            ``(a_n · (LpSu_0 + c LvSu_0)) U``.
+        obs_stop_active: (..., n, O) the group can be violated by some input in the box (all
+            False when ``Params.stop_point`` is off).
+        obs_stop_usable: (..., n, O, E) its rows: the first step's usable rows (the chord
+            rule's: those ``p_0`` satisfies), as for ``p_1``.
     """
 
     q: jax.Array

@@ -97,16 +97,17 @@ class Neighbours:
     Computed from the observed positions ``p`` and velocities ``v`` at the start of the step;
     ``d_ij = |p_j − p_i|``, ``r = r_i + r_j``.
 
-    rule: ``"all"``: every other agent (the paper). ``"radius"``: ``d_ij <= radius``.
-        ``"knn"``: the ``k`` nearest by ``d_ij`` (ties by index). ``"ttc"`` (default): j counts
-        when, at constant velocity, the two discs come within ``r + margin`` during
-        ``[0, window]`` (``min_t |p_ij + t v_ij| < r + margin``), or ``d_ij < radius`` already.
-    radius: [m] the sensing radius of ``"radius"``; for ``"ttc"``, agents this close always count.
-    k: neighbours kept by ``"knn"`` (>= 1).
-    margin: [m] added to ``r`` by ``"ttc"``.
-    window: look-ahead [s] of ``"ttc"``; None means ``N·tau``, plus ``vo_horizon`` when the VO is
-        truncated (a neighbour then enters B_i while its third row, "close the gap slower than
-        in T", is still satisfiable at every horizon step); see `Params.filter_window`.
+    Attributes:
+        rule: ``"all"``: every other agent (the paper). ``"radius"``: ``d_ij <= radius``.
+            ``"knn"``: the ``k`` nearest by ``d_ij`` (ties by index). ``"ttc"`` (default): j counts
+            when, at constant velocity, the two discs come within ``r + margin`` during
+            ``[0, window]`` (``min_t |p_ij + t v_ij| < r + margin``), or ``d_ij < radius`` already.
+        radius: [m] the sensing radius of ``"radius"``; for ``"ttc"``, agents this close always count.
+        k: neighbours kept by ``"knn"`` (>= 1).
+        margin: [m] added to ``r`` by ``"ttc"``.
+        window: look-ahead [s] of ``"ttc"``; None means ``N·tau``, plus ``vo_horizon`` when the VO is
+            truncated (a neighbour then enters B_i while its third row, "close the gap slower than
+            in T", is still satisfiable at every horizon step); see `Params.filter_window`.
     """
 
     rule: str = "ttc"
@@ -123,27 +124,30 @@ class Neighbours:
 class SolverOptions:
     """Limits of the branch-and-bound solves and of the real-time contract (SPEC §6).
 
-    node_limit, time_limit [s]: B&B limits per solve.
-    time_budget: wall time [s] per agent-step of the real-time contract, counted from the
-        start of the agent's step (its share of the batched team step and the assembly of its
-        QP included, as `PlanStats.time` reports it): the hard B&B may use half of what is
-        left (at most ``time_limit``); when it ends without a plan the previous plan
-        shifted by one step is used if it still satisfies the applied step's rows, else the
-        prioritised fallback (`jvo.fallback`) runs until the budget is spent and returns the
-        best plan it has. The budget is checked between B&B nodes, so a step can overrun it by
-        one node's relaxation; `bench/suite.py` reports overruns.
-    branch_by_step: until the hard B&B has a plan, branch on the earliest prediction step's
-        violated groups first (`bnb.solve` ``priorities``). An infeasible problem is then
-        usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
-        that took 1 s, the time limit, without it) and the first plan is found in time
-        order. Never changes an optimum; False: the search order of `bnb.solve` alone.
-    fallback_node_limit: B&B node limit of each feasibility check of the fallback.
-    linked_dive: most relaxations of the linked dive (`bnb.dive`: a first plan found one
-        neighbour or polygon at a time, all its steps on one side) before the hard B&B
-        searches; 0 turns it off. A heuristic: it changes which plan a limited search returns,
-        never an optimum.
-    soft_node_limit, soft_weight: node limit and slack weight [cost per m/s] of the pure-VO
-        baseline's soft problem (`jvo.baselines.VOPlanner`); not used by `jvo.Planner`.
+    Attributes:
+        node_limit: B&B node limit per solve.
+        time_limit: B&B time limit [s] per solve.
+        time_budget: wall time [s] per agent-step of the real-time contract, counted from the
+            start of the agent's step (its share of the batched team step and the assembly of its
+            QP included, as `PlanStats.time` reports it): the hard B&B may use half of what is
+            left (at most ``time_limit``); when it ends without a plan the previous plan
+            shifted by one step is used if it still satisfies the applied step's rows, else the
+            prioritised fallback (`jvo.fallback`) runs until the budget is spent and returns the
+            best plan it has. The budget is checked between B&B nodes, so a step can overrun it by
+            one node's relaxation; `bench/suite.py` reports overruns.
+        branch_by_step: until the hard B&B has a plan, branch on the earliest prediction step's
+            violated groups first (`bnb.solve` ``priorities``). An infeasible problem is then
+            usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
+            that took 1 s, the time limit, without it) and the first plan is found in time
+            order. Never changes an optimum; False: the search order of `bnb.solve` alone.
+        fallback_node_limit: B&B node limit of each feasibility check of the fallback.
+        linked_dive: most relaxations of the linked dive (`bnb.dive`: a first plan found one
+            neighbour or polygon at a time, all its steps on one side) before the hard B&B
+            searches; 0 turns it off. A heuristic: it changes which plan a limited search
+            returns, never an optimum.
+        soft_node_limit: node limit of the pure-VO baseline's soft problem
+            (`jvo.baselines.VOPlanner`); not used by `jvo.Planner`.
+        soft_weight: slack weight [cost per m/s] of that soft problem; not used by `jvo.Planner`.
     """
 
     node_limit: int = 5000

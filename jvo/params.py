@@ -76,75 +76,85 @@ def _group_value(name: str, value, current):
 class Params:
     """Everything the planner needs besides the scenario.
 
-    Model and cost (SPEC §1–2, §7):
-        horizon: N, prediction steps (>= 1).  tau: sampling time [s].
-        Q, QN: (4, 4) stage and terminal state weights.  R: (2, 2) input weight.
-        v_max: velocity bound [m/s] per axis on predicted means.  u_max: input bound [m/s²] per axis.
-        W: (4, 4) process-noise covariance per step.  P: (4, 4) observation / initial-belief covariance.
-        model: the agents' `LinearModel` (default: double integrator with ``tau``).
+    **Model and cost** (SPEC §1–2, §7):
 
-    Risk (SPEC §4):
-        delta: per-agent per-step VO risk bound δ_i in (0, 0.5).
-        epsilon: per-agent per-step obstacle risk bound ε_i in (0, 0.5).
-        risk_allocation: ``"paper"`` (δ_i / 2|B_i|) or ``"neighbour"`` (δ_i / |B_i|); see `jvo.risk`.
+    - `horizon`: N, prediction steps (>= 1).
+    - `tau`: sampling time [s].
+    - `Q`, `QN`: (4, 4) stage and terminal state weights.
+    - `R`: (2, 2) input weight.
+    - `v_max`: velocity bound [m/s] per axis on predicted means.
+    - `u_max`: input bound [m/s²] per axis.
+    - `W`: (4, 4) process-noise covariance per step.
+    - `P`: (4, 4) observation / initial-belief covariance.
+    - `model`: the agents' `LinearModel` (default: double integrator with ``tau``).
 
-    Neighbour set B_i (SPEC §3):
-        neighbours: the filter (`Neighbours`: rule ``"all"``, ``"radius"``, ``"knn"`` or
-            ``"ttc"``, the default, with its radius, k, margin and window). A rule string or a
-            mapping of its fields is accepted too: ``Params(neighbours="knn")`` is
-            ``Params(neighbours=Neighbours(rule="knn"))``, and in `replace` (as in a scenario's
-            ``[planner.neighbours]`` table) a string or mapping changes only the fields it names.
-        vo_inflation: added to ``r_i + r_j`` in the VO discs [m], to cover motion between samples.
-        vo_horizon: time-truncated VO [s]: a third half-plane ``p̂·(v_i − v_j) ≥ −(d − r)/T`` per
-            disjunction ("no collision within T at constant velocity"). None: the paper's cone.
-        responsibility: the share ρ of each avoidance agent i takes: the cone's apex is
-            ``v_i + ρ (v_j − v_i)`` (the generalised reciprocal VO of van den Berg et al. 2008,
-            with ``v_i``, ``v_j`` the observed velocities). 1: the paper's VO (j keeps its
-            velocity, i avoids alone); 0.5 (default): the reciprocal VO (each leaves half of
-            the cone, and two agents that both do so leave it together; in the suite's jams it
-            cut the least-penetration steps about eightfold, see docs/formulations.md). Below 1
-            the chance guarantee is ``Pr(v_i in RVO_ij) <= δ`` per row, and avoiding the
-            collision assumes that the neighbour takes its share.
+    **Risk** (SPEC §4):
 
-    Prediction (`jvo.prediction`):
-        feedback: None (the paper): the plan's inputs are applied open loop and the predicted
-            covariance ``Σ_{k+1} = A Σ_k Aᵀ + W`` grows like ``k³`` in position for the double
-            integrator (σ_p = 0.25 m at k = 20 with the default W), so the far steps' back-offs
-            (0.79–0.82 m for a polygon edge at ε = 0.01) close corridors of about 2 m.
-            ``"lqr"``: the plan is the nominal input sequence ``v`` of the policy ``u_0 = v_0``,
-            ``u_k = v_k + K (x_k − x̄_k)`` (k ≥ 1, x̄ the mean path, K = `lqr_gain` of
-            (A, B, Q, R)); then ``Σ_{k+1} = (A + BK) Σ_k (A + BK)ᵀ + W`` stays bounded
-            (σ_p = 0.054 m at k = 20) and every VO and polygon row is tightened with it. The
-            policy's input is random, so the input box becomes a chance constraint: per step
-            ``k ≥ 1`` and axis a, ``|v_{k,a}| ≤ u_max − Φ⁻¹(1 − η/(2 nu)) sqrt((K Σ_k Kᵀ)_aa)``
-            (``feedback_input_backoff``), which gives ``Pr(|u_k|_∞ > u_max) ≤ η`` (Boole over
-            the 2·nu one-sided bounds; η = ``input_risk``); ``v_0`` keeps the full box. A box
-            that this would empty raises `ParamsError` (never capped: a cap would void the
-            input guarantee). What holds: each plan's chance constraints (per step, SPEC §4)
-            for the policy rolled out over the horizon, unsaturated, whose input stays in the
-            box with probability ≥ 1 − η per step; `jvo.rollouts` rolls out that policy. The
-            closed loop applies ``v_0`` and replans every step (the replanning is the
-            feedback); as for the paper's propagation, nothing is claimed about the closed
-            loop beyond each plan's promise.
-        input_risk: η, the per-step probability that the feedback policy's input leaves the
-            box (used only with ``feedback``).
+    - `delta`: per-agent per-step VO risk bound δ_i in (0, 0.5).
+    - `epsilon`: per-agent per-step obstacle risk bound ε_i in (0, 0.5).
+    - `risk_allocation`: ``"paper"`` (δ_i / 2|B_i|) or ``"neighbour"`` (δ_i / |B_i|); see `jvo.risk`.
 
-    Solver:
-        solver: B&B limits and the real-time budget (`SolverOptions`: ``node_limit``,
-            ``time_limit``, ``time_budget``, ``branch_by_step``, ``fallback_node_limit``, and the
-            pure-VO baseline's ``soft_node_limit``, ``soft_weight``); a mapping of its fields is
-            accepted as for ``neighbours``.
+    **Neighbour set B_i** (SPEC §3):
 
-    Guidance (maps):
-        guide: in scenarios with obstacles, the MPC reference follows the shortest path over a
-            visibility roadmap of the inflated obstacles (`jvo.guidance.Roadmap`) instead of
-            pointing straight at the goal, so agents use the gaps between obstacles and do not
-            stall against a wall between them and their goal. False: the goal (the paper).
-        guide_lookahead: distance [m] along the path of the reference point (the goal itself
-            once it is closer or in sight).
-        stop_point: add the first step's stop-point rows per polygon (`jvo.problem.stop_gain`):
-            the braking path from x_1 must clear the polygon too, so the first step's polygon
-            rows stay satisfiable at the next step. False: positions only (the paper).
+    - `neighbours`: the filter (`Neighbours`: rule ``"all"``, ``"radius"``, ``"knn"`` or
+      ``"ttc"``, the default, with its radius, k, margin and window). A rule string or a
+      mapping of its fields is accepted too: ``Params(neighbours="knn")`` is
+      ``Params(neighbours=Neighbours(rule="knn"))``, and in `replace` (as in a scenario's
+      ``[planner.neighbours]`` table) a string or mapping changes only the fields it names.
+    - `vo_inflation`: added to ``r_i + r_j`` in the VO discs [m], to cover motion between samples.
+    - `vo_horizon`: time-truncated VO [s]: a third half-plane ``p̂·(v_i − v_j) ≥ −(d − r)/T`` per
+      disjunction ("no collision within T at constant velocity"). None: the paper's cone.
+    - `responsibility`: the share ρ of each avoidance agent i takes: the cone's apex is
+      ``v_i + ρ (v_j − v_i)`` (the generalised reciprocal VO of van den Berg et al. 2008,
+      with ``v_i``, ``v_j`` the observed velocities). 1: the paper's VO (j keeps its
+      velocity, i avoids alone); 0.5 (default): the reciprocal VO (each leaves half of
+      the cone, and two agents that both do so leave it together; in the suite's jams it
+      cut the least-penetration steps about eightfold, see docs/formulations.md). Below 1
+      the chance guarantee is ``Pr(v_i in RVO_ij) <= δ`` per row, and avoiding the
+      collision assumes that the neighbour takes its share.
+
+    **Prediction** (`jvo.prediction`):
+
+    - `feedback`: None (the paper): the plan's inputs are applied open loop and the predicted
+      covariance ``Σ_{k+1} = A Σ_k Aᵀ + W`` grows like ``k³`` in position for the double
+      integrator (σ_p = 0.25 m at k = 20 with the default W), so the far steps' back-offs
+      (0.79–0.82 m for a polygon edge at ε = 0.01) close corridors of about 2 m.
+      ``"lqr"``: the plan is the nominal input sequence ``v`` of the policy ``u_0 = v_0``,
+      ``u_k = v_k + K (x_k − x̄_k)`` (k ≥ 1, x̄ the mean path, K = `lqr_gain` of
+      (A, B, Q, R)); then ``Σ_{k+1} = (A + BK) Σ_k (A + BK)ᵀ + W`` stays bounded
+      (σ_p = 0.054 m at k = 20) and every VO and polygon row is tightened with it. The
+      policy's input is random, so the input box becomes a chance constraint: per step
+      ``k ≥ 1`` and axis a, ``|v_{k,a}| ≤ u_max − Φ⁻¹(1 − η/(2 nu)) sqrt((K Σ_k Kᵀ)_aa)``
+      (``feedback_input_backoff``), which gives ``Pr(|u_k|_∞ > u_max) ≤ η`` (Boole over
+      the 2·nu one-sided bounds; η = ``input_risk``); ``v_0`` keeps the full box. A box
+      that this would empty raises `ParamsError` (never capped: a cap would void the
+      input guarantee). What holds: each plan's chance constraints (per step, SPEC §4)
+      for the policy rolled out over the horizon, unsaturated, whose input stays in the
+      box with probability ≥ 1 − η per step; `jvo.rollouts` rolls out that policy. The
+      closed loop applies ``v_0`` and replans every step (the replanning is the
+      feedback); as for the paper's propagation, nothing is claimed about the closed
+      loop beyond each plan's promise.
+    - `input_risk`: η, the per-step probability that the feedback policy's input leaves the
+      box (used only with ``feedback``).
+
+    **Solver**:
+
+    - `solver`: B&B limits and the real-time budget (`SolverOptions`: ``node_limit``,
+      ``time_limit``, ``time_budget``, ``branch_by_step``, ``fallback_node_limit``, and the
+      pure-VO baseline's ``soft_node_limit``, ``soft_weight``); a mapping of its fields is
+      accepted as for ``neighbours``.
+
+    **Guidance** (maps):
+
+    - `guide`: in scenarios with obstacles, the MPC reference follows the shortest path over a
+      visibility roadmap of the inflated obstacles (`jvo.guidance.Roadmap`) instead of
+      pointing straight at the goal, so agents use the gaps between obstacles and do not
+      stall against a wall between them and their goal. False: the goal (the paper).
+    - `guide_lookahead`: distance [m] along the path of the reference point (the goal itself
+      once it is closer or in sight).
+    - `stop_point`: add the first step's stop-point rows per polygon (`jvo.problem.stop_gain`):
+      the braking path from x_1 must clear the polygon too, so the first step's polygon
+      rows stay satisfiable at the next step. False: positions only (the paper).
 
     Fields of earlier versions (`REMOVED_FIELDS`: ``time_budget`` is now ``solver.time_budget``)
     are refused with a note that says what replaced them.

@@ -107,19 +107,26 @@ class Ending(enum.Enum):
 class PlanStats:
     """Solver statistics of one agent's plan at one control step.
 
-    time: wall time [s] of the solve (its share of the batched assembly included);
-    nodes, qp_solves: B&B nodes and QP relaxations (all solves); soft: the fallback was used;
-    max_slack: the largest shortfall of a group from its hard (tightened) rows over all horizon
-    steps [m/s for VO rows, m for edges], 0 when every row holds; first_slack: the same over the
-    first predicted step, the one that is applied (None: planners that report only ``max_slack``);
-    level: the SPEC §6 priority levels the plan meets (`jvo.fallback.Level`: 5 optimal, 4 every
-    row holds, 3 all geometry, 2 the first step's geometry, 1 the first step's polygons only, 0
-    least polygon penetration; None for planners without levels); ending: why the plan ended
-    (`Ending`); fallback: what each fallback level reached (`jvo.fallback.FallbackReport`), None
-    when no fallback ran;
-    gap: relative optimality gap;
-    n_neighbours: |B_i|; n_groups: disjunctions after filtering; overlaps: predicted overlaps
-    handled by the SPEC §3 fallback; warm_optimal: the warm-start sides were optimal.
+    Attributes:
+        time: wall time [s] of the solve (its share of the batched assembly included).
+        nodes: B&B nodes (all solves).
+        qp_solves: QP relaxations (all solves).
+        soft: the fallback was used.
+        max_slack: the largest shortfall of a group from its hard (tightened) rows over all
+            horizon steps [m/s for VO rows, m for edges], 0 when every row holds.
+        gap: relative optimality gap.
+        n_neighbours: |B_i|.
+        n_groups: disjunctions after filtering.
+        overlaps: predicted overlaps handled by the SPEC §3 fallback.
+        warm_optimal: the warm-start sides were optimal.
+        first_slack: the same as ``max_slack`` over the first predicted step, the one that is
+            applied (None: planners that report only ``max_slack``).
+        level: the SPEC §6 priority levels the plan meets (`jvo.fallback.Level`: 5 optimal, 4
+            every row holds, 3 all geometry, 2 the first step's geometry, 1 the first step's
+            polygons only, 0 least polygon penetration; None for planners without levels).
+        ending: why the plan ended (`Ending`).
+        fallback: what each fallback level reached (`jvo.fallback.FallbackReport`), None when no
+            fallback ran.
     """
 
     time: float
@@ -140,12 +147,17 @@ class PlanStats:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Plan:
-    """One agent's plan: u (N, 2) [m/s²], x (N, 4) predicted means of x_1..x_N, the true cost of
-    SPEC §2 (constant included, slack penalties excluded), how it was obtained (`PlanStatus`; its
-    text is accepted too) and `PlanStats`.
+    """One agent's plan at one control step.
 
-    sides: (G,) the chosen row of each disjunction (None without B&B); command: (2,) [m/s] the
-    velocity command of velocity-command planners (baselines), None for acceleration planners.
+    Attributes:
+        u: (N, 2) [m/s²] planned inputs u_0..u_{N-1}.
+        x: (N, 4) [m, m, m/s, m/s] predicted means of x_1..x_N.
+        objective: the true cost of SPEC §2 (constant included, slack penalties excluded).
+        status: how it was obtained (`PlanStatus`; its text is accepted too).
+        stats: the solver's `PlanStats`.
+        sides: (G,) the chosen row of each disjunction (None without B&B).
+        command: (2,) [m/s] the velocity command of velocity-command planners
+            (baselines), None for acceleration planners.
 
     Raises:
         ValueError: ``status`` is not a `PlanStatus` value.
