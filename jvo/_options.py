@@ -13,10 +13,20 @@ import numpy as np
 
 from ._fields import positive, scalar, scalar_fields
 
-__all__ = ["FEEDBACKS", "GROUPS", "NEIGHBOUR_RULES", "REMOVED_FIELDS", "RULES", "Neighbours", "SolverOptions"]
+__all__ = [
+    "CLOCKS",
+    "FEEDBACKS",
+    "GROUPS",
+    "NEIGHBOUR_RULES",
+    "REMOVED_FIELDS",
+    "RULES",
+    "Neighbours",
+    "SolverOptions",
+]
 
 NEIGHBOUR_RULES = ("all", "radius", "knn", "ttc")
 FEEDBACKS = ("lqr",)
+CLOCKS = ("wall", "cpu")
 
 
 RULES = {
@@ -45,6 +55,7 @@ RULES = {
     "solver.fallback_node_limit": ("an integer >= 1", lambda v: v >= 1),
     "solver.soft_node_limit": ("an integer >= 1", lambda v: v >= 1),
     "solver.linked_dive": ("an integer >= 0", lambda v: v >= 0),
+    "solver.clock": (" or ".join(map(repr, CLOCKS)), lambda v: v in CLOCKS),
     "solver.soft_weight": ("a positive finite number", positive),
 }
 """The accepted range of every scalar field of `jvo.Params` and of its groups (by dotted name):
@@ -127,7 +138,7 @@ class SolverOptions:
     Attributes:
         node_limit: B&B node limit per solve.
         time_limit: B&B time limit [s] per solve.
-        time_budget: wall time [s] per agent-step of the real-time contract, counted from the
+        time_budget: time [s] per agent-step of the real-time contract (on ``clock``), counted from the
             start of the agent's step (its share of the batched team step and the assembly of its
             QP included, as `PlanStats.time` reports it): the hard B&B may use half of what is
             left (at most ``time_limit``); when it ends without a plan the previous plan
@@ -135,6 +146,12 @@ class SolverOptions:
             prioritised fallback (`jvo.fallback`) runs until the budget is spent and returns the
             best plan it has. The budget is checked between B&B nodes, so a step can overrun it by
             one node's relaxation; `bench/suite.py` reports overruns.
+        clock: what the budget and the B&B time limits count: ``"wall"`` (default) the
+            elapsed time, the real-time contract; ``"cpu"`` the CPU time of the solving
+            thread (`time.thread_time`), so that a solve does the same work whatever else
+            runs on the machine: for comparing formulations on a shared machine and for
+            Monte-Carlo studies whose workers share cores. The agent's share of the batched
+            step is counted in wall time either way, and `PlanStats.time` is wall time.
         branch_by_step: until the hard B&B has a plan, branch on the earliest prediction step's
             violated groups first (`bnb.solve` ``priorities``). An infeasible problem is then
             usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
@@ -153,6 +170,7 @@ class SolverOptions:
     node_limit: int = 5000
     time_limit: float = 1.0
     time_budget: float = 0.02
+    clock: str = "wall"
     branch_by_step: bool = True
     fallback_node_limit: int = 200
     linked_dive: int = 8

@@ -206,8 +206,16 @@ class _Search:
     """Feasibility checks of prefix problems of one agent problem (a sub-`DisjunctiveQP` each)."""
 
     def __init__(
-        self, prob, warm: np.ndarray, node_limit: int, deadline: float, priorities: bool, dive: int = 0
+        self,
+        prob,
+        warm: np.ndarray,
+        node_limit: int,
+        deadline: float,
+        priorities: bool,
+        dive: int = 0,
+        clock=time.perf_counter,
     ):
+        self.clock = clock
         self.prob, self.deadline, self.node_limit = prob, deadline, node_limit
         self.priorities = priorities
         self.owner, self.row_step, self.row_poly = _row_info(prob)
@@ -240,7 +248,7 @@ class _Search:
 
     def solve(self, K1: int, K3: int, K4p: int, K4v: int = 0, optimal: bool = False):
         """Solve the prefix problem; (U, sides) or None (infeasible, or stopped by a limit)."""
-        left = self.deadline - time.perf_counter()
+        left = self.deadline - self.clock()
         if left <= 0.0:
             self.budget_out = True
             return None
@@ -273,6 +281,7 @@ class _Search:
             priorities=prob.group_step[g] if self.priorities else None,
             links=self._links(g, rows),
             dive_qp_limit=self.dive,
+            clock=self.clock,
         )
         self.checks += 1
         self.nodes += sol.nodes
@@ -327,6 +336,7 @@ def fallback(
     tight_first_feasible: bool = True,
     proved_infeasible: bool = True,
     linked_dive: int = 0,
+    clock=time.perf_counter,
 ) -> FallbackPlan:
     """The prioritised fallback plan of an agent problem (see the module docstring).
 
@@ -334,7 +344,7 @@ def fallback(
         prob: the `jvo.planner.AgentProblem` whose hard problem has no (known) solution.
         nu: input dimension; horizon: N.
         warm: (G,) warm-start sides (−1: none).
-        deadline: `time.perf_counter()` value after which no new check starts (the budget).
+        deadline: ``clock()`` value after which no new check starts (the budget).
         node_limit: B&B node limit of each check.
         brake: (nU,) a plan to complete the first-step input with when no check finishes in time
             (e.g. braking); its first input is replaced by the planar solution.
@@ -345,12 +355,14 @@ def fallback(
             the limits), so the whole tightening is not tried again.
         linked_dive: relaxations of the linked dive (`bnb.dive`) allowed in each check, at most
             `_CHECK_DIVE_QPS` (0: none).
+        clock: the clock of ``deadline`` (`time.perf_counter`, or `time.thread_time` for
+            `SolverOptions.clock` ``"cpu"``).
 
     Returns:
         `FallbackPlan`; it always has a plan: at worst the exact first-step answer followed by
         ``brake``'s later inputs.
     """
-    s = _Search(prob, warm, node_limit, deadline, branch_by_step, linked_dive)
+    s = _Search(prob, warm, node_limit, deadline, branch_by_step, linked_dive, clock)
     row_step, row_poly = s.row_step, s.row_poly
     first_rows = row_step == 0
     # Levels 1 and 2 at the first step, exactly in the plane of u_0.

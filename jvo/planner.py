@@ -36,6 +36,9 @@ __all__ = ["AgentMemory", "AgentProblem", "Planner", "to_numpy"]
 
 log = logging.getLogger(__name__)
 
+_CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
+"""`SolverOptions.clock` names: the clock the budget's deadline is set on."""
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class AgentProblem:
@@ -411,8 +414,9 @@ class Planner:
         p, opt = self.params, self.params.solver
         nu = p.model.nu
         t0 = time.perf_counter()
+        clock = _CLOCKS[opt.clock]
         left = opt.time_budget - t_assembly  # the budget counts the agent's assembly too
-        deadline = t0 + max(left, 0.0)
+        deadline = clock() + max(left, 0.0)
         warm = self._warm_sides(agent, prob)
         shifted = self._shifted(agent)
         # The exact first-step check: when no u_0 satisfies the first step's hard rows, neither
@@ -433,6 +437,7 @@ class Planner:
                 priorities=prob.group_step if opt.branch_by_step else None,
                 links=prob.links if opt.linked_dive else None,
                 dive_qp_limit=opt.linked_dive,
+                clock=clock,
             )
             nodes, qp_solves = sol.nodes, sol.qp_solves
             warm_optimal = getattr(sol.stats, "warm_sides_optimal", None)
@@ -461,6 +466,7 @@ class Planner:
                 tight_first_feasible=first_ok,
                 proved_infeasible=ending is not Ending.LIMIT,
                 linked_dive=opt.linked_dive,
+                clock=clock,
             )
             U, sides, report = fb.U, fb.sides, fb.report
             nodes, qp_solves = nodes + fb.nodes, qp_solves + fb.qp_solves

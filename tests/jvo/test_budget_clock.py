@@ -1,0 +1,68 @@
+"""`SolverOptions.clock`: the budget counts wall time, or only the solving thread's CPU time."""
+
+import time
+
+import numpy as np
+import pytest
+
+import bnb.relaxation
+import jvo
+import jvo.planner
+
+
+def _crossing_states(scen, speed: float = 1.0):
+    states = np.zeros((scen.n_agents, 4))
+    states[:, :2] = scen.starts
+    states[:, 2:] = -speed * scen.starts / np.linalg.norm(scen.starts, axis=1, keepdims=True)
+    return states
+
+
+def _plans(clock: str, budget: float):
+    scen = jvo.scenarios.antipodal_circle(6, 2.0, 0.2)
+    opts = jvo.SolverOptions(time_budget=budget, time_limit=30.0, node_limit=60, clock=clock)
+    return jvo.Planner(jvo.Params(solver=opts), scen).plan_all(_crossing_states(scen))
+
+
+def test_the_budget_deadline_is_set_on_the_chosen_clock(monkeypatch):
+    """A "cpu" clock that stands still never ends a search: the plans are those of an unlimited
+    wall budget; one that jumps 100 s per reading ends every search at once, although
+    hardly any wall time passes."""
+    unlimited = _plans("wall", budget=60.0)
+    monkeypatch.setitem(jvo.planner._CLOCKS, "cpu", lambda: 0.0)
+    frozen = _plans("cpu", budget=1.0)
+    assert [p.stats.ending for p in frozen] == [p.stats.ending for p in unlimited]
+    for a, b in zip(frozen, unlimited, strict=True):
+        np.testing.assert_array_equal(a.u, b.u)
+    ticks = iter(range(10**9))
+    monkeypatch.setitem(jvo.planner._CLOCKS, "cpu", lambda: 100.0 * next(ticks))
+    jumping = _plans("cpu", budget=60.0)
+    assert sum(p.stats.nodes for p in jumping) < sum(p.stats.nodes for p in unlimited) / 4
+
+
+def test_thread_time_does_not_count_time_the_thread_waits(monkeypatch):
+    """`time.thread_time`, the "cpu" clock: relaxations that sleep 20 ms each exhaust a 50 ms
+    wall limit, not a 50 ms CPU limit."""
+    P = np.eye(6)
+    q = -0.3 * np.where(np.arange(6) % 2 == 0, 1.0, -1.0)
+    D = np.eye(6)[:-1] - np.eye(6, k=1)[:-1]
+    A = np.vstack([D, np.eye(6), np.eye(6)])
+    l = np.concatenate([np.full(5, -0.5), np.full(6, 1.0), np.full(6, -np.inf)])
+    u = np.concatenate([np.full(5, 0.5), np.full(6, np.inf), np.full(6, -1.0)])
+    rows = np.stack([5 + np.arange(6), 11 + np.arange(6)], axis=1).reshape(-1)
+    groups = bnb.Groups(rows.astype(np.int64), np.arange(0, 13, 2, dtype=np.int64))
+    prob = bnb.DisjunctiveQP(P, q, A, l, u, groups, lb=np.full(6, -3.0), ub=np.full(6, 3.0))
+    solve = bnb.relaxation.Relaxation.solve
+
+    def slow(self, *args, **kw):
+        time.sleep(0.02)
+        return solve(self, *args, **kw)
+
+    monkeypatch.setattr(bnb.relaxation.Relaxation, "solve", slow)
+    kw = dict(time_limit=0.05, heuristics=False)
+    assert bnb.solve(prob, clock=time.thread_time, **kw).status is bnb.Status.OPTIMAL
+    assert bnb.solve(prob, **kw).status is bnb.Status.TIME_LIMIT
+
+
+def test_the_clock_is_validated():
+    with pytest.raises(jvo.ParamsError, match="'wall' or 'cpu'"):
+        jvo.SolverOptions(clock="gpu")
