@@ -58,6 +58,10 @@ DENSE_MAX_AGENTS = 32
 """Teams of at most this many agents use the dense layout (K = n): up to 20 agents both layouts
 cost the same within the timing noise, from 50 the grid's is several times cheaper
 (``bench/results/scale``); the dense layout also keeps one compiled step per team size."""
+DEFAULT_CELL = 16
+"""Agents per grid cell of the first layout (`default_capacity`)."""
+DEFAULT_SLOTS = 16
+"""Neighbour slots K of the first grid layout, rules other than ``"knn"`` (`default_capacity`)."""
 
 
 def _neighbour_sets(states, radii, s: Params, capacity) -> geometry.NeighbourSets:
@@ -216,14 +220,16 @@ def default_capacity(n_agents: int, params: Params) -> tuple[int, int] | None:
     """The first layout `team_problems` tries for a team of ``n_agents``.
 
     None (dense, K = n) for rule ``"all"`` and for teams of at most `DENSE_MAX_AGENTS`; else the
-    grid's (cell capacity, slots K): 8 agents per cell and ``min(neighbours.k, n − 1)`` slots for
-    ``"knn"``, else ``min(8, n − 1)``. `grow_capacity` enlarges it when a step needs more.
+    grid's (cell capacity, slots K): `DEFAULT_CELL` agents per cell and ``min(neighbours.k, n − 1)``
+    slots for ``"knn"``, else ``min(DEFAULT_SLOTS, n − 1)``. `grow_capacity` enlarges it when a
+    step needs more, which compiles the step again (seconds: in a 50-agent swap at 8 / 8 the jam
+    outgrew the layout at step 13, and that step took 2.4 s); the defaults hold the suite's jams.
     """
     rule = params.neighbours.rule
     if rule == "all" or n_agents <= DENSE_MAX_AGENTS:
         return None
-    cap = params.neighbours.k if rule == "knn" else 8
-    return _fit(8, n_agents), max(1, min(cap, n_agents - 1))
+    cap = params.neighbours.k if rule == "knn" else DEFAULT_SLOTS
+    return _fit(DEFAULT_CELL, n_agents), max(1, min(cap, n_agents - 1))
 
 
 def _fit(cell: int, n: int) -> int:
