@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import bnb
@@ -16,6 +16,7 @@ from ..bnb.bnb_references import scip_big_m
 
 _GRID = np.linspace(-1.0, 1.0, 401)  # spacing h = 0.005
 _POINTS = np.stack(np.meshgrid(_GRID, _GRID), -1).reshape(-1, 2)
+_TOL = 1e-9  # `feasible_point`'s tolerance: a returned point may miss a row by this much
 
 
 @st.composite
@@ -62,11 +63,25 @@ def test_feasible_point_agrees_with_a_grid(rows):
         assert not np.any(pen <= 0.0)
     else:
         assert np.all(u >= rows.lo - 1e-9) and np.all(u <= rows.hi + 1e-9)
-        assert _worst_penetration(rows, u[None])[0] <= 1e-8
+        assert _worst_penetration(rows, u[None], slack=_TOL)[0] <= 1e-8
 
 
 @settings(deadline=None, max_examples=150, suppress_health_check=[HealthCheck.too_slow])
 @given(rows=planar_rows())
+# Always-on rows meeting at 0.057°: the feasible sliver's corner is 1.7e-10 from the vertex the
+# enumeration returns, inside the tolerance of `feasible_point` but not inside 1e-12.
+@example(
+    rows=PlanarRows(
+        a=np.array([[np.cos(2.0), np.sin(2.0)], [1.0, 0.0], [1.0, 0.0], [1.0, 0.0]]),
+        b=np.array([1.0, 0.0, 0.0, 0.0]),
+        ptr=np.array([0, 1, 4]),
+        C=np.array([[1.0, 0.0], [np.cos(0.001), np.sin(0.001)]]),
+        cl=np.array([0.0, 0.001]),
+        cu=np.full(2, np.inf),
+        lo=-np.ones(2),
+        hi=np.ones(2),
+    )
+)
 def test_least_penetration_equals_a_brute_force_grid_search(rows):
     """t* ≤ the grid's best worst-penetration ≤ t* + h/√2: the normals are unit, so penetrations
     and always-on margins are 1-Lipschitz and the optimum is within h/√2 of a grid point (which
@@ -82,7 +97,7 @@ def test_least_penetration_equals_a_brute_force_grid_search(rows):
         pytest.fail("least_penetration failed although some grid point meets the always-on rows")
     assert t <= pen.min() + 1e-6
     assert near.min() <= t + h / np.sqrt(2) + 1e-6
-    assert _worst_penetration(rows, u[None])[0] <= t + 1e-6
+    assert _worst_penetration(rows, u[None], slack=_TOL)[0] <= t + 1e-6
 
 
 def _dense_problems(seed: int, n: int = 5, count: int = 12, horizon: int = 6):
