@@ -3,25 +3,34 @@
 ``plan_all(states)`` is one control step of the whole team: `jvo.problem.team_problems` computes
 every agent's QP data at once, a single hand-off brings it to numpy, and each agent's disjunctive
 QP goes to `bnb.solve`, warm-started with the sides it chose at the previous step (shifted by one).
-When an agent's hard problem is infeasible the planner solves the soft problem of SPEC §6.
+When an agent's hard problem has no solution within the budget, the prioritised fallback of
+SPEC §6 plans (`jvo.fallback`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import numbers
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-import jax
 import numpy as np
 
 import bnb
 
-from ._errors import ParamsError, ResourceError, StateError
+from ._errors import ParamsError, StateError
+from ._states import check_team_states
 from ._threads import single_threaded_blas
+from .agent_problem import (
+    AgentMemory,
+    AgentProblem,
+    AgentRows,
+    assemble,
+    brake_plan,
+    stop_groups,
+    to_numpy,
+)
 from .fallback import Level, assess, fallback, first_step_rows
 from .guidance import Roadmap
 from .limits import check_scenario
@@ -38,120 +47,6 @@ log = logging.getLogger(__name__)
 
 _CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 """`SolverOptions.clock` names: the clock the budget's deadline is set on."""
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class AgentProblem:
-    """Agent i's disjunctive QP and the meaning of its groups.
-
-    qp: the `bnb.DisjunctiveQP` (decision U (2N,)). Its first ``n_always`` rows are the velocity
-    bounds; then come the grouped rows, group g being rows ``n_always + group_ptr[g] …
-    n_always + group_ptr[g+1] − 1``: first the VO groups (neighbour, step; M rows each), then the
-    polygon groups (obstacle, step; one row per edge), then the first step's stop-point groups
-    (obstacle; `jvo.problem.stop_gain`), which count as polygon groups of step 0.
-
-    group_neighbour: (G,) neighbour j of a VO group, −1 for a polygon group;
-    group_obstacle: (G,) polygon o of a polygon group, −1 for a VO group;
-    group_step: (G,) horizon step k (0-based, i.e. x_{k+1});
-    group_ptr: (G+1,) offsets of the groups into the grouped rows;
-    backoff: (R,) tightening of each grouped row [m/s for VO rows, m for edges];
-    ttc: (G,) [s] time of closest approach of a VO pair, 0 for polygons (most urgent);
-    row_side: (R,) what each grouped row is within its disjunction: the VO side m, or the polygon
-    row e (edge or corner, `jvo.obstacles.pack` order); a group may hold a subset of its
-    polygon's rows (the first step's chord rule), so warm starts go by this id, not by position;
-    overlaps: predicted-overlap pairs handled by the SPEC §3 fallback;
-    group_stop: (G,) bool, True for a stop-point group (None: there is none).
-    """
-
-    qp: bnb.DisjunctiveQP
-    group_neighbour: np.ndarray
-    group_obstacle: np.ndarray
-    group_step: np.ndarray
-    group_ptr: np.ndarray
-    backoff: np.ndarray
-    ttc: np.ndarray
-    n_always: int
-    overlaps: int
-    row_side: np.ndarray | None = None
-    group_stop: np.ndarray | None = None
-
-    @property
-    def links(self) -> bnb.Links | None:
-        """The families of groups for `bnb.solve`'s linked dive: one per neighbour (its VO
-        groups over the steps, labelled by side) and one per polygon (its edge groups and stop
-        point, labelled by row); None without row ids."""
-        if self.row_side is None:
-            return None
-        # neighbour j ↦ 2j, polygon o ↦ 2o + 1
-        family = np.where(self.group_neighbour >= 0, 2 * self.group_neighbour, 2 * self.group_obstacle + 1)
-        return bnb.Links(family.astype(np.int64), self.row_side.astype(np.int64))
-
-    def group_max(self, values: np.ndarray) -> np.ndarray:
-        """(G,) maximum of per-grouped-row ``values`` (R,) within each group."""
-        if self.group_step.size == 0:
-            return np.zeros(0)
-        return np.maximum.reduceat(values, self.group_ptr[:-1])
-
-    def group_argmax(self, values: np.ndarray) -> np.ndarray:
-        """(G,) position within its group of each group's largest ``values`` (R,) entry."""
-        G = self.group_step.size
-        if G == 0:
-            return np.zeros(0, dtype=np.int64)
-        sizes = np.diff(self.group_ptr)
-        owner = np.repeat(np.arange(G), sizes)
-        pad = np.full((G, int(sizes.max())), -np.inf)
-        pad[owner, np.arange(values.size) - self.group_ptr[owner]] = values
-        return np.argmax(pad, axis=1)
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class AgentMemory:
-    """What the next solves of some agents read of their previous ones (`Planner.memory`).
-
-    An agent's solve depends on the team arrays, its index and this state of its own only, so
-    the agents of a control step can be solved anywhere (`jvo.parallel`) and their memory put back
-    (`Planner.restore`).
-
-    agents: (a,) int64 agent indices; sides: (a, n, N) int64 VO side chosen against neighbour j
-    at step k (−1: none); obs_sides: (a, O, N) int64 polygon row per obstacle and step; stop_sides:
-    (a, O) int64 stop-point row per obstacle; U: a previous plans (2N,) [m/s²], None before the
-    first step.
-    """
-
-    agents: np.ndarray
-    sides: np.ndarray
-    obs_sides: np.ndarray
-    stop_sides: np.ndarray
-    U: tuple
-
-
-def _stop_groups(prob: AgentProblem) -> np.ndarray:
-    """(G,) bool: the stop-point groups of ``prob``."""
-    if prob.group_stop is None:
-        return np.zeros(prob.group_step.size, dtype=bool)
-    return prob.group_stop
-
-
-def to_numpy(tree: TeamProblems) -> TeamProblems:
-    """``tree`` (`jvo.problem.TeamProblems` of JAX arrays, any leading batch axes) as numpy arrays:
-    the one JAX → numpy hand-off of a control step, with the float64 check and the check that
-    the neighbour layout held every set (`jvo.problem.team_problems` recomputes when it did not,
-    except inside a traced call)."""
-    if tree.vo_lower.dtype != np.float64:
-        raise TypeError(
-            "jvo needs float64 for solver-facing arrays but got "
-            f"{tree.vo_lower.dtype}; call jax.config.update('jax_enable_x64', True) first."
-        )
-    out = TeamProblems(*jax.device_get(tuple(tree)))
-    if np.any(out.overflow):
-        need = np.asarray(out.layout_need).reshape(-1, 2).max(axis=0)
-        raise ResourceError(
-            f"the neighbour layout of {out.neighbours.shape[-1]} slots per agent was too small "
-            f"(largest grid cell {need[0]} agents, largest neighbour set {need[1]}): the sets "
-            "are incomplete. Call jvo.problem.team_problems outside jit (it grows the layout) "
-            "or pass a capacity from jvo.problem.grow_capacity."
-        )
-    return out
 
 
 class Planner:
@@ -198,12 +93,8 @@ class Planner:
             else None
         )
         self.mats = qp_matrices(params)
-        self._H = np.asarray(self.mats.H)
-        self._LvSu = np.asarray(self.mats.LvSu)  # shape: (N, 2, nU)
-        self._vel_rows = self._LvSu.reshape(2 * params.horizon, -1)
         self._Su = np.asarray(self.mats.Su)
         self._Sx = np.asarray(self.mats.Sx)
-        self._LpSu = np.asarray(self.mats.LpSu)  # shape: (N, 2, nU)
         # The input box per agent and step, tightened by the feedback's spread (zero without).
         backoff = np.asarray(params.feedback_input_backoff).reshape(-1)  # shape: (nU,)
         empty = np.flatnonzero(self.u_max <= backoff.max(initial=0.0))
@@ -215,6 +106,17 @@ class Planner:
             )
         self._ub = self.u_max[:, None] - backoff[None]  # shape: (n, nU)
         self._lb = -self._ub
+        LvSu = np.asarray(self.mats.LvSu)  # shape: (N, 2, nU)
+        self._rows = AgentRows(
+            H=np.asarray(self.mats.H),
+            LvSu=LvSu,
+            LpSu=np.asarray(self.mats.LpSu),
+            vel_rows=LvSu.reshape(2 * params.horizon, -1),
+            lb=self._lb,
+            ub=self._ub,
+            horizon=params.horizon,
+            n_sides=params.n_sides,
+        )
         self.dump_dir: Path | None = None  # when set, plan_all saves every problem (bnb npz)
         self.reset()
 
@@ -251,17 +153,7 @@ class Planner:
     def check_states(self, states) -> np.ndarray:
         """``states`` (n, nx) float64 [m, m, m/s, m/s] checked: the team's shape, finite; a
         `StateError` names what is wrong."""
-        states = np.asarray(states, dtype=np.float64)
-        n, nx = self.scenario.n_agents, self.params.model.nx
-        if states.shape != (n, nx):
-            raise StateError(f"states must have shape (n, nx) = ({n}, {nx}), got {states.shape}.")
-        if not np.all(np.isfinite(states)):
-            bad = np.argwhere(~np.isfinite(states))
-            raise StateError(
-                f"states contain NaN or inf at (agent, component) {bad[:5].tolist()}; "
-                "the planner does not plan from non-finite states."
-            )
-        return states
+        return check_team_states(states, self.scenario.n_agents, self.params.model.nx)
 
     def references(self, states) -> np.ndarray:
         """(n, nx) reference states ``[p_ref, 0, 0]``: the goals, or in maps with ``params.guide``
@@ -296,77 +188,9 @@ class Planner:
         return to_numpy(out)
 
     def agent_problem(self, team: TeamProblems, agent: int) -> AgentProblem:
-        """Agent ``agent``'s disjunctive QP from the team arrays (numpy only)."""
-        i = agent
-        N, M = self.params.horizon, self.params.n_sides
-        slots = np.flatnonzero(team.mask[i])  # B_i's slots, in increasing neighbour j
-        js = team.neighbours[i, slots]
-        normals = team.vo_normals[i, slots]  # shape: (nj, N, M, 2)
-        G_vo = js.size * N
-        vo_rows = np.einsum(
-            "gmd,gdu->gmu", normals.reshape(G_vo, M, 2), self._LvSu[np.tile(np.arange(N), js.size)]
-        ).reshape(G_vo * M, self._H.shape[0])
-        # Polygon groups: the active (step, obstacle) pairs, one row per valid edge.
-        ks, os = np.nonzero(team.obs_active[i])  # shape: (G_o,) each
-        sel = team.obs_usable[i, ks, os]  # shape: (G_o, E)
-        gi, es = np.nonzero(sel)
-        kr, orow = ks[gi], os[gi]
-        obs_rows = np.einsum("rd,rdu->ru", team.obs_normals[orow, es], self._LpSu[kr]).reshape(
-            es.size, self._H.shape[0]
-        )
-        # Stop-point groups: rows on s_1 = p_1 + c v_1, the first step's usable rows.
-        ss = np.flatnonzero(team.obs_stop_active[i])  # shape: (G_s,)
-        sel_s = team.obs_stop_usable[i, ss]  # shape: (G_s, E)
-        gs, es_s = np.nonzero(sel_s)
-        LsSu = self._LpSu[0] + team.stop_gain[i] * self._LvSu[0]  # shape: (2, nU)
-        stop_rows = team.obs_normals[ss[gs], es_s] @ LsSu  # shape: (R_s, nU)
-        sizes = np.concatenate([np.full(G_vo, M), sel.sum(axis=1), sel_s.sum(axis=1)]).astype(np.int64)
-        group_ptr = np.concatenate([[0], np.cumsum(sizes)])
-        n_always = self._vel_rows.shape[0]
-        A = np.concatenate([self._vel_rows, vo_rows, obs_rows, stop_rows])
-        l = np.concatenate(
-            [
-                team.vel_lower[i],
-                team.vo_lower[i, slots].reshape(G_vo * M),
-                team.obs_lower[i, kr, orow, es],
-                team.obs_stop_lower[i, ss[gs], es_s],
-            ]
-        )
-        u = np.concatenate([team.vel_upper[i], np.full(A.shape[0] - n_always, np.inf)])
-        groups = bnb.Groups(n_always + np.arange(group_ptr[-1]), group_ptr)
-        qp = bnb.DisjunctiveQP(
-            self._H,
-            team.q[i],
-            A,
-            l,
-            u,
-            groups,
-            lb=self._lb[i],
-            ub=self._ub[i],
-            const=float(team.const[i]),
-        )
-        G_o, G_s = ks.size, ss.size
-        return AgentProblem(
-            qp=qp,
-            group_neighbour=np.concatenate([np.repeat(js, N), np.full(G_o + G_s, -1)]),
-            group_obstacle=np.concatenate([np.full(G_vo, -1), os, ss]),
-            group_step=np.concatenate([np.tile(np.arange(N), js.size), ks, np.zeros(G_s, np.int64)]),
-            group_ptr=group_ptr,
-            backoff=np.concatenate(
-                [
-                    team.vo_backoff[i, slots].reshape(G_vo * M),
-                    team.obs_backoff[i, kr, orow, es],
-                    np.zeros(es_s.size),
-                ]
-            ),
-            ttc=np.concatenate([np.repeat(team.ttc[i, slots], N), np.zeros(G_o + G_s)]),
-            row_side=np.concatenate([np.tile(np.arange(M), G_vo), es, es_s]).astype(np.int64),
-            n_always=n_always,
-            overlaps=int(team.overlap[i, slots].sum()),
-            group_stop=np.concatenate([np.zeros(G_vo + G_o, bool), np.ones(G_s, bool)]),
-        )
+        """Agent ``agent``'s disjunctive QP from the team arrays (numpy only, `assemble`)."""
+        return assemble(team, agent, self._rows)
 
-    # ----------------------------------------------------------------- solving
     def _warm_sides(self, agent: int, prob: AgentProblem) -> np.ndarray:
         """The previous step's sides shifted by one step (the last step repeats its predecessor's),
         as positions in this step's groups (−1 where the remembered row is not in the group)."""
@@ -374,7 +198,7 @@ class Planner:
         G = prob.group_step.size
         shifted = np.minimum(prob.group_step + 1, N - 1)
         vo = prob.group_neighbour >= 0
-        stop = _stop_groups(prob)
+        stop = stop_groups(prob)
         poly = ~vo & ~stop
         want = np.empty(G, dtype=np.int64)  # remembered row ids
         want[vo] = self._prev_sides[agent, prob.group_neighbour[vo], shifted[vo]]
@@ -395,7 +219,7 @@ class Planner:
             return
         ids = prob.row_side[prob.group_ptr[:-1] + sides]  # shape: (G,) row ids of the chosen sides
         vo = prob.group_neighbour >= 0
-        stop = _stop_groups(prob)
+        stop = stop_groups(prob)
         poly = ~vo & ~stop
         self._prev_sides[agent, prob.group_neighbour[vo], prob.group_step[vo]] = ids[vo]
         self._prev_obs_sides[agent, prob.group_obstacle[poly], prob.group_step[poly]] = ids[poly]
@@ -461,7 +285,7 @@ class Planner:
                 warm,
                 deadline,
                 opt.fallback_node_limit,
-                brake=self._brake(agent, x0),
+                brake=brake_plan(p.model, x0, self._lb[agent], self._ub[agent], p.horizon),
                 branch_by_step=opt.branch_by_step,
                 tight_first_feasible=first_ok,
                 proved_infeasible=ending is not Ending.LIMIT,
@@ -502,21 +326,6 @@ class Planner:
         return Plan(
             u=U.reshape(p.horizon, nu), x=x, objective=objective, status=status, stats=stats, sides=sides
         )
-
-    def _brake(self, agent: int, x0: np.ndarray) -> np.ndarray:
-        """(nU,) inputs that cancel the velocity as fast as ``|u| ≤ u_max`` allows, from x0 (nx,)."""
-        p = self.params
-        x = np.array(x0, dtype=np.float64)
-        U = np.zeros((p.horizon, p.model.nu))
-        B_v = p.model.Lv @ p.model.B  # shape: (2, nu)
-        for k in range(p.horizon):
-            v = p.model.Lv @ x
-            box = slice(k * p.model.nu, (k + 1) * p.model.nu)
-            U[k] = np.clip(
-                np.linalg.lstsq(B_v, -v, rcond=None)[0], self._lb[agent, box], self._ub[agent, box]
-            )
-            x = p.model.A @ x + p.model.B @ U[k]
-        return U.ravel()
 
     def plan(self, states, agent: int) -> Plan:
         """Plan for one agent from team ``states`` (n, 4) float64 [m, m, m/s, m/s]."""

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._errors import ParamsError, ScenarioError, StateError
+from .._errors import ParamsError, ScenarioError
+from .._states import check_team_states
 from ..params import Params
 from ..plans import Plan, PlanStats, PlanStatus
 from ..scenarios import Scenario
@@ -44,13 +45,7 @@ def no_obstacles(scenario: Scenario, planner: str) -> None:
 
 def check_states(states, n: int) -> np.ndarray:
     """(n, 4) float64 finite team states, or a `StateError` saying what was received."""
-    states = np.asarray(states, dtype=np.float64)
-    if states.shape != (n, 4):
-        raise StateError(f"states must have shape (n, 4) = ({n}, 4), got {states.shape}.")
-    if not np.all(np.isfinite(states)):
-        bad = np.argwhere(~np.isfinite(states))
-        raise StateError(f"states contain NaN or inf at (agent, component) {bad[:5].tolist()}.")
-    return states
+    return check_team_states(states, n, 4)
 
 
 def preferred_velocities(positions, goals, v_max: float, tau: float, speed: str = "box"):

@@ -172,8 +172,7 @@ def test_without_any_b_and_b_answer_the_plan_is_the_exact_first_step_then_brakin
     nothing = types.SimpleNamespace(
         x=None, status=bnb.Status.TIME_LIMIT, nodes=1, qp_solves=1, sides=None, gap=np.inf, stats=None
     )
-    monkeypatch.setattr(jvo.planner.bnb, "solve", lambda *a, **k: nothing)
-    monkeypatch.setattr(jvo.fallback.bnb, "solve", lambda *a, **k: nothing)
+    monkeypatch.setattr(bnb, "solve", lambda *a, **k: nothing)  # the planner's and the fallback's
     states = scen.initial_states.copy()
     states[:, 2:] = [[3.0, -4.0], [0.2, 0.0], [-12.0, 1.0]]
     team = planner.team(states)
