@@ -10,7 +10,7 @@ import numpy as np
 
 import bnb
 
-__all__ = ["CHECK_DIVE_QPS", "PrefixSearch", "level_one_lower", "row_info"]
+__all__ = ["CHECK_DIVE_QPS", "CHECK_RESERVE", "PrefixSearch", "level_one_lower", "row_info"]
 
 
 def row_info(prob):
@@ -22,7 +22,7 @@ def row_info(prob):
 
 def level_one_lower(prob) -> np.ndarray:
     """(R,) the geometry bounds of the grouped rows: tightened bounds less the back-off, except
-    the first step's polygon rows, which keep their tightening (see the module docstring)."""
+    the first step's polygon rows, which keep their tightening (see `jvo.fallback`)."""
     _, step, poly = row_info(prob)
     tight = prob.qp.l[prob.n_always :]
     return np.where(poly & (step == 0), tight, tight - prob.backoff)
@@ -31,6 +31,13 @@ def level_one_lower(prob) -> np.ndarray:
 CHECK_DIVE_QPS = 5
 """Relaxations of the linked dive (`bnb.dive`) in each feasibility check: the bisection's checks
 are often infeasible, where a dive only spends the budget, so it gets a short one."""
+
+
+CHECK_RESERVE = 1.5e-3
+"""[s] A check is not started with less than this left of the budget, nor with less than the
+previous check took: about one relaxation of these problems (its warm-sides QP), which a check
+runs before it looks at the clock again. Without it the fallback overran the budget by a median
+of 1.9 ms (p90 4.4 ms) on recorded door problems."""
 
 
 class PrefixSearch:
@@ -57,6 +64,7 @@ class PrefixSearch:
         self.sides = np.asarray(warm, dtype=np.int64).copy()
         self.checks = self.nodes = self.qp_solves = 0
         self.best = None  # (U, sides) of the last feasible check
+        self.last_check = 0.0  # [s] duration of the last check, on `clock`
         self.links = prob.links if dive > 0 else None
         self.dive = min(dive, CHECK_DIVE_QPS)
         self.budget_out = False
@@ -79,8 +87,9 @@ class PrefixSearch:
 
     def solve(self, K1: int, K3: int, K4p: int, K4v: int = 0, optimal: bool = False):
         """Solve the prefix problem; (U, sides) or None (infeasible, or stopped by a limit)."""
-        left = self.deadline - self.clock()
-        if left <= 0.0:
+        start = self.clock()
+        left = self.deadline - start
+        if left <= max(CHECK_RESERVE, self.last_check):
             self.budget_out = True
             return None
         prob = self.prob
@@ -115,6 +124,7 @@ class PrefixSearch:
             clock=self.clock,
         )
         self.checks += 1
+        self.last_check = self.clock() - start
         self.nodes += sol.nodes
         self.qp_solves += sol.qp_solves
         if sol.status is bnb.Status.TIME_LIMIT:
