@@ -1,0 +1,336 @@
+"""Dual active-set (Goldfarb–Idnani) solution of a node QP, warm-started from a parent's active set.
+
+    min ½xᵀPx + qᵀx   s.t.   L ≤ G x ≤ U,   G = [A[rows]; I]  (the box as rows),   P ≻ 0.
+
+With P = C Cᵀ (Cholesky, once per search) and w = Cᵀx this is the least-distance problem
+
+    min ½‖w − w₀‖²   s.t.   L ≤ Y w ≤ U,   Y = G C⁻ᵀ,   w₀ = −C⁻¹q,
+
+so a solve needs only rows of Y (precomputed for every row of A) and a QR factorisation
+Nᵀ = Q R of the active rows N (signed: +Yᵢ for an upper bound, −Yᵢ for a lower one, right-hand
+sides d). The method keeps a dual-feasible point: w minimises the Lagrangian of the active set,
+whose rows are tight, with multipliers u ≥ 0. It then adds violated rows one at a time. For the
+row p it adds (n_pᵀw > d_p), the step
+
+    w ← w − t z,   u ← u − t r,   u_p ← u_p + t,    r = R⁻¹Qᵀn_p,   z = n_p − Nᵀr,
+
+keeps the active rows tight and the Lagrangian stationary; t is the full step (row p tight,
+t = (n_pᵀw − d_p)/‖z‖²) unless an active multiplier reaches 0 first (a partial step: that row
+leaves). Every step raises the dual objective f(w) + u_p (n_pᵀw − d_p), a lower bound on the
+node, so the solve can stop once it passes a cutoff (a node pruned by bound). When n_p lies in
+span Nᵀ (z = 0) and r ≤ 0, no step helps: (1 on p, −r on the active rows) is a Farkas ray, the
+nonnegative combination Σ yᵢnᵢ = 0 with Σ yᵢdᵢ < 0, and the node is infeasible.
+
+Any dual-feasible start works; a child node differs from its parent by a few tightened rows, so
+the parent's optimal active set is one, and a few steps settle the child. `DualActiveSet.solve`
+takes it from the parent's multipliers (rows with z ≠ 0, thinned by a pivoted QR to independent
+rows with u ≥ 0); without them it starts from the unconstrained minimiser. Pruning on what it
+returns is the caller's job, after checking the certificate or the bound independently
+(`bnb.bounds`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from scipy.linalg import blas, lapack, qr_delete, solve_triangular
+
+
+class ActiveSetStatus(Enum):
+    """How a dual active-set solve ended."""
+
+    SOLVED = "solved: primal feasible with multipliers of the right sign, exact to round-off"
+    INFEASIBLE = "infeasible: z is a Farkas ray (verify it with bnb.bounds.proves_infeasible)"
+    CUTOFF = "stopped once the dual objective passed the cutoff: (x, z) give a Lagrangian bound"
+    FAILED = "no answer: step limit, or a step too ill-conditioned to take"
+
+
+@dataclass(frozen=True, eq=False)
+class ActiveSetResult:
+    """x (n,); z (m + n,) multipliers in ProxQP's convention (positive on upper bounds, the last n
+    for the box; the ray when INFEASIBLE); bound, the method's own dual value (not verified);
+    steps, the adds and drops taken."""
+
+    status: ActiveSetStatus
+    x: np.ndarray
+    z: np.ndarray
+    bound: float
+    steps: int
+    basis: Basis | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Basis:
+    """A solved active set to resume from: rows (k,) indices into [A; I] (m + n), their signs
+    (+1 upper, −1 lower), multipliers u (k,) and right-hand sides d (k,), the thin QR factors
+    Q (n, k), R (k, k) of their signed rows of Y, and the point w (n,) (module docstring)."""
+
+    rows: np.ndarray
+    sgn: np.ndarray
+    u: np.ndarray
+    d: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    w: np.ndarray
+
+
+_DEPENDENT = 1e-10
+"""A row is taken as in the span of the active rows when its part outside is below this times its norm."""
+
+
+class DualActiveSet:
+    """The factor of P and the rows Y = [A; I] C⁻ᵀ of one search (module docstring).
+
+    P (n, n) positive definite, q (n,), A (m, n). Raises `numpy.linalg.LinAlgError` when the
+    Cholesky factorisation of P fails.
+    """
+
+    def __init__(self, P: np.ndarray, q: np.ndarray, A: np.ndarray):
+        n, m = P.shape[0], A.shape[0]
+        self.n, self.m = n, m
+        C = np.linalg.cholesky(P)
+        Ci = solve_triangular(C, np.eye(n), lower=True)  # shape: (n, n), C⁻¹
+        self.Y = np.ascontiguousarray(np.vstack([A, np.eye(n)]) @ Ci.T)  # shape: (m + n, n)
+        self.norms = np.sqrt((self.Y * self.Y).sum(1))
+        self.w0 = -(Ci @ q)
+        self.Ct_inv = np.ascontiguousarray(Ci.T)  # x = C⁻ᵀ w
+        self.box = np.arange(m, m + n)
+
+    def solve(
+        self,
+        l: np.ndarray,
+        u: np.ndarray,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        rows: np.ndarray,
+        warm_z: np.ndarray | None = None,
+        warm_basis: Basis | None = None,
+        cutoff: float = np.inf,
+        max_steps: int = 200,
+        tol: float = 1e-9,
+    ) -> ActiveSetResult:
+        """The QP over rows `rows` (k,) of A with bounds l, u (m,) and the box lb, ub (n,).
+
+        warm_basis: the `Basis` of a solve with the same bounds on its rows (a parent node's), the
+        start when every one of its rows is among this solve's. Else warm_z: (m + n,)
+        multipliers whose nonzero entries give the starting active set (ProxQP's convention), or
+        None. cutoff: stop with CUTOFF once the dual objective (without P's
+        constant) reaches it. tol: largest violation of a row, relative to 1 + |L| + |U|.
+        """
+        n = self.n
+        idx = np.concatenate([rows, self.box])
+        Y = self.Y[idx]  # shape: (K, n)
+        lo = np.concatenate([l[rows], lb])
+        hi = np.concatenate([u[rows], ub])
+        if (lo == np.inf).any() or (hi == -np.inf).any():
+            return self._result(ActiveSetStatus.FAILED, self.w0, None, idx, -np.inf, 0)
+        scale = 1.0 + np.abs(np.where(np.isfinite(lo), lo, 0.0)) + np.abs(np.where(np.isfinite(hi), hi, 0.0))
+        limit = tol * scale
+        nrm = self.norms[idx]
+        st = _State(n, self.w0)
+        if not (warm_basis is not None and st.resume(warm_basis, idx, lo, hi)) and warm_z is not None:
+            st.start(Y, lo, hi, warm_z[idx])
+        steps = 0
+        while True:
+            v = Y @ st.w
+            above, below = v - hi, lo - v
+            viol = np.maximum(above, below)
+            bad = viol > limit
+            if not bad.any():
+                return self._finish(st, Y, lo, hi, limit, idx, steps)
+            p = int(np.argmax(np.where(bad, viol / nrm, -np.inf)))
+            s_p = 1.0 if above[p] > 0 else -1.0
+            d_p = hi[p] if s_p > 0 else -lo[p]
+            n_p = s_p * Y[p]
+            u_p = 0.0
+            while True:
+                steps += 1
+                if steps > max_steps:
+                    return self._result(ActiveSetStatus.FAILED, st.w, None, idx, -np.inf, steps)
+                h, z, zn = st.project(n_p)
+                r = st.solve_r(h)
+                slack = float(n_p @ st.w) - d_p
+                t1 = slack / (zn * zn) if zn > _DEPENDENT * nrm[p] else np.inf
+                k = st.k
+                t2, drop = np.inf, -1
+                if k:
+                    pos = r > 1e-12 * max(1.0, float(np.abs(r).max()))
+                    if pos.any():
+                        ratio = np.where(pos, st.u[:k] / np.where(pos, r, 1.0), np.inf)
+                        drop = int(np.argmin(ratio))
+                        t2 = float(ratio[drop])
+                if t1 == np.inf and t2 == np.inf:
+                    ray = np.zeros(idx.size)
+                    ray[st.act[:k]] = st.sgn[:k] * np.maximum(-r, 0.0)
+                    ray[p] += s_p
+                    return self._result(ActiveSetStatus.INFEASIBLE, st.w, ray, idx, np.inf, steps)
+                t = min(t1, t2)
+                if t1 < np.inf:
+                    st.w = st.w - t * z
+                st.u[:k] -= t * r
+                u_p += t
+                if t2 < t1:
+                    st.drop(drop)
+                    if cutoff < np.inf and st.dual_value(u_p, float(n_p @ st.w) - d_p) >= cutoff:
+                        return self._cutoff(st, idx, (p, s_p, u_p), d_p, n_p, steps)
+                    continue
+                st.add(p, s_p, d_p, u_p, h, z, zn)
+                break
+            if cutoff < np.inf and st.dual_value(0.0, 0.0) >= cutoff:
+                return self._cutoff(st, idx, None, 0.0, None, steps)
+
+    # -- results -----------------------------------------------------------------------------------
+    def _finish(self, st, Y, lo, hi, limit, idx, steps) -> ActiveSetResult:
+        """Recompute w and u from the final active set (removing the drift of the updates) and
+        check them: feasible rows, multipliers of the right sign."""
+        k = st.k
+        if k:
+            N = st.sgn[:k, None] * Y[st.act[:k]]
+            d = st.d[:k]
+            R = st.R[:k, :k]
+            rhs = st.Q[:, :k].T @ self.w0 - blas.dtrsv(R, d, trans=1)
+            u = blas.dtrsv(R, rhs)
+            w = self.w0 - N.T @ u
+            if (u < -1e-9 * max(1.0, float(np.abs(u).max()))).any():
+                return self._result(ActiveSetStatus.FAILED, st.w, None, idx, -np.inf, steps)
+            v = Y @ w
+            if (np.maximum(v - hi, lo - v) > limit).any():
+                return self._result(ActiveSetStatus.FAILED, st.w, None, idx, -np.inf, steps)
+            st.w, st.u[:k] = w, u
+        z = np.zeros(idx.size)
+        z[st.act[:k]] = st.sgn[:k] * st.u[:k]
+        basis = Basis(
+            idx[st.act[:k]],
+            st.sgn[:k].copy(),
+            st.u[:k].copy(),
+            st.d[:k].copy(),
+            st.Q[:, :k].copy(),
+            st.R[:k, :k].copy(),
+            st.w,
+        )
+        out = self._result(ActiveSetStatus.SOLVED, st.w, z, idx, st.dual_value(0.0, 0.0), steps)
+        return ActiveSetResult(out.status, out.x, out.z, out.bound, steps, basis)
+
+    def _cutoff(self, st, idx, pending, d_p, n_p, steps) -> ActiveSetResult:
+        k = st.k
+        z = np.zeros(idx.size)
+        z[st.act[:k]] = st.sgn[:k] * st.u[:k]
+        bound = st.dual_value(0.0, 0.0)
+        if pending is not None:
+            p, s_p, u_p = pending
+            z[p] += s_p * u_p
+            bound = st.dual_value(u_p, float(n_p @ st.w) - d_p)
+        return self._result(ActiveSetStatus.CUTOFF, st.w, z, idx, bound, steps)
+
+    def _result(self, status, w, z_local, idx, bound, steps) -> ActiveSetResult:
+        z = np.zeros(self.m + self.n)
+        if z_local is not None:
+            z[idx] = z_local
+        return ActiveSetResult(status, self.Ct_inv @ w, z, float(bound), steps)
+
+
+class _State:
+    """The active set (local row indices `act`, signs `sgn`, multipliers `u`, first k entries),
+    the thin QR factors of its rows Nᵀ = Q R, and the point w."""
+
+    def __init__(self, n: int, w0: np.ndarray):
+        self.n, self.k = n, 0
+        self.w0, self.w = w0, w0.copy()
+        self.act = np.zeros(n, np.int64)
+        self.sgn = np.zeros(n)
+        self.u = np.zeros(n)
+        self.d = np.zeros(n)
+        self.Q = np.zeros((n, n))
+        self.R = np.zeros((n, n))
+
+    def start(self, Y, lo, hi, z) -> None:
+        """Warm start from multipliers z (K,): the rows with z ≠ 0, independent and with u ≥ 0."""
+        zmax = float(np.abs(z).max(initial=0.0))
+        if zmax == 0.0:
+            return
+        cand = np.flatnonzero(np.abs(z) > 1e-9 * zmax)
+        sgn = np.where(z[cand] > 0, 1.0, -1.0)
+        d = np.where(sgn > 0, hi[cand], -lo[cand])
+        ok = np.isfinite(d)
+        cand, sgn, d = cand[ok], sgn[ok], d[ok]
+        for _ in range(4):
+            if cand.size == 0:
+                return
+            N = sgn[:, None] * Y[cand]  # shape: (c, n)
+            qr, piv, tau, _, info = lapack.dgeqp3(np.asfortranarray(N.T))
+            if info != 0:
+                return
+            diag = np.abs(np.diag(qr))
+            rank = int(np.count_nonzero(diag > _DEPENDENT * diag[0])) if diag.size else 0
+            keep = piv[:rank] - 1  # dgeqp3's pivots are 1-based
+            Q, _, info = lapack.dorgqr(qr[:, :rank], tau[:rank])
+            if info != 0 or rank == 0:
+                return
+            R = np.triu(qr[:rank, :rank])
+            dk = d[keep]
+            u = blas.dtrsv(R, Q.T @ self.w0 - blas.dtrsv(R, dk, trans=1))
+            if (u > 0).all():
+                k = rank
+                self.k = k
+                self.act[:k], self.sgn[:k], self.u[:k], self.d[:k] = cand[keep], sgn[keep], u, dk
+                self.Q[:, :k], self.R[:k, :k] = Q, R
+                self.w = self.w0 - (sgn[keep, None] * Y[cand[keep]]).T @ u
+                return
+            cand, sgn, d = cand[keep][u > 0], sgn[keep][u > 0], dk[u > 0]
+
+    def resume(self, basis: Basis, idx, lo, hi) -> bool:
+        """Start from `basis` if its rows are among idx (K,) with the same bounds; else False."""
+        k = basis.rows.size
+        local = np.searchsorted(idx, basis.rows)
+        if k == 0:
+            return True
+        if local[-1] >= idx.size or not np.array_equal(idx[local], basis.rows):
+            return False
+        if not np.array_equal(np.where(basis.sgn > 0, hi[local], -lo[local]), basis.d):
+            return False
+        self.k = k
+        self.act[:k], self.sgn[:k], self.u[:k], self.d[:k] = local, basis.sgn, basis.u, basis.d
+        self.Q[:, :k], self.R[:k, :k] = basis.Q, basis.R
+        self.w = basis.w.copy()
+        return True
+
+    def project(self, n_p):
+        """(h = Qᵀn_p, z = n_p − Q h, ‖z‖), with one reorthogonalisation."""
+        k = self.k
+        if k == 0:
+            return np.zeros(0), n_p.copy(), float(np.sqrt(n_p @ n_p))
+        Q = self.Q[:, :k]
+        h = Q.T @ n_p
+        z = n_p - Q @ h
+        h2 = Q.T @ z
+        z -= Q @ h2
+        h += h2
+        return h, z, float(np.sqrt(z @ z))
+
+    def solve_r(self, h):
+        return blas.dtrsv(self.R[: self.k, : self.k], h) if self.k else h
+
+    def add(self, p, s_p, d_p, u_p, h, z, zn) -> None:
+        k = self.k
+        self.Q[:, k] = z / zn
+        self.R[:k, k] = h
+        self.R[k, k] = zn
+        self.R[k, :k] = 0.0
+        self.act[k], self.sgn[k], self.u[k], self.d[k] = p, s_p, u_p, d_p
+        self.k = k + 1
+
+    def drop(self, j: int) -> None:
+        k = self.k
+        Q, R = qr_delete(self.Q[:, :k], self.R[:k, :k], j, which="col", check_finite=False)
+        k -= 1
+        self.Q[:, :k], self.R[:k, :k] = Q[:, :k], R[:k, :k]
+        for arr in (self.act, self.sgn, self.u, self.d):
+            arr[j:k] = arr[j + 1 : k + 1]
+        self.k = k
+
+    def dual_value(self, u_p: float, slack_p: float) -> float:
+        """The Lagrangian at w: f(w) + u_p (n_pᵀw − d_p), f(w) = ½‖w − w₀‖² − ½‖w₀‖² (active rows tight)."""
+        dw = self.w - self.w0
+        return 0.5 * float(dw @ dw) - 0.5 * float(self.w0 @ self.w0) + u_p * slack_p
