@@ -216,8 +216,9 @@ def test_statistics_are_consistent():
     prob = mpc_instance(N=10, n_neighbours=3, seed=4)
     sol = bnb.solve(prob)
     s = sol.stats
-    assert sol.qp_solves >= sol.nodes >= 1
-    assert s.qp_iterations > 0 and 0 < s.qp_time <= sol.time
+    # nodes the dual active-set method settles take no ProxQP solve (the root included)
+    assert sol.nodes >= 1 and sol.qp_solves >= 0
+    assert s.qp_iterations >= sol.qp_solves and 0 <= s.qp_time <= sol.time
     assert s.python_time == pytest.approx(sol.time - s.qp_time)
     assert s.root_bound <= sol.objective + 1e-6
     assert s.time_to_first_incumbent <= sol.time

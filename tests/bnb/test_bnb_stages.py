@@ -9,12 +9,12 @@ import time
 import numpy as np
 
 import bnb
-from bnb import relaxation, tree
+from bnb import dual_active_set, node_stages, relaxation, tree
 
 
 def _stuck(monkeypatch, seconds=0.0):
     """Make every ProxQP run end at its iteration limit, unsolved and uncertified, and the
-    active-set polish of its iterates fail."""
+    active-set polish of its iterates and the dual active-set method fail."""
     calls = []
 
     def solve(self, l, u, warm=None, eps_abs=None, max_iter=None, rows=None, robust=False):
@@ -27,6 +27,14 @@ def _stuck(monkeypatch, seconds=0.0):
 
     monkeypatch.setattr(relaxation.Relaxation, "solve", solve)
     monkeypatch.setattr(tree, "polish", lambda *args, **kwargs: None)
+    monkeypatch.setattr(node_stages, "polish", lambda *args, **kwargs: None)
+
+    def no_answer(self, l, u, lb, ub, rows, *args, **kwargs):
+        return dual_active_set.ActiveSetResult(
+            dual_active_set.ActiveSetStatus.FAILED, np.zeros(self.n), np.zeros(self.m + self.n), -np.inf, 0
+        )
+
+    monkeypatch.setattr(dual_active_set.DualActiveSet, "solve", no_answer)
     return calls
 
 

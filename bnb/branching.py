@@ -1,0 +1,128 @@
+"""Branching: which free group a node splits on, and its children in the order to explore them.
+
+A node is a pair of int arrays of indices into the kept group rows (`red.group_rows`): `fixed`,
+one row per fixed group that must hold, and `excluded`, rows of fixed groups that must *not*
+hold. Branching on a group with rows ordered r1, r2, … gives the children "r1 holds", "r2 holds
+and r1 does not", …: a partition of the group's feasible set, so no point is explored twice, and
+each later child is tighter. "r does not hold" is the closed reverse inequality (A_r x ≤ l_r for a
+row with only a lower bound, A_r x ≥ u_r for one with only an upper bound), again just a change of
+bounds; two-sided rows are never excluded.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .bounds import ChildBounds
+from .presolve import Reduced
+
+
+def argmin_per_group(values: np.ndarray, ptr: np.ndarray) -> np.ndarray:
+    """Index (into values) of the smallest entry of each CSR segment; first on ties."""
+    gid = np.repeat(np.arange(ptr.size - 1), np.diff(ptr))
+    order = np.lexsort((np.arange(values.size), values, gid))
+    return order[ptr[:-1]]
+
+
+class Branching:
+    """The kept groups' rows of one search and the branching rule (module docstring).
+
+    A (m, n) the problem's rows; L, U (m,) their bounds with "no bound" replaced by the box's
+    loose range (rl, ru (m,)); `est` the closed-form child bounds; `rule` "most_violated" or
+    "bound_gain"; `priorities` (n_kept_groups,) int or None (used until an incumbent);
+    `warm_row` (n_kept_groups,) the warm side of each group (index into group_rows, -1 for none),
+    set by `Tree.map_warm`.
+    """
+
+    def __init__(self, prob, red: Reduced, L, U, rl, ru, est: ChildBounds, rule: str, priorities, feas_tol):
+        self.est, self.rule, self.priorities, self.feas_tol = est, rule, priorities, feas_tol
+        self.warm_row = None
+        self.gr, self.gp = red.group_rows, red.group_ptr
+        self.row_group = np.repeat(np.arange(self.gp.size - 1), np.diff(self.gp))
+        self.Ag = np.ascontiguousarray(prob.A[self.gr])
+        self.Lg, self.Ug = L[self.gr], U[self.gr]
+        self.can_hold = (self.Lg < np.inf) & (self.Ug > -np.inf)
+        lo_only = np.isfinite(prob.l[self.gr]) & ~np.isfinite(prob.u[self.gr])
+        up_only = ~np.isfinite(prob.l[self.gr]) & np.isfinite(prob.u[self.gr])
+        self.excludable = lo_only | up_only
+        # bounds of an excluded row (the closed complement of the row's one-sided constraint)
+        self.ex_l = np.where(lo_only, rl[self.gr], self.Ug)
+        self.ex_u = np.where(lo_only, self.Lg, ru[self.gr])
+        self.all_rows = np.arange(self.gr.size)
+
+    def row_violation(self, x: np.ndarray) -> np.ndarray:
+        """(n_group_rows,) violation of each kept group row at x (n,), in the problem's units."""
+        a = self.Ag @ x
+        return np.maximum(np.maximum(self.Lg - a, a - self.Ug), 0.0)
+
+    def group_violation(self, x: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+        """(n_kept_groups,) violation of each free group at x (min over its rows); 0 when fixed."""
+        v = self.row_violation(x)
+        gv = np.minimum.reduceat(v, self.gp[:-1]) if v.size else np.zeros(0)
+        gv[self.row_group[fixed]] = 0.0
+        return gv
+
+    def children(self, fixed, excluded, order) -> list:
+        """The (fixed, excluded) children of branching on the rows `order` of one group."""
+        out = []
+        for i, j in enumerate(order):
+            ex = order[:i][self.excludable[order[:i]]]
+            ex = np.concatenate([excluded, ex]) if ex.size else excluded
+            out.append((np.append(fixed, j), ex))
+        return out
+
+    def order(self, g: int, x) -> np.ndarray:
+        """Rows (indices into group_rows) of kept group g, warm side first, then least violated."""
+        idx = np.arange(self.gp[g], self.gp[g + 1])
+        idx = idx[self.can_hold[idx]]
+        if x is None:
+            v = np.zeros(idx.size)
+        else:
+            a = self.Ag[idx] @ x
+            v = np.maximum(np.maximum(self.Lg[idx] - a, a - self.Ug[idx]), 0.0)
+        not_warm = np.ones(idx.size)
+        if self.warm_row is not None and self.warm_row[g] >= 0:
+            not_warm[idx == self.warm_row[g]] = 0.0
+        return idx[np.lexsort((v, not_warm))]
+
+    def candidates(self, gv, has_incumbent: bool):
+        """Violated groups branching may pick: all, or (priorities, no incumbent yet) those of
+        the lowest priority among them. Returns the violation with the others zeroed."""
+        if self.priorities is None or has_incumbent:
+            return gv
+        violated = gv > self.feas_tol
+        if not violated.any():
+            return gv
+        top = self.priorities[violated].min()
+        return np.where(violated & (self.priorities == top), gv, 0.0)
+
+    def branch(self, prob, fixed, excluded, x, gv, key, has_incumbent, l=None, u=None, z=None) -> list:
+        """Children ((fixed, excluded), key) of the node, preferred first (see module docstring).
+
+        With P ≻ 0 and multipliers z, each child's key is raised to the closed-form bound of
+        `bnb.bounds.ChildBounds`, and `rule="bound_gain"` picks the group whose worst child
+        gains most (ties and the P ⪰ 0 case: most violated).
+        """
+        est = self.est
+        d = x0 = None
+        if est.ok and z is not None:
+            d, x0 = est.parent(prob.q, l, u, prob.lb, prob.ub, z)
+            d += prob.const
+        gv = self.candidates(gv, has_incumbent)
+        g = int(np.argmax(gv))
+        if x0 is not None and self.rule == "bound_gain":
+            gain = est.gain(x0, self.all_rows, self.Lg, self.Ug)
+            score = np.minimum.reduceat(gain, self.gp[:-1])
+            score[gv <= self.feas_tol] = -1.0
+            if score.max() > 0.0:
+                g = int(np.argmax(score))
+        order = self.order(g, x)
+        children = self.children(fixed, excluded, order)
+        if x0 is None:
+            return [(c, key) for c in children]
+        fix_gain = est.gain(x0, order, self.Lg[order], self.Ug[order])
+        ex_gain = est.gain(x0, order, self.ex_l[order], self.ex_u[order])
+        ex_gain[~self.excludable[order]] = 0.0
+        best_ex = np.concatenate([[0.0], np.maximum.accumulate(ex_gain)[:-1]])
+        keys = np.maximum(key, d + np.maximum(fix_gain, best_ex))
+        return [(c, float(k)) for c, k in zip(children, keys, strict=True)]
