@@ -107,6 +107,7 @@ class NodeStages:
                 continue
             pol = self._polish_node(l, u, rows, (res.x, res.z))
             if pol is not None:
+                self.node_polishes += 1
                 return pol
             z = res.z[: prob.m]
             if proves_infeasible(prob.A, l, u, prob.lb, prob.ub, z):
@@ -162,10 +163,21 @@ class NodeStages:
         return bound
 
     def _polish_node(self, l, u, rows, warm) -> QPResult | None:
-        """The node QP over `rows` solved exactly by the active-set polish from warm (x, z), or
-        None when the polish does not converge (see `bnb.polish`; singular systems give up)."""
+        """The node QP over `rows` solved exactly from warm (x, z) (or cold, warm None): by the
+        dual active-set method when P ≻ 0, else, or when that gives no solution, by the polish
+        (`bnb.polish`; singular systems give up); None when neither solves it. Proves nothing:
+        the nodes of the search go through `_dual_active_set`, which prunes."""
         prob, n, m = self.prob, self.prob.n, self.prob.m
         t = time.perf_counter()
+        if self.das is not None:
+            basis = warm.basis if isinstance(warm, Warm) else None
+            out = self.das.solve(l, u, prob.lb, prob.ub, rows, None if warm is None else warm[1], basis)
+            if out.status is ActiveSetStatus.SOLVED or warm is None:
+                self.polish_time += time.perf_counter() - t
+                ok = out.status is ActiveSetStatus.SOLVED
+                return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0) if ok else None
+        if warm is None:
+            return None
         G = np.vstack([prob.A[rows], np.eye(n)])
         GL, GU = np.concatenate([l[rows], prob.lb]), np.concatenate([u[rows], prob.ub])
         z0 = np.concatenate([warm[1][rows], warm[1][m:]])
@@ -173,7 +185,6 @@ class NodeStages:
         self.polish_time += time.perf_counter() - t
         if pol is None:
             return None
-        self.node_polishes += 1
         z = np.zeros(m + n)
         z[rows] = pol.z[: rows.size]
         z[m:] = pol.z[rows.size :]

@@ -15,7 +15,7 @@ import numpy as np
 from .bounds import ChildBounds, proves_infeasible
 from .branching import Branching, argmin_per_group
 from .dive import LinkedDive
-from .dual_active_set import DualActiveSet
+from .dual_active_set import ActiveSetStatus, DualActiveSet
 from .node_stages import NodeStages, Outcome, Warm
 from .polish import polish
 from .presolve import Reduced
@@ -150,13 +150,12 @@ class Tree(LinkedDive, NodeStages):
         """Solve the QP with every preferred side fixed; a feasible result seeds the incumbent."""
         fixed = warm_row[warm_row >= 0]
         l, u = self._bounds(fixed)
-        # a heuristic: a medium run only
-        res = self._qp(l, u, None, max_iter=self.second_stage, rows=self._active(fixed))
+        res = self._heuristic_qp(l, u, self._active(fixed), None)
         if res.status is not QPStatus.SOLVED:
             return None
         self._leaf_or_branch(fixed, _EMPTY, res, t0, branch=False)
         self.warm_value = self.incumbent if self.has_incumbent else None
-        return res.x, res.z
+        return Warm(res.x, res.z)
 
     def try_points(self, points: list, warm, t0: float) -> None:
         """Primal heuristic: for each point (n,), fix every group at its least violated row there
@@ -174,10 +173,24 @@ class Tree(LinkedDive, NodeStages):
             if not self.can_hold[fixed].all():
                 continue
             l, u = self._bounds(fixed)
-            res = self._qp(l, u, warm, max_iter=self.second_stage, rows=self._active(fixed))
+            res = self._heuristic_qp(l, u, self._active(fixed), warm)
             if res.status is QPStatus.SOLVED:
                 self.leaves += 1
                 self._accept(fixed, _EMPTY, res, t0)
+
+    def _heuristic_qp(self, l, u, rows, warm) -> QPResult:
+        """A heuristic's relaxation: the dual active-set method from warm (a ray ends it: the
+        heuristic skips the point, it proves nothing), else the polish, else a medium ProxQP run."""
+        if self.das is not None:
+            prob = self.prob
+            basis = warm.basis if isinstance(warm, Warm) else None
+            out = self.das.solve(l, u, prob.lb, prob.ub, rows, None if warm is None else warm[1], basis)
+            if out.status is ActiveSetStatus.SOLVED:
+                return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0)
+            if out.status is ActiveSetStatus.INFEASIBLE:
+                return QPResult(QPStatus.INFEASIBLE, out.x, out.z, 0, 0.0)
+        res = self._polish_node(l, u, rows, warm) if warm is not None and self.das is None else None
+        return res if res is not None else self._qp(l, u, warm, max_iter=self.second_stage, rows=rows)
 
     def process(self, node: tuple, warm, key: float, t0: float) -> Outcome:
         """Solve the node's relaxation; prune it, record a leaf, or return its children.
@@ -206,6 +219,7 @@ class Tree(LinkedDive, NodeStages):
                 res, basis = QPResult(QPStatus.SOLVED, got.x, got.z, 0, 0.0), got.basis
         elif warm is not None:
             res = self._polish_node(l, u, rows, warm)
+            self.node_polishes += res is not None
         if res is None:
             res = self._proxqp_stages(l, u, rows, warm, key)
             if isinstance(res, Outcome):
