@@ -94,6 +94,9 @@ class DualActiveSet:
         Ci = solve_triangular(C, np.eye(n), lower=True)  # shape: (n, n), C⁻¹
         self.Y = np.ascontiguousarray(np.vstack([A, np.eye(n)]) @ Ci.T)  # shape: (m + n, n)
         self.norms = np.sqrt((self.Y * self.Y).sum(1))
+        # both sides of every row as "≤" rows: +Yᵢ w ≤ Uᵢ (first m + n), −Yᵢ w ≤ −Lᵢ (last m + n)
+        self.Y2 = np.vstack([self.Y, -self.Y])  # shape: (2 (m + n), n)
+        self.inv_norms2 = np.tile(1.0 / np.maximum(self.norms, 1e-300), 2)
         self.w0 = -(Ci @ q)
         self.Ct_inv = np.ascontiguousarray(Ci.T)  # x = C⁻ᵀ w
         self.box = np.arange(m, m + n)
@@ -121,7 +124,9 @@ class DualActiveSet:
         """
         n = self.n
         idx = np.concatenate([rows, self.box])
-        Y = self.Y[idx]  # shape: (K, n)
+        K = idx.size
+        Y2 = self.Y2[np.concatenate([idx, idx + (self.m + n)])]  # shape: (2K, n), signed rows
+        Y = Y2[:K]
         lo = np.concatenate([l[rows], lb])
         hi = np.concatenate([u[rows], ub])
         if (lo == np.inf).any() or (hi == -np.inf).any():
@@ -129,21 +134,22 @@ class DualActiveSet:
         scale = 1.0 + np.abs(np.where(np.isfinite(lo), lo, 0.0)) + np.abs(np.where(np.isfinite(hi), hi, 0.0))
         limit = tol * scale
         nrm = self.norms[idx]
+        d2 = np.concatenate([hi, -lo])  # right-hand sides of the signed rows
+        c2 = d2 + np.concatenate([limit, limit])
+        inv2 = self.inv_norms2[np.concatenate([idx, idx + (self.m + n)])]
         st = _State(n, self.w0)
         if not (warm_basis is not None and st.resume(warm_basis, idx, lo, hi)) and warm_z is not None:
             st.start(Y, lo, hi, warm_z[idx])
         steps = 0
         while True:
-            v = Y @ st.w
-            above, below = v - hi, lo - v
-            viol = np.maximum(above, below)
-            bad = viol > limit
-            if not bad.any():
+            # the signed row whose violation beyond the tolerance is largest per unit of ‖Yᵢ‖
+            score = (Y2 @ st.w - c2) * inv2
+            p2 = int(np.argmax(score))
+            if not score[p2] > 0.0:
                 return self._finish(st, Y, lo, hi, limit, idx, steps)
-            p = int(np.argmax(np.where(bad, viol / nrm, -np.inf)))
-            s_p = 1.0 if above[p] > 0 else -1.0
-            d_p = hi[p] if s_p > 0 else -lo[p]
-            n_p = s_p * Y[p]
+            p, s_p = (p2, 1.0) if p2 < K else (p2 - K, -1.0)
+            d_p = float(d2[p2])
+            n_p = Y2[p2]
             u_p = 0.0
             while True:
                 steps += 1
@@ -297,17 +303,21 @@ class _State:
         return True
 
     def project(self, n_p):
-        """(h = Qᵀn_p, z = n_p − Q h, ‖z‖), with one reorthogonalisation."""
+        """(h = Qᵀn_p, z = n_p − Q h, ‖z‖), reorthogonalised once when the first pass cancels
+        more than half of ‖n_p‖²."""
         k = self.k
         if k == 0:
             return np.zeros(0), n_p.copy(), float(np.sqrt(n_p @ n_p))
         Q = self.Q[:, :k]
         h = Q.T @ n_p
         z = n_p - Q @ h
-        h2 = Q.T @ z
-        z -= Q @ h2
-        h += h2
-        return h, z, float(np.sqrt(z @ z))
+        zz = float(z @ z)
+        if zz < 0.5 * float(n_p @ n_p):  # cancellation: orthogonalise again ("twice is enough")
+            h2 = Q.T @ z
+            z -= Q @ h2
+            h += h2
+            zz = float(z @ z)
+        return h, z, zz**0.5
 
     def solve_r(self, h):
         return blas.dtrsv(self.R[: self.k, : self.k], h) if self.k else h
