@@ -1,4 +1,4 @@
-"""bnb: a small branch-and-bound for disjunctive QPs over warm-started ProxQP relaxations.
+"""bnb: a small branch-and-bound for disjunctive QPs: dual active-set and warm-started ProxQP relaxations.
 
     minimise ½ xᵀPx + qᵀx + const  s.t.  lb ≤ x ≤ ub,  l ≤ A x ≤ u on rows in no group,
     and for every group at least one of its rows holds.

@@ -3,15 +3,19 @@
 A node fixes one row for some groups (and excludes the rows tried before it in those groups, see
 `bnb.tree`). Its relaxation enforces the always-on rows and the fixed rows and relaxes the rows of
 free groups to loose finite bounds (the box's range of A_r x, padded), which the box implies, so
-the relaxation is solved over the other rows only. It is solved exactly by an active-set polish
-from the parent's primal-dual point when that converges, else by ProxQP warm-started from it, and
-bounded below by the Lagrangian bound of `bnb.bounds` (valid for inexact solutions). A relaxation
+the relaxation is solved over the other rows only. It is solved exactly by the dual active-set
+method of `bnb.dual_active_set` (P ≻ 0), resumed from the parent's active set, which also proves
+infeasible children by a Farkas ray and stops once its dual bound passes the incumbent (both
+verified before a node is pruned); where it gives no verified answer (semidefinite P, numerical
+trouble), by ProxQP warm-started from the parent's primal-dual point, bounded below by the
+Lagrangian bound of `bnb.bounds` (valid for inexact solutions). A relaxation
 whose point satisfies every free group (violation ≤ feas_tol in the problem's units) is a feasible
 leaf: its sides are fixed and the QP is polished to round-off to become an incumbent. Otherwise
 the search branches on the most violated free group (violation of a group = min over its rows),
 one child per row, warm side first, then least violated first. Depth-first until the first
 incumbent, then best bound (or a hybrid with dives, or depth-first). After the root, a cheap
-heuristic tries the sides at the box centre and halfway to the root's point.
+heuristic tries the sides at the box centre and halfway to the root's point, and with `bnb.Links`
+the linked dive (`bnb.dive`) looks for a first plan family by family.
 """
 
 from __future__ import annotations
@@ -93,6 +97,7 @@ def solve(
     dive_qp_limit: int = 8,
     dive_after: int = 0,
     clock=time.perf_counter,
+    active_set: bool = True,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -147,6 +152,10 @@ def solve(
             wall time); ``time.thread_time`` counts this thread's CPU time only, so that a
             limited search does the same work on a loaded machine as on an idle one.
             `Solution.time` is wall time either way.
+        active_set: settle node relaxations by the dual active-set method first (P ≻ 0);
+            False solves them with the polish and the warm-started ProxQP stages only, an
+            independent path to the same optima (slower: 1.0 against 0.46 ms per node on the
+            recorded dense-scene problems, `bench/results/bnb/nodes.md`).
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
@@ -189,6 +198,7 @@ def solve(
             dive_qp_limit=dive_qp_limit,
             dive_after=dive_after,
             clock=clock,
+            active_set=active_set,
         )
 
 
@@ -225,6 +235,7 @@ def _solve(
     dive_qp_limit=8,
     dive_after=0,
     clock=time.perf_counter,
+    active_set=True,
 ):
     t0 = time.perf_counter()
     start = clock()
@@ -247,6 +258,7 @@ def _solve(
         eps_abs=qp_eps_abs,
         max_iter=qp_max_iter,
         priorities=None if priorities is None else priorities[red.group_ids],
+        active_set=active_set,
     )
     tree.clock = clock
     tree.deadline = start + time_limit

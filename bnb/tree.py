@@ -40,6 +40,7 @@ class Tree(LinkedDive, NodeStages):
         max_iter,
         branching="most_violated",
         priorities=None,
+        active_set=True,
     ):
         self.prob, self.red, self.feas_tol, self.gap_tol = prob, red, feas_tol, gap_tol
         amin, amax = row_ranges(prob.A, prob.lb, prob.ub)
@@ -64,7 +65,7 @@ class Tree(LinkedDive, NodeStages):
         self.is_always[ar] = True
         self.G = np.vstack([prob.A, np.eye(prob.n)])
         self.das = None  # the dual active-set method needs P ≻ 0; else the polish settles nodes
-        if self.est.ok:
+        if self.est.ok and active_set:
             try:
                 self.das = DualActiveSet(P, prob.q, prob.A)
             except np.linalg.LinAlgError:

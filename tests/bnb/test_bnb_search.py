@@ -90,6 +90,7 @@ def test_warm_sides_presolve_and_selection_never_change_the_optimum(prob, data):
         dict(node_selection="hybrid"),
         dict(branching="most_violated"),
         dict(heuristics=False),
+        dict(active_set=False),
         dict(warm_sides=warm, presolve=False, node_selection="depth_first"),
     ):
         sol = bnb.solve(prob, **kw)
