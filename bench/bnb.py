@@ -50,6 +50,7 @@ from bnb_instances import mpc_instance  # noqa: E402
 from bnb_references import daqp_big_m, gurobi_big_m, scip_big_m  # noqa: E402
 
 import bnb  # noqa: E402
+from bench._machine import cpu_name  # noqa: E402
 
 SHIFT = 0.010  # s, shift of the geometric mean
 REL = 1e-6
@@ -227,14 +228,7 @@ def header() -> dict:
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_name()
     return dict(
         date=datetime.datetime.now().isoformat(timespec="seconds"),
         commit=commit,

@@ -37,7 +37,6 @@ import importlib  # noqa: E402
 import importlib.util  # noqa: E402
 import io  # noqa: E402
 import math  # noqa: E402
-import platform  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tarfile  # noqa: E402
@@ -53,6 +52,7 @@ sys.path.insert(0, str(_ROOT))
 import numpy as np  # noqa: E402
 
 import bnb  # noqa: E402
+from bench._machine import cpu_name  # noqa: E402
 
 REL = 1e-6
 _FINISHED = ("OPTIMAL", "INFEASIBLE", "UNBOUNDED")
@@ -197,14 +197,7 @@ def agreement(new: list[dict], base: list[dict], names: list[str]) -> list[str]:
 
 
 def header(base_rev: str | None) -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_name()
     dirty = " (uncommitted changes)" if _git("status", "--porcelain", "bnb") else ""
     text = f"{datetime.date.today().isoformat()}, {cpu}, {os.cpu_count()} cores, one BLAS thread. "
     text += f"new: this tree at {_git('rev-parse', '--short', 'HEAD')}{dirty}"

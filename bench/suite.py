@@ -49,6 +49,7 @@ jax.config.update("jax_platforms", "cpu")
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import jvo  # noqa: E402
+from bench._machine import cpu_name  # noqa: E402
 from jvo import metrics  # noqa: E402
 from jvo.cli.study import parse_assignment  # noqa: E402
 from jvo.plans import PlanStatus  # noqa: E402
@@ -285,14 +286,7 @@ def _meta(argv: list[str]) -> dict:
         ).stdout.strip()
     except OSError:
         commit, dirty = "", ""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_name()
     return {
         "jvo": jvo.__version__,
         "date": datetime.datetime.now().isoformat(timespec="seconds"),

@@ -173,3 +173,17 @@ def random_small(
     lb = None if box is None else np.full(n, -box)
     ub = None if box is None else np.full(n, box)
     return bnb.DisjunctiveQP(P, q, A, l, u, groups, lb, ub, rng.normal())
+
+
+def small_from_seed(seed: int, box: float, psd: bool) -> bnb.DisjunctiveQP:
+    """A `random_small` problem whose sizes come from ``seed`` (1–5 variables, 1–4 groups of 1–3
+    rows, 0–3 always-on rows) rather than from hypothesis, which favours the trivial corner
+    (n = 1, no groups) when shrinking is not needed."""
+    rng = np.random.default_rng(seed)
+    n, ng, rpg, na = (
+        int(rng.integers(1, 6)),
+        int(rng.integers(1, 5)),
+        int(rng.integers(1, 4)),
+        int(rng.integers(0, 4)),
+    )
+    return random_small(rng, n, ng, rpg, na, box=box, psd=psd)

@@ -5,23 +5,14 @@ import math
 
 import numpy as np
 import pytest
-from bnb_instances import random_small
+from bnb_instances import small_from_seed
 from bnb_references import brute_force
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import bnb
 
-
-def _small(seed: int, box: float, psd: bool) -> bnb.DisjunctiveQP:
-    rng = np.random.default_rng(seed)
-    n, ng, rpg, na = (
-        int(rng.integers(1, 6)),
-        int(rng.integers(1, 5)),
-        int(rng.integers(1, 4)),
-        int(rng.integers(0, 4)),
-    )
-    return random_small(rng, n, ng, rpg, na, box=box, psd=psd)
+_small = small_from_seed
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bnb_instances import mpc_instance, random_small
+from bnb_instances import mpc_instance, random_small, small_from_seed
 from bnb_references import brute_force, fixed_sides_qp
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
@@ -37,17 +37,7 @@ def _check_against_brute(prob, **kw):
     return sol, ref
 
 
-def _small(seed: int, box: float, psd: bool) -> bnb.DisjunctiveQP:
-    # sizes from the seed rather than from hypothesis, which favours the trivial corner (n = 1, no
-    # groups) when shrinking is not needed
-    rng = np.random.default_rng(seed)
-    n, ng, rpg, na = (
-        int(rng.integers(1, 6)),
-        int(rng.integers(1, 5)),
-        int(rng.integers(1, 4)),
-        int(rng.integers(0, 4)),
-    )
-    return random_small(rng, n, ng, rpg, na, box=box, psd=psd)
+_small = small_from_seed
 
 
 small_problems = st.builds(
