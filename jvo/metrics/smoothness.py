@@ -90,14 +90,16 @@ def command_smoothness(commands, v0, tau: float, u_max: float) -> dict:
     out = {}
     for name, u in (("raw", raw), ("tracked", tracked)):
         out[name] = {
-            "mean_squared_jerk": _num(mean_squared_jerk(u, tau)),
-            "total_variation": _num(total_variation(u).mean()) if len(u) else None,
+            "mean_squared_jerk": finite_or_none(mean_squared_jerk(u, tau)),
+            "total_variation": finite_or_none(total_variation(u).mean()) if len(u) else None,
         }
-    out["tracked"]["lag_rms"] = _num(np.sqrt(np.mean(np.sum(lag * lag, axis=-1))))
+    out["tracked"]["lag_rms"] = finite_or_none(np.sqrt(np.mean(np.sum(lag * lag, axis=-1))))
     return out
 
 
-def _num(x) -> float | None:
-    """A finite float, or None (JSON null) for NaN / inf."""
+def finite_or_none(x) -> float | None:
+    """``x`` as a finite float, or None (JSON null) for None, NaN and inf."""
+    if x is None:
+        return None
     x = float(x)
     return x if math.isfinite(x) else None

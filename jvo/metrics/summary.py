@@ -17,7 +17,7 @@ import numpy as np
 from .._errors import ScenarioError, StateError
 from .continuous import obstacle_clearance, pairwise_min_distance
 from .progress import arrival, deadlocks, path_length_ratio, path_lengths
-from .smoothness import _num, command_smoothness, mean_squared_jerk, total_variation
+from .smoothness import command_smoothness, finite_or_none, mean_squared_jerk, total_variation
 
 __all__ = ["format_summary", "summarize"]
 
@@ -54,14 +54,18 @@ def _stats_ms(seconds: np.ndarray) -> dict:
     ms = 1e3 * np.asarray(seconds, dtype=np.float64).ravel()
     if ms.size == 0:
         return {"median": None, "p90": None, "max": None}
-    return {"median": _num(np.median(ms)), "p90": _num(np.percentile(ms, 90)), "max": _num(ms.max())}
+    return {
+        "median": finite_or_none(np.median(ms)),
+        "p90": finite_or_none(np.percentile(ms, 90)),
+        "max": finite_or_none(ms.max()),
+    }
 
 
 def _count_stats(counts: np.ndarray) -> dict:
     c = np.asarray(counts).ravel()
     if c.size == 0:
         return {"mean": None, "max": None}
-    return {"mean": _num(c.mean()), "max": int(c.max())}
+    return {"mean": finite_or_none(c.mean()), "max": int(c.max())}
 
 
 def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
@@ -111,35 +115,35 @@ def summarize(run, scenario=None, *, u_max: float | None = None) -> dict:
         "n_agents": int(n),
         "n_steps": int(n_steps),
         "duration_s": float(n_steps * tau),
-        "min_distance": _num(pairs.distance),
+        "min_distance": finite_or_none(pairs.distance),
         "min_distance_pair": list(pairs.pair) if pairs.pair else None,
-        "min_distance_time_s": _num(pairs.time),
-        "min_gap": _num(pairs.gap),
-        "min_obstacle_clearance": _num(clear.min()) if clear is not None else None,
-        "obstacle_clearances": [_num(c) for c in clear.min(axis=0)] if clear is not None else None,
+        "min_distance_time_s": finite_or_none(pairs.time),
+        "min_gap": finite_or_none(pairs.gap),
+        "min_obstacle_clearance": finite_or_none(clear.min()) if clear is not None else None,
+        "obstacle_clearances": [finite_or_none(c) for c in clear.min(axis=0)] if clear is not None else None,
         "collisions": int(collisions),
         "agent_collisions": int(pairs.collisions),
         "obstacle_collisions": obstacle_hits,
         "reached_agents": [bool(x) for x in arr.reached],
         "stayed_agents": [bool(x) for x in arr.stayed],
-        "time_to_goal_s": [_num(x) for x in arr.time_to_goal],
-        "final_goal_error_m": [_num(x) for x in arr.final_error],
-        "settle_error_m": [_num(x) for x in arr.settle_error],
+        "time_to_goal_s": [finite_or_none(x) for x in arr.time_to_goal],
+        "final_goal_error_m": [finite_or_none(x) for x in arr.final_error],
+        "settle_error_m": [finite_or_none(x) for x in arr.settle_error],
         "deadlocked_agents": [bool(x) for x in stuck.deadlocked],
         "deadlock_time_s": [float(x) for x in stuck.time_s],
         "n_deadlocked": int(stuck.deadlocked.sum()),
-        "mean_squared_jerk": _num(mean_squared_jerk(inputs, tau)),
-        "total_variation": _num(total_variation(inputs).mean()) if n_steps else None,
-        "path_length_ratio": _num(np.nanmean(ratio)) if np.isfinite(ratio).any() else None,
-        "path_length_m": [_num(x) for x in path_lengths(states)],
+        "mean_squared_jerk": finite_or_none(mean_squared_jerk(inputs, tau)),
+        "total_variation": finite_or_none(total_variation(inputs).mean()) if n_steps else None,
+        "path_length_ratio": finite_or_none(np.nanmean(ratio)) if np.isfinite(ratio).any() else None,
+        "path_length_m": [finite_or_none(x) for x in path_lengths(states)],
         "solve_time_ms": _stats_ms(run.solve_time),
         "nodes": _count_stats(run.nodes),
         "qp_solves": _count_stats(run.qp_solves),
         "soft_steps": int(soft.sum()),
-        "soft_fraction": _num(soft.mean()) if soft.size else 0.0,
-        "max_slack": _num(np.max(run.max_slack)) if np.size(run.max_slack) else 0.0,
+        "soft_fraction": finite_or_none(soft.mean()) if soft.size else 0.0,
+        "max_slack": finite_or_none(np.max(run.max_slack)) if np.size(run.max_slack) else 0.0,
         "max_first_step_slack": (
-            _num(np.max(run.first_slack))
+            finite_or_none(np.max(run.first_slack))
             if getattr(run, "first_slack", None) is not None and np.size(run.first_slack)
             else None
         ),

@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 
 from .._errors import JvoError
 from .figures import trajectories
-from .layers import _agent, _new_ax, _Saver
+from .layers import Saver, check_agent, new_axes
 
 __all__ = ["compare_profile", "compare_solve_times", "compare_trajectories", "save_comparison"]
 
@@ -74,7 +74,7 @@ def compare_profile(runs, agent: int = 0, kind: str = "velocity", axes=None):
     axes = np.asarray(axes, dtype=object).ravel()
     unit = "m/s" if kind == "velocity" else "m/s$^2$"
     for label, run in dict(runs).items():
-        i = _agent(run, agent)
+        i = check_agent(run, agent)
         if kind == "velocity":
             y, t = np.asarray(run.states)[:, i, 2:4], run.times
             for c in range(2):
@@ -94,7 +94,7 @@ def compare_profile(runs, agent: int = 0, kind: str = "velocity", axes=None):
 def compare_solve_times(runs, ax=None):
     """Per-step computing time per agent [ms] of several planners: median over agents, min-max
     range shaded (the paper's "computing time per agent using VO and our method"), log scale."""
-    ax = _new_ax(ax)
+    ax = new_axes(ax)
     for label, run in dict(runs).items():
         ms = 1e3 * np.asarray(run.solve_time, dtype=float)
         if not ms.size:
@@ -118,7 +118,7 @@ def save_comparison(runs, out_dir: str | Path, agent: int = 0, dpi: int = 120) -
     (agent ``agent``), ``compare_solve_times.png``. Returns the paths in that order.
     """
     runs = dict(runs)
-    save = _Saver(out_dir, dpi)
+    save = Saver(out_dir, dpi)
 
     fig = Figure(figsize=(4 * len(runs), 4.2), layout="constrained")
     compare_trajectories(runs, fig.subplots(1, len(runs), squeeze=False))

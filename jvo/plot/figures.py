@@ -11,7 +11,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .interaction import interaction_times, snapshots
-from .layers import _agent, _discs, _finish_map, _new_ax, _Saver, agent_colors, obstacles
+from .layers import Saver, agent_colors, check_agent, draw_discs, finish_map, new_axes, obstacles
 
 __all__ = ["input_profile", "save_figures", "solve_times", "trajectories", "velocity_profile"]
 
@@ -27,7 +27,7 @@ def trajectories(run, ax=None, *, discs: bool = True, title: str | None = None):
         discs: draw each agent's disc (radius ``run.radii``) at its final position.
         title: axes title (default: the scenario name of ``run.info``).
     """
-    ax = _new_ax(ax)
+    ax = new_axes(ax)
     pos = np.asarray(run.states)[:, :, :2]
     colors = agent_colors(run.n_agents)
     obstacles(run.obstacles, ax)
@@ -45,14 +45,14 @@ def trajectories(run, ax=None, *, discs: bool = True, title: str | None = None):
     )
     ax.scatter(run.goals[:, 0], run.goals[:, 1], c=colors, marker="x", s=30, zorder=3, label="goal")
     if discs:
-        _discs(ax, pos[-1], np.asarray(run.radii), colors, alpha=0.6, zorder=4)
-    return _finish_map(ax, title if title is not None else run.info.get("scenario", "trajectories"))
+        draw_discs(ax, pos[-1], np.asarray(run.radii), colors, alpha=0.6, zorder=4)
+    return finish_map(ax, title if title is not None else run.info.get("scenario", "trajectories"))
 
 
 def velocity_profile(run, agent: int = 0, ax=None):
     """vx, vy and speed [m/s] of one agent vs time [s], and its velocity commands (dashed)."""
-    ax = _new_ax(ax)
-    i = _agent(run, agent)
+    ax = new_axes(ax)
+    i = check_agent(run, agent)
     v = np.asarray(run.states)[:, i, 2:4]
     t = run.times
     ax.plot(t, v[:, 0], label="$v_x$")
@@ -71,8 +71,8 @@ def velocity_profile(run, agent: int = 0, ax=None):
 
 def input_profile(run, agent: int = 0, ax=None):
     """Applied inputs ax, ay [m/s²] of one agent vs time [s] (held over each step)."""
-    ax = _new_ax(ax)
-    i = _agent(run, agent)
+    ax = new_axes(ax)
+    i = check_agent(run, agent)
     u = np.asarray(run.inputs)[:, i]
     t = run.times
     u_held = np.concatenate([u, u[-1:]]) if len(u) else np.zeros((1, 2))
@@ -87,7 +87,7 @@ def input_profile(run, agent: int = 0, ax=None):
 
 def solve_times(run, ax=None):
     """Per-step solve time [ms]: median over agents, with the min-max range over agents shaded."""
-    ax = _new_ax(ax)
+    ax = new_axes(ax)
     ms = 1e3 * np.asarray(run.solve_time, dtype=float)  # shape: (T, n)
     t = run.times[:-1]
     if ms.size:
@@ -110,7 +110,7 @@ def save_figures(run, out_dir: str | Path, agent: int = 0, dpi: int = 120) -> li
     Returns:
         The paths written, in that order, under ``out_dir`` (created if missing).
     """
-    save = _Saver(out_dir, dpi)
+    save = Saver(out_dir, dpi)
 
     fig = Figure(figsize=(6, 6), layout="constrained")
     trajectories(run, fig.add_subplot())

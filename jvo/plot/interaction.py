@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._errors import JvoError
-from .layers import _discs, agent_colors, obstacles
+from .layers import agent_colors, draw_discs, obstacles
 
 __all__ = ["interaction_times", "snapshots"]
 
@@ -120,7 +120,7 @@ def snapshots(run, times: Sequence[float], axes=None, *, trail: float = 1.0):
         seg = pos[max(0, k - n_trail) : k + 1]
         for i, col in enumerate(colors):
             ax.plot(seg[:, i, 0], seg[:, i, 1], color=col, linewidth=1.0, alpha=0.7)
-        _discs(ax, pos[k], radii, colors, alpha=0.9, zorder=4)
+        draw_discs(ax, pos[k], radii, colors, alpha=0.9, zorder=4)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal", adjustable="box")

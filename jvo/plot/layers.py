@@ -18,7 +18,8 @@ __all__ = ["agent_colors", "obstacles"]
 _OBSTACLE_STYLE = {"facecolor": "0.6", "edgecolor": "0.3", "linewidth": 0.8, "zorder": 1}
 
 
-def _new_ax(ax):
+def new_axes(ax):
+    """``ax`` itself, or a new figure's axes when it is None (pyplot is imported only then)."""
     if ax is not None:
         return ax
     import matplotlib.pyplot as plt  # only when the caller did not give an ax
@@ -34,7 +35,8 @@ def agent_colors(n: int) -> np.ndarray:
     return np.asarray([cmap(i % cmap.N) for i in range(n)])
 
 
-def _agent(run, agent: int) -> int:
+def check_agent(run, agent: int) -> int:
+    """``agent`` as an int index of ``run``'s agents, or a `JvoError` naming the valid range."""
     if not 0 <= agent < run.n_agents:
         raise JvoError(f"agent must be in [0, {run.n_agents}) for this run, got {agent}.")
     return int(agent)
@@ -42,7 +44,7 @@ def _agent(run, agent: int) -> int:
 
 def obstacles(polys: Sequence[np.ndarray], ax=None, **style):
     """Draw convex polygons (each (m, 2) [m]) as filled grey patches; ``style`` overrides them."""
-    ax = _new_ax(ax)
+    ax = new_axes(ax)
     if len(polys):
         patches = [Polygon(np.asarray(p, dtype=float), closed=True) for p in polys]
         ax.add_collection(PatchCollection(patches, **{**_OBSTACLE_STYLE, **style}))
@@ -51,13 +53,15 @@ def obstacles(polys: Sequence[np.ndarray], ax=None, **style):
     return ax
 
 
-def _discs(ax, centres: np.ndarray, radii: np.ndarray, colors: np.ndarray, **kw):
+def draw_discs(ax, centres: np.ndarray, radii: np.ndarray, colors: np.ndarray, **kw):
+    """Agents as discs on ``ax``: centres (n, 2) [m], radii (n,) [m], colors (n, 4) RGBA; ``kw``
+    goes to each `matplotlib.patches.Circle`. The data limits include the discs."""
     for c, r, col in zip(centres, radii, colors, strict=True):
         ax.add_patch(Circle(tuple(c), float(r), facecolor=col, edgecolor="k", linewidth=0.5, **kw))
     ax.update_datalim(np.concatenate([centres - radii[:, None], centres + radii[:, None]]))
 
 
-def _finish_map(ax, title: str):
+def finish_map(ax, title: str):
     """Equal axes in metres, fitted to the data, with a title."""
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
@@ -67,7 +71,7 @@ def _finish_map(ax, title: str):
     return ax
 
 
-class _Saver:
+class Saver:
     """Writes figures as PNGs under one folder (created if missing) and keeps their paths."""
 
     def __init__(self, out_dir, dpi: int):

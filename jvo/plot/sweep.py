@@ -14,7 +14,7 @@ from matplotlib.patches import Polygon
 from .._errors import JvoError
 from ..metrics import obstacle_clearance
 from ..obstacles import inflated_outline
-from .layers import _finish_map, _new_ax, obstacles
+from .layers import finish_map, new_axes, obstacles
 
 __all__ = ["paths_by_parameter", "save_paths_by_parameter"]
 
@@ -37,7 +37,7 @@ def paths_by_parameter(
         raise JvoError(
             f"paths_by_parameter needs one label per run, got {len(runs)} runs and {len(labels)} labels."
         )
-    ax = _new_ax(ax)
+    ax = new_axes(ax)
     first = runs[0]
     obstacles(first.obstacles, ax)
     if inflate and len(first.obstacles):
@@ -65,7 +65,7 @@ def paths_by_parameter(
     ax.scatter(pos0[:, 0], pos0[:, 1], facecolors="none", edgecolors="k", marker="o", s=30, zorder=3)
     ax.scatter(first.goals[:, 0], first.goals[:, 1], c="k", marker="x", s=30, zorder=3)
     ax.legend(loc="best", fontsize="small")
-    return _finish_map(ax, title if title is not None else first.info.get("scenario", "paths"))
+    return finish_map(ax, title if title is not None else first.info.get("scenario", "paths"))
 
 
 def save_paths_by_parameter(

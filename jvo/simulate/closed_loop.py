@@ -15,7 +15,8 @@ from .record import Run
 __all__ = ["noise_samples", "simulate"]
 
 
-def _check_steps(steps) -> int:
+def check_steps(steps) -> int:
+    """``steps`` as an int ≥ 1 (a whole number of control steps), or a `ParamsError` saying why not."""
     import numbers
 
     whole = (
@@ -54,7 +55,7 @@ def noise_samples(seed: int, steps: int, n: int, W: np.ndarray, P: np.ndarray):
     return zw @ _sqrtm_psd(W).T, ze @ _sqrtm_psd(P).T
 
 
-class _Recorder:
+class Recorder:
     """The arrays of one run being recorded, step by step (shared by `simulate` and `simulate_batch`)."""
 
     def __init__(self, scenario: Scenario, steps: int, model, record_plans: bool = False):
@@ -184,11 +185,11 @@ def simulate(
     W = params.W if W is None else np.asarray(W, dtype=np.float64)
     P = params.P if P is None else np.asarray(P, dtype=np.float64)
     n = scenario.n_agents
-    steps = _check_steps(steps)
+    steps = check_steps(steps)
     check_scenario(scenario, params, steps)
     w, e = noise_samples(seed, steps, n, W, P)
     planner.reset()
-    rec = _Recorder(scenario, steps, model, record_plans)
+    rec = Recorder(scenario, steps, model, record_plans)
     iterator = range(steps)
     if progress:
         from tqdm.auto import tqdm

@@ -10,7 +10,7 @@ import numpy as np
 from .._threads import single_threaded_blas
 from ..limits import check_scenario
 from ..scenarios import Scenario
-from .closed_loop import _check_steps, _Recorder, noise_samples
+from .closed_loop import Recorder, check_steps, noise_samples
 from .record import Run
 
 __all__ = ["can_lockstep", "lockstep_teams", "simulate_batch"]
@@ -160,7 +160,7 @@ def simulate_batch(
         )
     if len({id(p) for p in planners}) != B:
         raise ValueError("simulate_batch needs B distinct planner objects (each keeps its run's state).")
-    steps = _check_steps(steps)
+    steps = check_steps(steps)
     check_scenario(scenarios[0], planners[0].params, steps, runs=B)
     models = [p.params.model for p in planners]
     recs, noise = [], []
@@ -169,7 +169,7 @@ def simulate_batch(
         Pb = planner.params.P if P is None else np.asarray(P, dtype=np.float64)
         noise.append(noise_samples(seed, steps, scen.n_agents, Wb, Pb))
         planner.reset()
-        recs.append(_Recorder(scen, steps, model))
+        recs.append(Recorder(scen, steps, model))
     lockstep = can_lockstep(planners)
     iterator = range(steps)
     if progress:

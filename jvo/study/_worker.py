@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 
+from ..metrics.smoothness import finite_or_none
 from ..plans import PlanStatus
 
 __all__ = ["COLUMNS", "TIMING_COLUMNS", "run_task", "run_row"]
@@ -72,10 +73,6 @@ def _count(status: np.ndarray, test) -> int:
     return int(sum(c for name, c in zip(names, counts, strict=True) if test(PlanStatus(name))))
 
 
-def _num(x):
-    return None if x is None or not math.isfinite(float(x)) else float(x)
-
-
 def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
     """The result row of run ``b`` of ``task`` (SPEC §9 metrics from `jvo.metrics.summarize`)."""
     from .. import metrics
@@ -102,30 +99,30 @@ def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
         "safe": bool(m["safe"]),
         "reached": bool(m["reached"]),
         "collisions": int(m["collisions"]),
-        "min_distance": _num(m["min_distance"]),
-        "min_obstacle_clearance": _num(m["min_obstacle_clearance"]),
+        "min_distance": finite_or_none(m["min_distance"]),
+        "min_obstacle_clearance": finite_or_none(m["min_obstacle_clearance"]),
         "time_to_goal_max_s": max(ttg) if len(ttg) == m["n_agents"] else None,
         "time_to_goal_mean_s": float(np.mean(ttg)) if ttg else None,
         "settle_error_max_m": max(settle) if settle else None,
-        "mean_squared_jerk": _num(m["mean_squared_jerk"]),
-        "total_variation": _num(m["total_variation"]),
-        "path_length_ratio": _num(m["path_length_ratio"]),
+        "mean_squared_jerk": finite_or_none(m["mean_squared_jerk"]),
+        "total_variation": finite_or_none(m["total_variation"]),
+        "path_length_ratio": finite_or_none(m["path_length_ratio"]),
         "soft_steps": int(m["soft_steps"]),
-        "soft_fraction": _num(m["soft_fraction"]),
-        "max_slack": _num(m["max_slack"]),
+        "soft_fraction": finite_or_none(m["soft_fraction"]),
+        "max_slack": finite_or_none(m["max_slack"]),
         "max_first_step_slack": (
             None if m.get("max_first_step_slack") is None else float(m["max_first_step_slack"])
         ),  # inf: braked
-        "nodes_mean": _num(m["nodes"]["mean"]),
+        "nodes_mean": finite_or_none(m["nodes"]["mean"]),
         "nodes_max": int(m["nodes"]["max"] or 0),
-        "qp_solves_mean": _num(m["qp_solves"]["mean"]),
+        "qp_solves_mean": finite_or_none(m["qp_solves"]["mean"]),
         # agent-steps a limit (the time budget or a node limit) ended early
         "time_limited_steps": _count(status, lambda s: s.is_limited),
         "n_deadlocked": int(m["n_deadlocked"]),  # agents stuck away from their goals
-        "solve_ms_median": _num(np.median(ms)),
-        "solve_ms_p90": _num(np.percentile(ms, 90)),
-        "solve_ms_max": _num(ms.max()),
-        "solve_ms_mean": _num(ms.mean()),
+        "solve_ms_median": finite_or_none(np.median(ms)),
+        "solve_ms_p90": finite_or_none(np.percentile(ms, 90)),
+        "solve_ms_max": finite_or_none(ms.max()),
+        "solve_ms_mean": finite_or_none(ms.mean()),
         "wall_s": float(run.info.get("wall_time_s", math.nan)),
         "code_version": code_version,
     }
