@@ -40,8 +40,8 @@ def test_the_budget_deadline_is_set_on_the_chosen_clock(monkeypatch):
 
 
 def test_thread_time_does_not_count_time_the_thread_waits(monkeypatch):
-    """`time.thread_time`, the "cpu" clock: relaxations that sleep 20 ms each exhaust a 50 ms
-    wall limit, not a 50 ms CPU limit."""
+    """`time.thread_time`, the "cpu" clock: relaxations that sleep 20 ms each exhaust a 100 ms
+    wall limit, not a 100 ms CPU limit."""
     P = np.eye(6)
     q = -0.3 * np.where(np.arange(6) % 2 == 0, 1.0, -1.0)
     D = np.eye(6)[:-1] - np.eye(6, k=1)[:-1]
@@ -58,7 +58,9 @@ def test_thread_time_does_not_count_time_the_thread_waits(monkeypatch):
         return solve(self, *args, **kw)
 
     monkeypatch.setattr(bnb.relaxation.Relaxation, "solve", slow)
-    kw = dict(time_limit=0.05, heuristics=False)
+    # every node through ProxQP (the dual active set would settle them without a sleep):
+    # 14 relaxations, 0.3 s of sleep, about 10 ms of CPU
+    kw = dict(time_limit=0.1, heuristics=False, active_set=False)
     assert bnb.solve(prob, clock=time.thread_time, **kw).status is bnb.Status.OPTIMAL
     assert bnb.solve(prob, **kw).status is bnb.Status.TIME_LIMIT
 
