@@ -16,8 +16,9 @@ point (which becomes the incumbent, then polished like every leaf) and it never 
 bounds anything, so the branch-and-bound that follows stays exact whatever it found. It stops
 at its first feasible point, after ``qp_limit`` relaxations, or at the time limit, and it tries
 at most two rows per family (least violated first) before it backtracks: on recorded door and
-block-field problems whose plain search found no plan within 10 ms, it found one for 76–81 %
-of them within 8 relaxations (median 3), where wider backtracking only spent more.
+block-field problems whose plain search found no plan within 10 ms, it found one for 81 % (door)
+and 69 % (block field) of them within 8 relaxations (a mean of 4), where wider backtracking
+found no more and spent more.
 """
 
 from __future__ import annotations
