@@ -95,7 +95,6 @@ def solve(
     first_feasible: bool = False,
     links: Links | None = None,
     dive_qp_limit: int = 8,
-    dive_after: int = 0,
     clock=time.perf_counter,
     active_set: bool = True,
 ) -> Solution:
@@ -141,13 +140,11 @@ def solve(
         first_feasible: stop at the first feasible point with `Status.FEASIBLE` (a feasibility
             check: callers that only need to know whether some point exists, and one of them).
         links: families of groups that tend to choose the same row (`bnb.Links`, e.g. one
-            neighbour's groups over the prediction steps). When the search has no incumbent
-            after ``dive_after`` nodes, the linked dive of `bnb.dive` looks for a feasible
-            point, fixing a row in a whole family at a time. A heuristic: never changes the
+            neighbour's groups over the prediction steps). When the warm sides give no
+            incumbent, the linked dive of `bnb.dive` looks for a feasible point before the
+            search, fixing a row in a whole family at a time. A heuristic: never changes the
             optimum.
         dive_qp_limit: most relaxations the linked dive may solve (it runs once).
-        dive_after: nodes without an incumbent before the dive (0: before the search, right
-            after the warm sides).
         clock: the clock ``time_limit`` is counted on, a callable returning seconds (default
             wall time); ``time.thread_time`` counts this thread's CPU time only, so that a
             limited search does the same work on a loaded machine as on an idle one.
@@ -196,7 +193,6 @@ def solve(
             first_feasible=first_feasible,
             links=links,
             dive_qp_limit=dive_qp_limit,
-            dive_after=dive_after,
             clock=clock,
             active_set=active_set,
         )
@@ -233,7 +229,6 @@ def _solve(
     first_feasible,
     links=None,
     dive_qp_limit=8,
-    dive_after=0,
     clock=time.perf_counter,
     active_set=True,
 ):
@@ -277,11 +272,9 @@ def _solve(
     dive = None
     lower_dropped = math.inf  # bounds of nodes left unresolved
     status = None
-    linked = links is not None and dive_qp_limit > 0  # the linked dive is still to run
+    if links is not None and dive_qp_limit > 0 and not tree.has_incumbent:
+        tree.linked_dive(links, t0, dive_qp_limit)
     while stack or heap or dive is not None:
-        if linked and not tree.has_incumbent and tree.nodes >= dive_after:
-            linked = False
-            tree.linked_dive(links, t0, dive_qp_limit)
         if first_feasible and tree.has_incumbent:
             status = Status.FEASIBLE
             break
