@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .problem import cholesky_factors
+
 
 def _split(z: np.ndarray, l: np.ndarray, u: np.ndarray):
     zp = np.where(np.isfinite(u), np.maximum(z, 0.0), 0.0)
@@ -86,13 +88,11 @@ class ChildBounds:
         if not self.ok:
             return
         try:
-            self.chol = np.linalg.cholesky(P)
+            self.chol, Li, self.Pinv = cholesky_factors(P)  # Li = L⁻¹, so P⁻¹ = L⁻ᵀL⁻¹
         except np.linalg.LinAlgError:
             self.ok = False
             return
         self.G = np.vstack([A, np.eye(n)])
-        Li = np.linalg.solve(self.chol, np.eye(n))  # L⁻¹, so P⁻¹ = L⁻ᵀL⁻¹
-        self.Pinv = Li.T @ Li
         Ar = A[rows]
         Y = Li @ Ar.T  # L⁻¹ aᵀ, so w = ‖L⁻¹ a‖²
         self.w = (Y * Y).sum(0)

@@ -35,7 +35,9 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from scipy.linalg import blas, lapack, qr_delete, solve_triangular
+from scipy.linalg import blas, lapack, qr_delete
+
+from .problem import cholesky_factors
 
 
 class ActiveSetStatus(Enum):
@@ -90,8 +92,7 @@ class DualActiveSet:
     def __init__(self, P: np.ndarray, q: np.ndarray, A: np.ndarray):
         n, m = P.shape[0], A.shape[0]
         self.n, self.m = n, m
-        C = np.linalg.cholesky(P)
-        Ci = solve_triangular(C, np.eye(n), lower=True)  # shape: (n, n), C⁻¹
+        _, Ci, _ = cholesky_factors(P)  # Ci: (n, n), C⁻¹
         self.Y = np.ascontiguousarray(np.vstack([A, np.eye(n)]) @ Ci.T)  # shape: (m + n, n)
         self.norms = np.sqrt((self.Y * self.Y).sum(1))
         # both sides of every row as "≤" rows: +Yᵢ w ≤ Uᵢ (first m + n), −Yᵢ w ≤ −Lᵢ (last m + n)

@@ -175,7 +175,7 @@ class NodeStages:
             if out.status is ActiveSetStatus.SOLVED or warm is None:
                 self.polish_time += time.perf_counter() - t
                 ok = out.status is ActiveSetStatus.SOLVED
-                return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0) if ok else None
+                return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0, exact=True) if ok else None
         if warm is None:
             return None
         G = np.vstack([prob.A[rows], np.eye(n)])
@@ -188,7 +188,7 @@ class NodeStages:
         z = np.zeros(m + n)
         z[rows] = pol.z[: rows.size]
         z[m:] = pol.z[rows.size :]
-        return QPResult(QPStatus.SOLVED, pol.x, z, 0, 0.0)
+        return QPResult(QPStatus.SOLVED, pol.x, z, 0, 0.0, exact=True)
 
     def _gap_closed(self, x, bound: float) -> bool:
         """Whether a node's relaxed point x is near its optimum: its objective is within

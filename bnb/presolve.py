@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .problem import DisjunctiveQP, row_ranges
+from .problem import DisjunctiveQP
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ def identity(prob: DisjunctiveQP) -> Reduced:
 
 def presolve(prob: DisjunctiveQP) -> Reduced:
     """Reduce `prob` on its box (see module docstring)."""
-    amin, amax = row_ranges(prob.A, prob.lb, prob.ub)
+    amin, amax = prob.box_ranges
     everywhere = (prob.l <= amin) & (amax <= prob.u)
     # A row within round-off of its box's extreme is kept: the QP solver decides it with its own
     # tolerance (a row tight at the box corner must not be "proved" impossible by 1e-16).

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+import scipy.linalg
 
 from ._errors import BnBError
 
@@ -150,6 +151,31 @@ def _extreme_eigenvalues(data: bytes, n: int) -> tuple[float, float]:
     return float(eig[0]), float(eig[-1])
 
 
+@functools.lru_cache(maxsize=16)
+def _factors(data: bytes, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    P = np.frombuffer(data, dtype=np.float64).reshape(n, n)
+    C = np.linalg.cholesky(P)
+    Ci = scipy.linalg.solve_triangular(C, np.eye(n), lower=True)
+    out = (C, Ci, Ci.T @ Ci)
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
+def cholesky_factors(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(C, C⁻¹, P⁻¹), each (n, n) and read-only, of the positive definite (n, n) float64 P = C Cᵀ.
+
+    Cached by P's exact bytes (for n ≤ 256), like its eigenvalues: a planner's problems share
+    one P, so the factorisation runs once per distinct matrix. Raises
+    `numpy.linalg.LinAlgError` when P is not positive definite.
+    """
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    n = P.shape[0]
+    if n <= _EIG_CACHE_MAX_N:
+        return _factors(P.tobytes(), n)
+    return _factors.__wrapped__(P.tobytes(), n)
+
+
 def row_ranges(A: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Interval arithmetic: the smallest and largest value of A[r]·x over the box lb ≤ x ≤ ub.
 
@@ -275,6 +301,15 @@ class DisjunctiveQP:
     def n_groups(self) -> int:
         """Number of disjunction groups."""
         return len(self.group_ptr) - 1
+
+    @functools.cached_property
+    def box_ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        """(amin, amax), each (m,) and read-only: `row_ranges` of A over the box, computed once
+        (the presolve and the search both need them)."""
+        out = row_ranges(self.A, self.lb, self.ub)
+        for a in out:
+            a.flags.writeable = False
+        return out
 
     # -- evaluation ---------------------------------------------------------------------------
     def objective(self, x: np.ndarray) -> float:

@@ -40,13 +40,16 @@ class QPStatus(Enum):
 @dataclass(frozen=True, eq=False)
 class QPResult:
     """x (n,), z (m + n,) ProxQP multipliers (positive on upper, negative on lower bounds; the last
-    n for the box), the iteration count and the seconds spent inside ProxQP."""
+    n for the box), the iteration count and the seconds spent inside ProxQP. ``exact``: x solves
+    its relaxation to round-off (the dual active-set method's or the polish's point, not a
+    ProxQP iterate), so a leaf there needs no polish."""
 
     status: QPStatus
     x: np.ndarray
     z: np.ndarray
     iterations: int
     seconds: float
+    exact: bool = False
 
 
 class Relaxation:

@@ -262,7 +262,11 @@ def _solve(
         return tree.solution(Status.INFEASIBLE, t0, -math.inf, warm)
     warm_row = tree.map_warm(warm)
     root_warm = None
-    if warm_row is not None:
+    # With no warm side left to fix (no group kept, or none with a preference), the warm QP is
+    # the root relaxation itself: the root node solves it once, and its result counts as the warm
+    # sides' (`Stats.warm_sides_feasible`).
+    warm_is_root = warm_row is not None and not (warm_row >= 0).any()
+    if warm_row is not None and not warm_is_root:
         root_warm = tree.try_warm(warm_row, t0)
     seq = 0
     # open nodes: (key = lower bound, -depth, seq, node); a stack until the first incumbent
@@ -272,8 +276,11 @@ def _solve(
     dive = None
     lower_dropped = math.inf  # bounds of nodes left unresolved
     status = None
-    if links is not None and dive_qp_limit > 0 and not tree.has_incumbent:
-        tree.linked_dive(links, t0, dive_qp_limit)
+    dive_pending = links is not None and dive_qp_limit > 0
+    if dive_pending and not warm_is_root:
+        if not tree.has_incumbent:
+            tree.linked_dive(links, t0, dive_qp_limit)
+        dive_pending = False
     while stack or heap or dive is not None:
         if first_feasible and tree.has_incumbent:
             status = Status.FEASIBLE
@@ -302,6 +309,11 @@ def _solve(
             break
         if out.unresolved:
             lower_dropped = min(lower_dropped, key)
+        if node[0].size == 0 and warm_is_root:
+            tree.warm_value = tree.incumbent if tree.has_incumbent else None
+            if dive_pending and not tree.has_incumbent:
+                tree.linked_dive(links, t0, dive_qp_limit)
+            dive_pending = False
         if node[0].size == 0 and not tree.has_incumbent and heuristics and out.warm is not None:
             centre = tree.box_centre
             points = [] if centre is None else [centre, 0.5 * (centre + out.warm[0])]

@@ -19,7 +19,7 @@ from .dual_active_set import ActiveSetStatus, DualActiveSet
 from .node_stages import NodeStages, Outcome, Warm
 from .polish import polish
 from .presolve import Reduced
-from .problem import DisjunctiveQP, row_ranges
+from .problem import DisjunctiveQP
 from .relaxation import QPResult, QPStatus, Relaxation, lp_feasible, lp_unbounded
 from .solution import Solution, Stats, Status
 
@@ -43,7 +43,7 @@ class Tree(LinkedDive, NodeStages):
         active_set=True,
     ):
         self.prob, self.red, self.feas_tol, self.gap_tol = prob, red, feas_tol, gap_tol
-        amin, amax = row_ranges(prob.A, prob.lb, prob.ub)
+        amin, amax = prob.box_ranges
         width = np.where(np.isfinite(amax - amin), amax - amin, 0.0)
         pad = 1.0 + 0.1 * width
         rl, ru = amin - pad, amax + pad  # loose, implied by the box; ±inf only if the box is open
@@ -187,7 +187,7 @@ class Tree(LinkedDive, NodeStages):
             basis = warm.basis if isinstance(warm, Warm) else None
             out = self.das.solve(l, u, prob.lb, prob.ub, rows, None if warm is None else warm[1], basis)
             if out.status is ActiveSetStatus.SOLVED:
-                return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0)
+                return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0, exact=True)
             if out.status is ActiveSetStatus.INFEASIBLE:
                 return QPResult(QPStatus.INFEASIBLE, out.x, out.z, 0, 0.0)
         res = self._polish_node(l, u, rows, warm) if warm is not None and self.das is None else None
@@ -217,7 +217,7 @@ class Tree(LinkedDive, NodeStages):
             if isinstance(got, Outcome):
                 return got
             if got is not None:
-                res, basis = QPResult(QPStatus.SOLVED, got.x, got.z, 0, 0.0), got.basis
+                res, basis = QPResult(QPStatus.SOLVED, got.x, got.z, 0, 0.0, exact=True), got.basis
         elif warm is not None:
             res = self._polish_node(l, u, rows, warm)
             self.node_polishes += res is not None
@@ -294,12 +294,19 @@ class Tree(LinkedDive, NodeStages):
         return []
 
     def _accept(self, leaf, excluded, res, t0) -> None:
-        """Polish the all-sides-fixed QP of a feasible leaf and keep it if it is the best so far."""
+        """Polish the all-sides-fixed QP of a feasible leaf and keep it if it is the best so far.
+
+        An exact relaxation point (``res.exact``) is kept as it is: the leaf's rows hold there
+        within ``feas_tol``, so it already solves the leaf's QP.
+        """
         prob = self.prob
         l, u = self._bounds(leaf, excluded)
-        GL, GU = np.concatenate([l, prob.lb]), np.concatenate([u, prob.ub])
-        pol = polish(prob.P, prob.q, self.G, GL, GU, res.z, res.x)
-        x = pol.x if pol is not None else None
+        if res.exact:
+            x = res.x
+        else:
+            GL, GU = np.concatenate([l, prob.lb]), np.concatenate([u, prob.ub])
+            pol = polish(prob.P, prob.q, self.G, GL, GU, res.z, res.x)
+            x = pol.x if pol is not None else None
         if x is None:
             self.polish_failures += 1
             again = self._qp(l, u, (res.x, res.z), eps_abs=1e-10, rows=self._active(leaf, excluded))

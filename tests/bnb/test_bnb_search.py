@@ -265,3 +265,63 @@ def test_priorities_are_validated():
         bnb.solve(prob, priorities=np.zeros(prob.n_groups + 1, np.int64))
     with pytest.raises(bnb.BnBError, match="priorities"):
         bnb.solve(prob, priorities=np.zeros(prob.n_groups))
+
+
+def test_a_problem_without_warm_preferences_solves_its_root_once(monkeypatch):
+    """With no warm side to fix, the warm QP is the root relaxation: one relaxation solves a
+    problem whose root point already holds every group, and it counts as the warm sides'."""
+    from bnb.dual_active_set import DualActiveSet
+
+    calls = []
+    solve = DualActiveSet.solve
+    monkeypatch.setattr(DualActiveSet, "solve", lambda self, *a, **k: calls.append(1) or solve(self, *a, **k))
+    rng = np.random.default_rng(0)
+    P = np.diag(rng.uniform(1.0, 2.0, 3))
+    A = np.eye(3)
+    # every group has a row that holds everywhere in the box: the root's point is a leaf
+    prob = bnb.DisjunctiveQP(
+        P,
+        np.ones(3),
+        np.vstack([A, A]),
+        np.r_[[-10.0] * 3, [5.0] * 3],
+        np.full(6, np.inf),
+        [np.array([0, 3]), np.array([1, 4]), np.array([2, 5])],
+        -np.ones(3),
+        np.ones(3),
+    )
+    for warm in (None, np.full(3, -1)):
+        calls.clear()
+        sol = bnb.solve(prob, warm_sides=warm, presolve=False)
+        assert sol.status is bnb.Status.OPTIMAL
+        assert len(calls) == 1
+        assert sol.stats.warm_sides_feasible is (None if warm is None else True)
+    calls.clear()
+    sol = bnb.solve(prob, warm_sides=np.array([0, -1, -1]), presolve=False)
+    assert len(calls) == 2  # the warm QP (group 0 fixed), then the root
+    assert sol.stats.warm_sides_feasible and sol.stats.warm_sides_optimal
+
+
+def test_cholesky_factors_are_cached_and_exact():
+    from bnb.problem import cholesky_factors
+
+    rng = np.random.default_rng(3)
+    L = rng.standard_normal((6, 6))
+    P = L @ L.T + 0.5 * np.eye(6)
+    C, Ci, Pinv = cholesky_factors(P)
+    assert np.allclose(C @ C.T, P, atol=1e-12)
+    assert np.allclose(Ci @ C, np.eye(6), atol=1e-12)
+    assert np.allclose(Pinv @ P, np.eye(6), atol=1e-10)
+    assert cholesky_factors(P.copy())[0] is C  # by value, not by identity
+    assert not C.flags.writeable
+    with pytest.raises(np.linalg.LinAlgError):
+        cholesky_factors(-P)
+
+
+def test_box_ranges_are_the_row_ranges():
+    from bnb.problem import row_ranges
+
+    prob = small_from_seed(7, 2.0, False)
+    amin, amax = prob.box_ranges
+    ref = row_ranges(prob.A, prob.lb, prob.ub)
+    assert np.array_equal(amin, ref[0]) and np.array_equal(amax, ref[1])
+    assert prob.box_ranges[0] is amin
