@@ -112,9 +112,10 @@ def feasible_point(
         to ``tol``, that every plan violates the first step).
     """
     shift = np.broadcast_to(np.asarray(shift, dtype=np.float64), rows.b.shape)
-    sets = [] if hints is None else [np.atleast_2d(hints)]
-    sets.append(rows.candidates(shift))
-    for pts in sets:
+    sets = [] if hints is None else [lambda: np.atleast_2d(hints)]
+    sets.append(lambda: rows.candidates(shift))  # enumerated only when no hint holds
+    for make in sets:
+        pts = make()
         if pts.size == 0:
             continue
         good = rows.hard_margin(pts) >= -tol

@@ -163,3 +163,29 @@ def test_least_penetration_keeps_the_rows_of_zero_weight(rows):
     assert (u @ rows.a[first].T - rows.b[first]).max() >= -1e-8
     assert t <= pen.min() + 1e-6
     assert near.min() <= t + h / np.sqrt(2) + 1e-6
+
+
+@settings(deadline=None, max_examples=60, suppress_health_check=[HealthCheck.too_slow])
+@given(rows=planar_rows(), hint=st.tuples(st.floats(-1, 1), st.floats(-1, 1)))
+def test_a_hint_that_holds_skips_the_enumeration(rows, hint):
+    """A feasible hint is returned without enumerating the vertices; an infeasible one changes
+    nothing: the answer is the enumeration's."""
+    hint = np.array(hint)
+    holds = (
+        _worst_penetration(rows, hint[None], slack=_TOL)[0] <= _TOL
+        and rows.hard_margin(hint[None])[0] >= -_TOL
+    )
+    calls = []
+
+    class Counting(PlanarRows):
+        def candidates(self, shift=0.0):
+            calls.append(1)
+            return super().candidates(shift)
+
+    counted = Counting(**{f: getattr(rows, f) for f in ("a", "b", "ptr", "C", "cl", "cu", "lo", "hi")})
+    u = feasible_point(counted, hints=hint[None])
+    if holds:
+        assert not calls and np.array_equal(u, np.clip(hint, rows.lo, rows.hi))
+    else:
+        ref = feasible_point(rows)
+        assert calls and (u is None) == (ref is None)
