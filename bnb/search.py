@@ -33,6 +33,7 @@ from ._errors import BnBError
 from ._threads import single_threaded_blas
 from .dive import Links, check_links
 from .problem import DisjunctiveQP
+from .single import solve_single_qp
 from .solution import Solution, Stats, Status
 from .tree import Tree
 
@@ -243,6 +244,10 @@ def _solve(
         isinstance(incumbent_node_limit, int | np.integer) and incumbent_node_limit >= 1
     ):
         raise BnBError(f"incumbent_node_limit must be a positive int or None, got {incumbent_node_limit!r}")
+    if prob.n_groups == 0 and active_set and time_limit > 0 and clock() - start <= time_limit:
+        single = solve_single_qp(prob, feas_tol, gap_tol, warm is not None, t0)
+        if single is not None:
+            return single
     red = _presolve.presolve(prob) if presolve else _presolve.identity(prob)
     tree = Tree(
         prob,
