@@ -405,7 +405,9 @@ def test_fallback_keeps_polygon_geometry_and_only_drops_its_tightening():
     assert 0.0 < s.max_slack <= prob.backoff.max() + 1e-9
     assert 0.0 <= s.first_slack <= s.max_slack
     hard = planner.plan(np.array([[0.0, 0.0, 0.0, 0.0]]), 0)
-    assert not hard.stats.soft and hard.stats.first_slack == 0.0 == hard.stats.max_slack
+    # The hard plan misses no row: its slacks are zero to round-off (the active-set point lies on
+    # its active rows, which A·x reproduces to a few ulps).
+    assert not hard.stats.soft and hard.stats.first_slack <= 1e-12 and hard.stats.max_slack <= 1e-12
     assert hard.stats.level == jvo.fallback.Level.OPTIMAL
 
 
