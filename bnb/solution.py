@@ -48,10 +48,28 @@ class Status(Enum):
 
 @dataclass(frozen=True)
 class Stats:
-    """Search statistics. Times in seconds; `python_time` is `time - qp_time`.
+    """Search statistics. Times in wall-clock seconds (`time.perf_counter`).
 
-    dive_qps: relaxations solved by the linked dive (`bnb.dive`); dive_found: it gave the first
-    incumbent.
+    Attributes:
+        qp_iterations: ProxQP iterations over all solves.
+        qp_time: [s] time inside ProxQP solves.
+        python_time: [s] the rest of the search, ``Solution.time - qp_time``.
+        root_bound: the root relaxation's lower bound, const included (−inf if it was not solved).
+        time_to_first_incumbent: [s] from the start to the first feasible point; None without one.
+        nodes_to_first_incumbent: nodes solved by then; None without an incumbent.
+        warm_sides_given: whether `warm_sides` was passed to `bnb.solve`.
+        warm_sides_feasible: whether the warm sides gave a feasible point; None when not given.
+        warm_sides_optimal: whether that point is optimal within `gap_tol`; None when not given.
+        presolve: what the presolve removed (`bnb.PresolveReport`).
+        max_depth: the most groups with a fixed side at any node solved.
+        pruned_by_bound: nodes closed because their bound could not improve the incumbent.
+        pruned_infeasible: nodes closed as infeasible (a Farkas certificate or the LP check).
+        feasible_leaves: relaxed points (nodes and heuristic points) that satisfied every group.
+        unresolved_nodes: nodes that could neither be solved, proven infeasible nor branched.
+        lp_checks: feasibility LPs solved for relaxations ProxQP did not settle.
+        polish_failures: leaves whose all-sides-fixed polish failed (the QP point was kept).
+        dive_qps: relaxations solved by the linked dive (`bnb.dive`).
+        dive_found: whether the linked dive gave the first incumbent.
     """
 
     qp_iterations: int
@@ -77,14 +95,20 @@ class Stats:
 
 @dataclass(frozen=True, eq=False)
 class Solution:
-    """Result of `bnb.solve`.
+    """Result of `bnb.solve`. Units are those of the problem's variables and objective.
 
-    x: (n,) best point found, None when there is none. objective: its objective, const included (inf
-    when x is None). sides: (n_groups,) for each group the position within the group of a row that
-    holds at x (None when x is None). bound: the best proven lower bound;
-    gap = (objective − bound) / max(1, |objective|) (0 when optimal, inf without incumbent).
-    nodes: relaxations solved in the tree; qp_solves: all ProxQP solves (nodes, warm start,
-    retries). time: wall seconds.
+    Attributes:
+        x: (n,) float64 best point found; None when there is none.
+        objective: ``½ xᵀPx + qᵀx + const`` at `x` (const included); inf when `x` is None.
+        status: how the search ended (`bnb.Status`, whose value explains it).
+        sides: (n_groups,) int64 for each group the position within the group of a row that
+            holds at `x`; None when `x` is None.
+        nodes: relaxations solved in the tree.
+        qp_solves: all ProxQP solves (nodes, warm start, retries).
+        gap: ``(objective − bound) / max(1, |objective|)``; 0 when optimal, inf without `x`.
+        bound: the best proven lower bound on the objective.
+        time: [s] wall-clock time of the solve.
+        stats: the search statistics (`bnb.Stats`).
     """
 
     x: np.ndarray | None
