@@ -1,18 +1,58 @@
 """The polygon-edge and stop-point rows of every agent's QP (see `jvo.problem` for the math).
 
 `stop_gain` is re-exported and documented by `jvo.problem`; `obstacle_rows` is the part of its
-team step that builds the rows.
+team step that builds the rows, returned as `ObstacleRows`.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
 
 from . import risk
 from ._condensed import QPMatrices
 from .params import Params
 
-__all__ = ["obstacle_rows", "stop_gain"]
+__all__ = ["ObstacleRows", "obstacle_rows", "stop_gain"]
+
+
+class ObstacleRows(NamedTuple):
+    """The polygon-edge and stop-point rows of one run, from `obstacle_rows`.
+
+    ``n`` agents, ``N`` steps, ``O`` polygons padded to ``E`` edges. Each field is the
+    `jvo.problem.TeamProblems` field named in brackets.
+
+    Attributes:
+        lower: (n, N, O, E) float64 [m] lower bounds of the rows ``(a_n · LpSu_k) U``
+            (``obs_lower``; 0 on padding).
+        backoff: (n, N, O, E) float64 [m] the chance tightening g_n included in `lower`
+            (``obs_backoff``; 0 on padding).
+        active: (n, N, O) bool, the group can be violated by some input in the box
+            (``obs_active``).
+        risk: (n, O) float64 ε_on, the risk bound of each agent's rows on polygon o
+            (``obs_risk``).
+        usable: (n, N, O, E) bool, rows the group may choose: the valid ones, and at the first
+            step only those ``p_0`` already satisfies when it satisfies any (``obs_usable``).
+        stop_gain: (n,) float64 [s] the gain c of ``s_1 = p_1 + c v_1`` (``stop_gain``).
+        stop_lower: (n, O, E) float64 [m] lower bounds of the rows
+            ``(a_n · (LpSu_0 + c LvSu_0)) U`` (``obs_stop_lower``; 0 on padding).
+        stop_active: (n, O) bool, the stop-point group can be violated by some input in the box;
+            all False when ``Params.stop_point`` is off (``obs_stop_active``).
+        stop_usable: (n, O, E) bool, the stop-point group's rows: the first step's usable rows
+            (``obs_stop_usable``).
+    """
+
+    lower: jax.Array
+    backoff: jax.Array
+    active: jax.Array
+    risk: jax.Array
+    usable: jax.Array
+    stop_gain: jax.Array
+    stop_lower: jax.Array
+    stop_active: jax.Array
+    stop_usable: jax.Array
 
 
 def stop_gain(speed_inf, u_max, tau):
@@ -35,29 +75,37 @@ def stop_gain(speed_inf, u_max, tau):
     rows themselves invariant, at the price of a stop point a full second ahead at any speed.)
 
     Args:
-        speed_inf: ``|v_0|_∞`` [m/s] observed; u_max: [m/s²] per axis; tau: sampling time [s].
+        speed_inf: (...) float64 [m/s] observed ``|v_0|_∞``.
+        u_max: (...) float64 [m/s²] input bound per axis.
+        tau: sampling time [s].
+
+    Returns:
+        (...) float64 [s] the gain c.
     """
     return speed_inf / u_max + 1.5 * tau
 
 
-def obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats: QPMatrices, s: Params):
+def obstacle_rows(
+    states, radii, epsilons, u_max, normals, offsets, valid, mats: QPMatrices, s: Params
+) -> ObstacleRows:
     """Tightened polygon-edge rows of every agent, step and polygon, and the stop-point rows.
 
     The rows of `jvo.problem` (see its docstring) for one run: ``N`` steps, ``O`` polygons padded
     to ``E`` edges.
 
     Args:
-        states: (n, nx) observed states [m, m, m/s, m/s].
-        radii: (n,) [m]; epsilons: (n,) obstacle risk bounds ε_i; u_max: (n,) input bounds [m/s²].
-        normals: (O, E, 2) unit outward edge normals; offsets: (O, E) [m]; valid: (O, E) bool,
-            False on padding (`jvo.obstacles.pack`).
-        mats: the formulation's `QPMatrices`; s: its `Params` (static).
+        states: (n, 4) float64 observed states [m, m, m/s, m/s].
+        radii: (n,) float64 [m] agent radii.
+        epsilons: (n,) float64 obstacle risk bounds ε_i.
+        u_max: (n,) float64 [m/s²] input bounds per axis.
+        normals: (O, E, 2) float64 unit outward edge normals.
+        offsets: (O, E) float64 [m] edge offsets.
+        valid: (O, E) bool, False on padding (`jvo.obstacles.pack`).
+        mats: the formulation's `QPMatrices`.
+        s: its `Params` (static).
 
     Returns:
-        The `jvo.problem.TeamProblems` fields ``obs_lower`` (n, N, O, E) [m], ``obs_backoff``
-        (n, N, O, E) [m], ``obs_active`` (n, N, O), ``obs_risk`` (n, O), ``obs_usable``
-        (n, N, O, E), ``stop_gain`` (n,) [s], ``obs_stop_lower`` (n, O, E) [m],
-        ``obs_stop_active`` (n, O) and ``obs_stop_usable`` (n, O, E), in that order.
+        The rows as `ObstacleRows`.
     """
     O = offsets.shape[0]
     p_free = jnp.einsum("kax,ix->ika", mats.LpSx, states)  # shape: (n, N, 2)
@@ -103,4 +151,14 @@ def obstacle_rows(states, radii, epsilons, u_max, normals, offsets, valid, mats:
     stop_always = jnp.any(stop_usable & (stop_min >= stop_lower), axis=-1)  # shape: (n, O)
     stop_active = ~stop_always & s.stop_point
     stop_lower = jnp.where(valid[None], stop_lower, 0.0)
-    return lower, backoff, ~always, obs_risk, usable, gain, stop_lower, stop_active, stop_usable
+    return ObstacleRows(
+        lower=lower,
+        backoff=backoff,
+        active=~always,
+        risk=obs_risk,
+        usable=usable,
+        stop_gain=gain,
+        stop_lower=stop_lower,
+        stop_active=stop_active,
+        stop_usable=stop_usable,
+    )

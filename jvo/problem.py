@@ -154,17 +154,7 @@ def _team(
         backoff = risk.tightening(normals, mats.SigmaV[None, None, :, None], row_risk[:, None, None, None])
         vo_lower = offsets + backoff - jnp.einsum("ijkmd,ikd->ijkm", normals, v_free)
     with jax.named_scope("obstacles"):
-        (
-            obs_lower,
-            obs_backoff,
-            obs_active,
-            obs_risk,
-            obs_usable,
-            gain,
-            stop_lower,
-            stop_active,
-            stop_usable,
-        ) = obstacle_rows(states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s)
+        rows = obstacle_rows(states, radii, epsilons, u_max, obs_normals, obs_offsets, obs_valid, mats, s)
     return TeamProblems(
         q=q,
         const=const,
@@ -182,15 +172,15 @@ def _team(
         overflow=sets.overflow,
         obs_normals=obs_normals,
         obs_valid=obs_valid,
-        obs_lower=obs_lower,
-        obs_backoff=obs_backoff,
-        obs_active=obs_active,
-        obs_risk=obs_risk,
-        obs_usable=obs_usable,
-        stop_gain=gain,
-        obs_stop_lower=stop_lower,
-        obs_stop_active=stop_active,
-        obs_stop_usable=stop_usable,
+        obs_lower=rows.lower,
+        obs_backoff=rows.backoff,
+        obs_active=rows.active,
+        obs_risk=rows.risk,
+        obs_usable=rows.usable,
+        stop_gain=rows.stop_gain,
+        obs_stop_lower=rows.stop_lower,
+        obs_stop_active=rows.stop_active,
+        obs_stop_usable=rows.stop_usable,
     )
 
 
