@@ -18,7 +18,15 @@ from .presolve import Reduced
 
 
 def argmin_per_group(values: np.ndarray, ptr: np.ndarray) -> np.ndarray:
-    """Index (into values) of the smallest entry of each CSR segment; first on ties."""
+    """Index (into values) of the smallest entry of each CSR segment; first on ties.
+
+    Args:
+        values: (m,) float64 the entries.
+        ptr: (n_segments + 1,) int64 CSR segment pointers into `values` (non-empty segments).
+
+    Returns:
+        (n_segments,) int64 indices into `values`.
+    """
     gid = np.repeat(np.arange(ptr.size - 1), np.diff(ptr))
     order = np.lexsort((np.arange(values.size), values, gid))
     return order[ptr[:-1]]
@@ -27,11 +35,23 @@ def argmin_per_group(values: np.ndarray, ptr: np.ndarray) -> np.ndarray:
 class Branching:
     """The kept groups' rows of one search and the branching rule (module docstring).
 
-    A (m, n) the problem's rows; L, U (m,) their bounds with "no bound" replaced by the box's
-    loose range (rl, ru (m,)); `est` the closed-form child bounds; `rule` "most_violated" or
-    "bound_gain"; `priorities` (n_kept_groups,) int or None (used until an incumbent);
-    `warm_row` (n_kept_groups,) the warm side of each group (index into group_rows, -1 for none),
-    set by `Tree.map_warm`.
+    Units are those of the problem's rows.
+
+    Args:
+        prob: the `bnb.DisjunctiveQP` (its rows ``A`` (m, n) and bounds ``l``, ``u`` (m,)).
+        red: the presolved groups (`bnb.presolve.Reduced`).
+        L: (m,) float64 row lower bounds with "no bound" replaced by the box's loose range.
+        U: (m,) float64 row upper bounds, likewise.
+        rl: (m,) float64 a loose lower bound of each row over the box (its range, padded).
+        ru: (m,) float64 a loose upper bound of each row over the box.
+        est: the closed-form child bounds (`bnb.bounds.ChildBounds`).
+        rule: ``"most_violated"`` or ``"bound_gain"``.
+        priorities: (n_kept_groups,) int, lowest branched first until an incumbent; or None.
+        feas_tol: row violation counted as satisfied.
+
+    Attributes:
+        warm_row: (n_kept_groups,) int64 the warm side of each group (index into group_rows, -1
+            for none), set by `Tree.map_warm`; None until then.
     """
 
     def __init__(self, prob, red: Reduced, L, U, rl, ru, est: ChildBounds, rule: str, priorities, feas_tol):
@@ -51,19 +71,33 @@ class Branching:
         self.all_rows = np.arange(self.gr.size)
 
     def row_violation(self, x: np.ndarray) -> np.ndarray:
-        """(n_group_rows,) violation of each kept group row at x (n,), in the problem's units."""
+        """(n_group_rows,) float64 violation of each kept group row at x (n,), in the problem's units."""
         a = self.Ag @ x
         return np.maximum(np.maximum(self.Lg - a, a - self.Ug), 0.0)
 
     def group_violation(self, x: np.ndarray, fixed: np.ndarray) -> np.ndarray:
-        """(n_kept_groups,) violation of each free group at x (min over its rows); 0 when fixed."""
+        """(n_kept_groups,) float64 violation of each free group at x (min over its rows); 0 when fixed.
+
+        Args:
+            x: (n,) float64 the point.
+            fixed: (n_fixed,) int64 the node's fixed rows (indices into group_rows).
+        """
         v = self.row_violation(x)
         gv = np.minimum.reduceat(v, self.gp[:-1]) if v.size else np.zeros(0)
         gv[self.row_group[fixed]] = 0.0
         return gv
 
     def children(self, fixed, excluded, order) -> list:
-        """The (fixed, excluded) children of branching on the rows `order` of one group."""
+        """The (fixed, excluded) children of branching on the rows `order` of one group.
+
+        Args:
+            fixed: (n_fixed,) int64 the node's fixed rows (indices into group_rows).
+            excluded: (n_excluded,) int64 the node's excluded rows.
+            order: (k,) int64 the group's rows, in the order to explore them.
+
+        Returns:
+            k pairs ``(fixed, excluded)`` of int64 arrays, one per row of `order`.
+        """
         out = []
         for i, j in enumerate(order):
             ex = order[:i][self.excludable[order[:i]]]
@@ -72,7 +106,12 @@ class Branching:
         return out
 
     def order(self, g: int, x) -> np.ndarray:
-        """Rows (indices into group_rows) of kept group g, warm side first, then least violated."""
+        """(k,) int64 rows (indices into group_rows) of kept group g, warm side first, then least violated.
+
+        Args:
+            g: the kept group.
+            x: (n,) float64 the node's point, or None (then the order is by index after the warm side).
+        """
         idx = np.arange(self.gp[g], self.gp[g + 1])
         idx = idx[self.can_hold[idx]]
         if x is None:
@@ -87,7 +126,15 @@ class Branching:
 
     def candidates(self, gv, has_incumbent: bool):
         """Violated groups branching may pick: all, or (priorities, no incumbent yet) those of
-        the lowest priority among them. Returns the violation with the others zeroed."""
+        the lowest priority among them.
+
+        Args:
+            gv: (n_kept_groups,) float64 group violations (`group_violation`).
+            has_incumbent: whether the search has a feasible point yet.
+
+        Returns:
+            (n_kept_groups,) float64 `gv` with the groups that may not be picked zeroed.
+        """
         if self.priorities is None or has_incumbent:
             return gv
         violated = gv > self.feas_tol
@@ -102,6 +149,21 @@ class Branching:
         With P ≻ 0 and multipliers z, each child's key is raised to the closed-form bound of
         `bnb.bounds.ChildBounds`, and `rule="bound_gain"` picks the group whose worst child
         gains most (ties and the P ⪰ 0 case: most violated).
+
+        Args:
+            prob: the `bnb.DisjunctiveQP`.
+            fixed: (n_fixed,) int64 the node's fixed rows (indices into group_rows).
+            excluded: (n_excluded,) int64 the node's excluded rows.
+            x: (n,) float64 the node's relaxed point.
+            gv: (n_kept_groups,) float64 its group violations (`group_violation`).
+            key: the node's lower bound on the objective.
+            has_incumbent: whether the search has a feasible point yet.
+            l: (m,) float64 the node's row lower bounds, or None.
+            u: (m,) float64 the node's row upper bounds, or None.
+            z: (m + n,) float64 the node's multipliers (rows, then box), or None.
+
+        Returns:
+            ``((fixed, excluded), key)`` per child, preferred first.
         """
         est = self.est
         d = x0 = None

@@ -39,9 +39,19 @@ _NAME = re.compile(r"^(\d{6})\.npz$")
 
 @dataclass
 class Recorder:
-    """Where and how many problems to save. `seen` counts the calls offered, `saved` the files
-    kept (`kept` their ids); a call's file id is `next_id` (the first free one in the folder when
-    the recording began) plus its index among the calls."""
+    """Where and how many problems to save (the arguments of `bnb.record`).
+
+    Attributes:
+        directory: the folder the files go to.
+        max_problems: the cap on files kept (inf: none).
+        every: save one call in `every`.
+        spread: thin the kept files and double `every` when the cap is reached.
+        seen: calls offered so far.
+        saved: files kept so far.
+        next_id: the first free file id in the folder when the recording began; a call's file id
+            is `next_id` plus its index among the calls.
+        kept: the ids of the files kept.
+    """
 
     directory: Path
     max_problems: float = math.inf
@@ -53,7 +63,15 @@ class Recorder:
     kept: list = field(default_factory=list)
 
     def offer(self, prob: DisjunctiveQP, options: dict) -> Path | None:
-        """Save `prob` and its `options` if the stride and the cap allow; returns the path or None."""
+        """Save `prob` and its `options` if the stride and the cap allow.
+
+        Args:
+            prob: the problem given to `bnb.solve`.
+            options: its keyword arguments that shape the search (module docstring).
+
+        Returns:
+            The path of the saved problem, or None when this call is not saved.
+        """
         self.seen += 1
         if (self.seen - 1) % self.every:
             return None
@@ -155,7 +173,12 @@ def _from_env() -> Recorder | None:
 
 
 def offer(prob: DisjunctiveQP, options: dict) -> None:
-    """Called by `bnb.solve`: hand the problem to the active recording, if there is one."""
+    """Called by `bnb.solve`: hand the problem to the active recording, if there is one.
+
+    Args:
+        prob: the problem given to `bnb.solve`.
+        options: its keyword arguments that shape the search (`Recorder.offer`).
+    """
     rec = _active[-1] if _active else _from_env()
     if rec is not None and isinstance(prob, DisjunctiveQP):
         path = rec.offer(prob, options)
@@ -166,9 +189,19 @@ def offer(prob: DisjunctiveQP, options: dict) -> None:
 def load_options(path: str | os.PathLike) -> dict:
     """The options saved next to a recorded problem ``DIR/NNNNNN.npz`` ({} when there are none).
 
-    Returns a dict of `bnb.solve` keyword arguments: warm_sides, priorities (int arrays),
-    node_limit (int), time_limit (float, s), first_feasible (bool), incumbent_node_limit
-    (int or None), links (`bnb.Links`, when recorded).
+    Args:
+        path: the recorded problem's file.
+
+    Returns:
+        `bnb.solve` keyword arguments, those that were recorded:
+
+            - ``warm_sides``: (n_groups,) int64;
+            - ``priorities``: (n_groups,) int64;
+            - ``node_limit``: int;
+            - ``time_limit``: float [s];
+            - ``first_feasible``: bool;
+            - ``incumbent_node_limit``: int or None;
+            - ``links``: `bnb.Links`.
     """
     p = Path(path)
     side = p.with_name(p.stem + ".options.npz")
