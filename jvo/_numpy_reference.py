@@ -18,7 +18,17 @@ def _rot(theta: float) -> np.ndarray:
 
 
 def condensed(A: np.ndarray, B: np.ndarray, N: int):
-    """Sx (N, nx, nx), Su (N, nx, N*nu) by explicit powers."""
+    """The prediction matrices by explicit powers.
+
+    Args:
+        A: (nx, nx) float64 state matrix.
+        B: (nx, nu) float64 input matrix.
+        N: horizon steps.
+
+    Returns:
+        Sx: (N, nx, nx) float64.
+        Su: (N, nx, N*nu) float64.
+    """
     nx, nu = B.shape
     Sx = np.stack([np.linalg.matrix_power(A, k) for k in range(1, N + 1)])
     Su = np.zeros((N, nx, N * nu))
@@ -29,7 +39,16 @@ def condensed(A: np.ndarray, B: np.ndarray, N: int):
 
 
 def agent_arrays(states, refs, radii, deltas, params: Params, agent: int) -> dict:
-    """Agent ``agent``'s arrays (keys as the fields of `TeamProblems`, without the agent axis)."""
+    """Agent ``agent``'s arrays (keys as the fields of `TeamProblems`, without the agent axis).
+
+    Args:
+        states: (n, 4) float64 observed states [m, m, m/s, m/s].
+        refs: (n, 4) float64 reference states [m, m, m/s, m/s].
+        radii: (n,) float64 [m].
+        deltas: (n,) float64 collision risk bounds δ_i.
+        params: the formulation (obstacle rows are not computed).
+        agent: the ego agent's index.
+    """
     p = params
     m = p.model
     N, tau = p.horizon, p.tau

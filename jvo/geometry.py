@@ -77,11 +77,13 @@ def closest_approach_time(p_rel, w_rel, t_max):
     """Time in ``[0, t_max]`` and distance of closest approach of ``p_rel + t · w_rel``.
 
     Args:
-        p_rel: (..., 2) [m] relative position; w_rel: (..., 2) [m/s] relative velocity.
+        p_rel: (..., 2) float64 [m] relative position.
+        w_rel: (..., 2) float64 [m/s] relative velocity.
         t_max: horizon [s].
 
     Returns:
-        t_star: (...) [s]; d_min: (...) [m].
+        t_star: (...) float64 [s] the time of closest approach.
+        d_min: (...) float64 [m] the distance then.
     """
     ww = jnp.sum(w_rel * w_rel, axis=-1)
     t_star = jnp.clip(-jnp.sum(p_rel * w_rel, axis=-1) / jnp.maximum(ww, 1e-18), 0.0, t_max)
@@ -129,14 +131,18 @@ def neighbour_mask(
 class NeighbourSets(NamedTuple):
     """The neighbour sets B_i in a fixed-capacity layout of K slots per agent.
 
-    index: (n, K) int, the agent j held in slot s of agent i; the members of B_i come first, in
-    increasing j, and every other slot holds i itself. is_member: (n, K) bool, slot s holds a
-    member of B_i. ttc: (n, K) [s] time of closest approach within ``[0, horizon_time]`` of the
-    pair (i, index[i, s]). count: (n,) int |B_i|. need: (2,) int what the layout would have
-    needed: the largest number of agents in one grid cell (0 without a grid) and the largest
-    |B_i|. overflow: bool, the capacity was too small (some cell held more than
-    ``cell_capacity`` agents, or some B_i more than K): the sets are then incomplete and must
-    not be used; `need` says how large to make the capacity.
+    Attributes:
+        index: (n, K) int, the agent j held in slot s of agent i; the members of B_i come first,
+            in increasing j, and every other slot holds i itself.
+        is_member: (n, K) bool, slot s holds a member of B_i.
+        ttc: (n, K) float64 [s] time of closest approach within ``[0, horizon_time]`` of the pair
+            (i, index[i, s]).
+        count: (n,) int |B_i|.
+        need: (2,) int what the layout would have needed: the largest number of agents in one
+            grid cell (0 without a grid) and the largest |B_i|.
+        overflow: () bool, the capacity was too small (some cell held more than
+            ``cell_capacity`` agents, or some B_i more than K): the sets are then incomplete and
+            must not be used; `need` says how large to make the capacity.
     """
 
     index: jax.Array
@@ -151,7 +157,11 @@ def dense_sets(mask, ttc) -> NeighbourSets:
     """`neighbour_mask`'s output in the slot layout with K = n (slot s holds agent s).
 
     Args:
-        mask: (n, n) bool; ttc: (n, n) [s].
+        mask: (n, n) bool, the neighbour sets.
+        ttc: (n, n) float64 [s] times of closest approach.
+
+    Returns:
+        `NeighbourSets` with K = n.
     """
     n = mask.shape[0]
     index = jnp.broadcast_to(jnp.arange(n), (n, n))

@@ -43,10 +43,12 @@ class LinearModel:
 
     @property
     def nx(self) -> int:
+        """The state dimension (4 for the double integrator)."""
         return self.A.shape[0]
 
     @property
     def nu(self) -> int:
+        """The input dimension (2 for the double integrator)."""
         return self.B.shape[1]
 
 

@@ -129,14 +129,15 @@ def halfplanes(vertices, corners: bool = True) -> tuple[np.ndarray, np.ndarray]:
     for some row ``k`` (see the module docstring for the proof).
 
     Args:
-        vertices: (m, 2) CCW strictly convex polygon (`check_polygon`).
+        vertices: (m, 2) float64 [m] CCW strictly convex polygon (`check_polygon`).
         corners: also return the corner rows (default). False gives the edge rows only (the
             square-cut condition; the polygon itself is ``{p : normals @ p ≤ offsets}``).
 
     Returns:
-        normals: (2m, 2) with corners — rows ``0 … m-1`` the edges (edge ``n`` from ``v_n`` to
-        ``v_{n+1}``), rows ``m … 2m-1`` the corners (row ``m + v`` at vertex ``v``, between edges
-        ``v-1`` and ``v``) — or (m, 2) without; offsets: (2m,) or (m,).
+        normals: (2m, 2) float64 unit normals with corners — rows ``0 … m-1`` the edges (edge
+            ``n`` from ``v_n`` to ``v_{n+1}``), rows ``m … 2m-1`` the corners (row ``m + v`` at
+            vertex ``v``, between edges ``v-1`` and ``v``) — or (m, 2) without.
+        offsets: (2m,) or (m,) float64 [m].
     """
     v = np.asarray(vertices, dtype=np.float64)
     e = np.roll(v, -1, axis=0) - v
@@ -157,11 +158,13 @@ def row_clearance(points, vertices, radii, corners: bool = True) -> np.ndarray:
     ``signed_distance ≥ r``, and the converse fails only in the band ``r ≤ s < r / cos(θ/4)``.
 
     Args:
-        points: (..., 2) [m]; vertices: (m, 2) CCW convex polygon; radii: [m], broadcastable to
-            ``points.shape[:-1]``; corners: include the corner rows (default).
+        points: (..., 2) float64 [m] disc centres.
+        vertices: (m, 2) float64 [m] CCW convex polygon.
+        radii: float64 [m] disc radii, broadcastable to ``points.shape[:-1]``.
+        corners: include the corner rows (default).
 
     Returns:
-        (...) [m].
+        (...) float64 [m] the best margins.
     """
     a, c = halfplanes(vertices, corners=corners)
     p = np.asarray(points, dtype=np.float64)
@@ -177,10 +180,13 @@ def band_limit(vertices, radius, corners: bool = True) -> np.ndarray:
     a corner line meets an edge line unless a third row covers that point.
 
     Args:
-        vertices: (m, 2) CCW convex polygon; radius: r [m]; corners: as in `halfplanes`.
+        vertices: (m, 2) float64 [m] CCW convex polygon.
+        radius: r [m].
+        corners: as in `halfplanes`.
 
     Returns:
-        (m,) [m]; ``max`` of it bounds the band of the whole polygon (``< √2 r`` with corners).
+        (m,) float64 [m]; ``max`` of it bounds the band of the whole polygon (``< √2 r`` with
+        corners).
     """
     a, _ = halfplanes(vertices, corners=False)
     cos_theta = np.clip(np.sum(np.roll(a, 1, axis=0) * a, axis=1), -1.0, 1.0)  # a_{v-1} · a_v
@@ -196,10 +202,12 @@ def inflated_outline(vertices, radius: float, corners: bool = True) -> np.ndarra
     corner rows; without, the square-cut grown polygon (its edges pushed out by ``radius``).
 
     Args:
-        vertices: (m, 2) CCW convex polygon; radius: [m] > 0.
+        vertices: (m, 2) float64 [m] CCW convex polygon.
+        radius: [m] > 0.
+        corners: chamfer the corners with the corner rows (default).
 
     Returns:
-        (K, 2) [m], ``m ≤ K ≤ 2m``.
+        (K, 2) float64 [m] CCW vertices, ``m ≤ K ≤ 2m``.
     """
     a, c = halfplanes(vertices, corners=False)
     a2, c2 = np.roll(a, -1, axis=0), np.roll(c, -1)
@@ -236,13 +244,14 @@ def pack(obstacles, corners: bool = True) -> tuple[np.ndarray, np.ndarray, np.nd
     allocation ``ε_on = ε_i / (m_o · |obstacles|)`` (see the module docstring).
 
     Args:
-        obstacles: sequence of O validated CCW convex polygons, (m_o, 2) each.
+        obstacles: sequence of O validated CCW convex polygons, (m_o, 2) float64 [m] each.
         corners: include the corner rows (default; the planner's groups). False leaves the
             corner columns as padding (the square-cut edge rows only).
 
     Returns:
-        normals: (O, E, 2) unit normals, E = 2·max m_o (padding rows are zero);
-        offsets: (O, E) [m] (padding 0); valid: (O, E) bool, False on padding rows.
+        normals: (O, E, 2) float64 unit normals, E = 2·max m_o (padding rows are zero).
+        offsets: (O, E) float64 [m] (padding 0).
+        valid: (O, E) bool, False on padding rows.
     """
     O = len(obstacles)
     M = max((len(p) for p in obstacles), default=3)
@@ -264,10 +273,11 @@ def signed_distance(points, vertices) -> np.ndarray:
     can check the rows against it.
 
     Args:
-        points: (..., 2) [m]; vertices: (m, 2) CCW convex polygon.
+        points: (..., 2) float64 [m] the points.
+        vertices: (m, 2) float64 [m] CCW convex polygon.
 
     Returns:
-        (...) [m] distance to the boundary, with a minus sign inside.
+        (...) float64 [m] distance to the boundary, with a minus sign inside.
     """
     p = np.asarray(points, dtype=np.float64)[..., None, :]
     v = np.asarray(vertices, dtype=np.float64)

@@ -28,11 +28,13 @@ def prediction_matrices(A, B, horizon: int):
     """Condensed prediction matrices.
 
     Args:
-        A: (nx, nx) state matrix; B: (nx, nu) input matrix; horizon: N >= 1 (static).
+        A: (nx, nx) float64 state matrix.
+        B: (nx, nu) float64 input matrix.
+        horizon: N >= 1 (static).
 
     Returns:
-        Sx: (N, nx, nx), ``Sx[k-1] = A^k``.
-        Su: (N, nx, N*nu), ``Su[k-1] = [A^{k-1}B, A^{k-2}B, …, B, 0, …, 0]``.
+        Sx: (N, nx, nx) float64, ``Sx[k-1] = A^k``.
+        Su: (N, nx, N*nu) float64, ``Su[k-1] = [A^{k-1}B, A^{k-2}B, …, B, 0, …, 0]``.
     """
     with jax.named_scope("prediction_matrices"):
         nx, nu = B.shape
@@ -59,13 +61,16 @@ def covariances(A, W, P, horizon: int, A_cl=None):
     """State covariances of the prediction, by the recursion ``Σ_{k+1} = A Σ_k Aᵀ + W``, ``Σ_0 = P``.
 
     Args:
-        A: (nx, nx); W: (nx, nx) process-noise covariance; P: (nx, nx) initial-belief covariance.
-        A_cl: optional (nx, nx) closed-loop matrix ``A + BK`` of a feedback on the deviation from
+        A: (nx, nx) float64 state matrix.
+        W: (nx, nx) float64 process-noise covariance [m², m², m²/s², m²/s² on the diagonal].
+        P: (nx, nx) float64 initial-belief covariance, in the same units.
+        horizon: N >= 1 (static).
+        A_cl: optional (nx, nx) float64 closed-loop matrix ``A + BK`` of a feedback on the deviation from
             the nominal path: then ``Σ_1 = A P Aᵀ + W`` and ``Σ_{k+1} = A_cl Σ_k A_clᵀ + W``
             (k ≥ 1; the first input has no feedback, see the module docstring).
 
     Returns:
-        Sigma: (N, nx, nx), ``Sigma[k-1] = Σ_k`` for ``k = 1..N``.
+        Sigma: (N, nx, nx) float64, ``Sigma[k-1] = Σ_k`` for ``k = 1..N``.
     """
     with jax.named_scope("covariances"):
         if A_cl is None:
@@ -90,6 +95,12 @@ def lqr_gain(A, B, Q, R) -> np.ndarray:
     """(nu, nx) gain ``K = −(R + BᵀXB)⁻¹ BᵀXA`` of the infinite-horizon discrete LQR of
     ``(A, B, Q, R)``, X the stabilising solution of the discrete algebraic Riccati equation
     (numpy / scipy; computed once per `jvo.Params`). ``A + BK`` is then Schur stable.
+
+    Args:
+        A: (nx, nx) float64 state matrix.
+        B: (nx, nu) float64 input matrix.
+        Q: (nx, nx) float64 state weight (positive semidefinite).
+        R: (nu, nu) float64 input weight (positive definite).
 
     Raises:
         ValueError: the Riccati equation has no stabilising solution (``(A, B)`` not

@@ -214,6 +214,13 @@ def default_capacity(n_agents: int, params: Params) -> tuple[int, int] | None:
     slots for ``"knn"``, else ``min(DEFAULT_SLOTS, n − 1)``. `grow_capacity` enlarges it when a
     step needs more, which compiles the step again (seconds: in a 50-agent swap at 8 / 8 the jam
     outgrew the layout at step 13, and that step took 2.4 s); the defaults hold the suite's jams.
+
+    Args:
+        n_agents: n, the team size.
+        params: the formulation (its neighbour rule and ``neighbours.k``).
+
+    Returns:
+        None for the dense layout, else the grid's ``(cell capacity, slots K)``.
     """
     rule = params.neighbours.rule
     if rule == "all" or n_agents <= DENSE_MAX_AGENTS:
@@ -232,10 +239,21 @@ def _pow2(x: int) -> int:
 
 
 def grow_capacity(capacity: tuple[int, int], need, n_agents: int) -> tuple[int, int]:
-    """A grid capacity that holds ``need`` (`TeamProblems.layout_need`: largest cell load, largest
-    |B_i|; any leading axes): each part of ``capacity`` that is too small is rounded up to a
-    power of two (slots at most n − 1; a cell capacity whose cells would read n places or more
-    becomes n, every agent read once)."""
+    """A grid capacity that holds ``need``.
+
+    Each part of ``capacity`` that is too small is rounded up to a power of two (slots at most
+    n − 1; a cell capacity whose cells would read n places or more becomes n, every agent read
+    once).
+
+    Args:
+        capacity: the grid's current ``(cell capacity, slots K)``.
+        need: (..., 2) int `TeamProblems.layout_need`: the largest cell load and the largest
+            |B_i| (any leading axes).
+        n_agents: n, the team size.
+
+    Returns:
+        The grown ``(cell capacity, slots K)``.
+    """
     need = np.asarray(need).reshape(-1, 2).max(axis=0)
     cell = capacity[0] if need[0] <= capacity[0] else _pow2(need[0])
     slots = capacity[1] if need[1] <= capacity[1] else min(_pow2(need[1]), max(n_agents - 1, 1))
@@ -292,15 +310,17 @@ def team_problems(
 
     Args:
         states: (..., n, nx) float64 observed states [m, m, m/s, m/s].
-        refs: (..., n, nx) reference states ``[goal, 0, 0]``.
-        radii: (..., n) [m]; deltas: (..., n) per-agent VO risk bounds δ_i.
-        mats: `qp_matrices(params)`; params: the formulation (its options are static).
-        epsilons: (..., n) per-agent obstacle risk bounds ε_i (default ``params.epsilon``).
-        v_max: (..., n) per-agent velocity bounds per axis [m/s] (default ``params.v_max``).
-        u_max: (..., n) per-agent input bounds per axis [m/s²] (default ``params.u_max``).
-        obs_normals: (..., O, E, 2) polygon row normals from `jvo.obstacles.pack` (default: no
-            obstacles).
-        obs_offsets: (..., O, E) their offsets [m] (`jvo.obstacles.pack`).
+        refs: (..., n, nx) float64 reference states ``[goal, 0, 0]`` [m, m, m/s, m/s].
+        radii: (..., n) float64 [m] agent radii.
+        deltas: (..., n) float64 per-agent VO risk bounds δ_i.
+        mats: `qp_matrices(params)`.
+        params: the formulation (its options are static).
+        epsilons: (..., n) float64 per-agent obstacle risk bounds ε_i (default ``params.epsilon``).
+        v_max: (..., n) float64 per-agent velocity bounds per axis [m/s] (default ``params.v_max``).
+        u_max: (..., n) float64 per-agent input bounds per axis [m/s²] (default ``params.u_max``).
+        obs_normals: (..., O, E, 2) float64 polygon row normals from `jvo.obstacles.pack`
+            (default: no obstacles).
+        obs_offsets: (..., O, E) float64 their offsets [m] (`jvo.obstacles.pack`).
         obs_valid: (..., O, E) bool, False on padding rows (`jvo.obstacles.pack`).
         capacity: ``"auto"`` (`default_capacity`), None for the dense layout, or a grid's
             (cell capacity, slots K) to start from.

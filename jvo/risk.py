@@ -24,7 +24,14 @@ ALLOCATIONS = ("paper", "neighbour")
 
 
 def quantile(delta):
-    """``sqrt(2) · erfinv(1 − 2δ)``, i.e. ``Φ⁻¹(1 − δ)``, for risk ``δ ∈ (0, 0.5)``."""
+    """``sqrt(2) · erfinv(1 − 2δ)``, i.e. ``Φ⁻¹(1 − δ)``, for risk ``δ ∈ (0, 0.5)``.
+
+    Args:
+        delta: (...) float64 risks (probabilities).
+
+    Returns:
+        (...) float64 standard-normal quantiles (dimensionless).
+    """
     return jnp.sqrt(2.0) * erfinv(1.0 - 2.0 * delta)
 
 
@@ -32,11 +39,13 @@ def tightening(normals, Sigma, delta):
     """Back-off ``g = Φ⁻¹(1 − δ) · sqrt(nᵀ Σ n)`` of rows ``nᵀ y ≥ b``.
 
     Args:
-        normals: (..., d) row normals; Sigma: (..., d, d) covariance of y (broadcast);
-        delta: (...) risk of each row.
+        normals: (..., d) float64 row normals.
+        Sigma: (..., d, d) float64 covariance of y (broadcast against `normals`), in the units
+            of y squared.
+        delta: (...) float64 risk of each row.
 
     Returns:
-        (...) non-negative back-offs, in the units of ``nᵀ y``.
+        (...) float64 non-negative back-offs, in the units of ``nᵀ y``.
     """
     var = jnp.einsum("...i,...ij,...j->...", normals, Sigma, normals)
     return quantile(delta) * jnp.sqrt(jnp.maximum(var, 0.0))
@@ -46,11 +55,12 @@ def allocate(delta_i, n_neighbours, policy: str):
     """Per-row risk of each agent's VO rows.
 
     Args:
-        delta_i: (n,) per-agent risk bounds; n_neighbours: (n,) size of each neighbour set.
+        delta_i: (n,) float64 per-agent risk bounds δ_i.
+        n_neighbours: (n,) int size of each neighbour set |B_i|.
         policy: ``"paper"`` or ``"neighbour"`` (see the module docstring).
 
     Returns:
-        (n,) per-row risk; agents without neighbours get ``δ_i`` (unused).
+        (n,) float64 per-row risk; agents without neighbours get ``δ_i`` (unused).
     """
     count = jnp.maximum(n_neighbours, 1)
     if policy == "paper":
