@@ -38,11 +38,20 @@ def scalar_fields(cls) -> dict[str, tuple[type, bool]]:
 
 
 def scalar(name: str, value, kind: type, optional: bool, rules: dict):
-    """``value`` of scalar field ``name`` as a ``kind`` (int, float, bool, str), or ParamsError
-    (the range of ``rules[name]``, if any).
+    """``value`` of scalar field ``name`` as a ``kind`` (int, float, bool, str).
 
     Booleans are not numbers here (``horizon = true`` is refused), integers given as floats must
     be whole (``20.0``), and strings are never converted.
+
+    Args:
+        name: the field's name (for the range and the message).
+        value: the value given.
+        kind: int, float, bool or str.
+        optional: whether None is accepted.
+        rules: ``{name: (words for messages, test)}``, the ranges (module docstring).
+
+    Raises:
+        ParamsError: the value is not a ``kind`` or is outside the range of ``rules[name]``.
     """
     if value is None and optional:
         return None
@@ -67,7 +76,18 @@ def scalar(name: str, value, kind: type, optional: bool, rules: dict):
 
 
 def parse_text(name: str, text: str, kind, optional: bool, rules: dict):
-    """A command-line string as a value of scalar field ``name`` (see `jvo.Params.parse_field`)."""
+    """A command-line string as a value of scalar field ``name`` (see `jvo.Params.parse_field`).
+
+    Args:
+        name: the field's name.
+        text: the string given (``none`` or ``null`` is None for an optional field).
+        kind: int, float, bool or str.
+        optional: whether None is accepted.
+        rules: the ranges, as for `scalar`.
+
+    Raises:
+        ParamsError: the text does not parse as a ``kind`` or is outside the range.
+    """
     t = text.strip()
     if optional and t.lower() in ("none", "null"):
         return None
@@ -87,9 +107,19 @@ def parse_text(name: str, text: str, kind, optional: bool, rules: dict):
 
 
 def parse_matrix_text(name: str, text: str) -> tuple:
-    """A command-line JSON list as the value of matrix field ``name`` (see `jvo.Params.parse_field`):
-    a diagonal ``[a, b, ...]`` or rows ``[[...], ...]``, as nested tuples (hashable); the shape is
-    checked by `matrix` when a `Params` is built."""
+    """A command-line JSON list as the value of matrix field ``name`` (see `jvo.Params.parse_field`).
+
+    Args:
+        name: the field's name (for the message).
+        text: a diagonal ``[a, b, ...]`` or rows ``[[...], ...]`` in JSON.
+
+    Returns:
+        The list as nested tuples (hashable); the shape is checked by `matrix` when a `Params`
+        is built.
+
+    Raises:
+        ParamsError: the text is not a non-empty JSON list of numbers.
+    """
     try:
         value = json.loads(text)
     except json.JSONDecodeError:
@@ -106,7 +136,16 @@ def parse_matrix_text(name: str, text: str) -> tuple:
 
 
 def matrix(name, value, n):
-    """``value`` as a read-only symmetric PSD (n, n) matrix (a 1-D value is its diagonal)."""
+    """``value`` as a read-only symmetric PSD (n, n) float64 matrix (a 1-D value is its diagonal).
+
+    Args:
+        name: the field's name (for the message).
+        value: (n, n) or (n,) array-like.
+        n: the size.
+
+    Raises:
+        ParamsError: wrong shape, non-finite, asymmetric or not positive semidefinite.
+    """
     try:
         m = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):

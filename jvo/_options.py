@@ -109,10 +109,14 @@ class Neighbours:
     ``d_ij = |p_j − p_i|``, ``r = r_i + r_j``.
 
     Attributes:
-        rule: ``"all"``: every other agent (the paper). ``"radius"``: ``d_ij <= radius``.
-            ``"knn"``: the ``k`` nearest by ``d_ij`` (ties by index). ``"ttc"`` (default): j counts
-            when, at constant velocity, the two discs come within ``r + margin`` during
-            ``[0, window]`` (``min_t |p_ij + t v_ij| < r + margin``), or ``d_ij < radius`` already.
+        rule: which agents count:
+
+            - ``"all"``: every other agent (the paper);
+            - ``"radius"``: ``d_ij <= radius``;
+            - ``"knn"``: the ``k`` nearest by ``d_ij`` (ties by index);
+            - ``"ttc"`` (default): j counts when, at constant velocity, the two discs come within
+              ``r + margin`` during ``[0, window]`` (``min_t |p_ij + t v_ij| < r + margin``), or
+              ``d_ij < radius`` already.
         radius: [m] the sensing radius of ``"radius"``; for ``"ttc"``, agents this close always count.
         k: neighbours kept by ``"knn"`` (>= 1).
         margin: [m] added to ``r`` by ``"ttc"``.
@@ -156,7 +160,7 @@ class SolverOptions:
             violated groups first (`bnb.solve` ``priorities``). An infeasible problem is then
             usually proved so within the first few steps' groups (5–11 nodes on circle6 problems
             that took 1 s, the time limit, without it) and the first plan is found in time
-            order. Never changes an optimum; False: the search order of `bnb.solve` alone.
+            order. Never changes an optimum. False keeps the search order of `bnb.solve` alone.
         fallback_node_limit: B&B node limit of each feasibility check of the fallback.
         linked_dive: most relaxations of the linked dive (`bnb.dive`: a first plan found one
             neighbour or polygon at a time, all its steps on one side) before the hard B&B

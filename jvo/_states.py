@@ -14,7 +14,11 @@ def check_team_states(states, n: int, nx: int = 4) -> np.ndarray:
 
     Args:
         states: the observed team states, (n, nx) [m, m, m/s, m/s] for the double integrator.
-        n: team size; nx: state dimension of the planner's model.
+        n: team size.
+        nx: state dimension of the planner's model.
+
+    Returns:
+        (n, nx) float64 the states.
 
     Raises:
         StateError: naming the shape received, or the (agent, component) entries that are NaN

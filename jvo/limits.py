@@ -77,7 +77,9 @@ def memory_estimate(
     """Estimated peak memory [bytes] of ``runs`` closed loops run together (module docstring).
 
     Args:
-        n_agents: n; horizon: N; steps: control steps T per run.
+        n_agents: n, the team size.
+        horizon: N, the prediction steps.
+        steps: T, the control steps per run.
         n_neighbours: |B| (default n − 1, the worst case of every neighbour rule).
         n_sides: M, rows per velocity obstacle (2, or 3 when truncated).
         obstacle_rows: E, polygon rows per prediction step (edges and corners of every polygon).
@@ -107,7 +109,16 @@ def check_run(
 ) -> float:
     """Refuse a run whose `memory_estimate` exceeds `memory_limit`; return the estimate [bytes].
 
-    ``tau`` [s], when given, lets the message give the simulated duration of the steps.
+    Args:
+        n_agents: n, the team size.
+        horizon: N, the prediction steps.
+        steps: T, the control steps per run.
+        tau: [s] the sampling time; when given, the message gives the simulated duration.
+        n_neighbours: |B|, as for `memory_estimate`.
+        n_sides: M, as for `memory_estimate`.
+        obstacle_rows: E, as for `memory_estimate`.
+        runs: closed loops held in memory at once.
+        slots: K, as for `memory_estimate`.
 
     Raises:
         ResourceError: naming the team size, horizon and steps, the estimate and the limit.
@@ -142,6 +153,18 @@ def check_scenario(scenario, params, steps: int, runs: int = 1) -> float:
     other agent), and so are the slots of the team step's layout (`jvo.problem.default_capacity`:
     n for the dense layout, else the neighbour count); each polygon of m vertices adds 2m rows
     per step (edges and corners).
+
+    Args:
+        scenario: the `jvo.Scenario`.
+        params: the `jvo.Params` it is planned with.
+        steps: T, the control steps per run.
+        runs: closed loops held in memory at once.
+
+    Returns:
+        The estimate [bytes].
+
+    Raises:
+        ResourceError: the estimate exceeds `memory_limit` (`check_run`).
     """
     from .problem import default_capacity
 

@@ -13,8 +13,12 @@ from .scenarios import Scenario
 __all__ = ["PLANNER_NAMES", "make_planner"]
 
 PLANNER_NAMES = ("ours", "paper", "vo", "pbmpc", "orca")
-"""``ours``: `jvo.Planner` with the given params; ``paper``: the same with `Params.paper` semantics
-(the caller passes paper params); ``vo``, ``pbmpc``, ``orca``: the baselines of `jvo.baselines`."""
+"""The planner names:
+
+- ``ours``: `jvo.Planner` with the given params;
+- ``paper``: the same with `Params.paper` semantics (the caller passes paper params);
+- ``vo``, ``pbmpc``, ``orca``: the baselines of `jvo.baselines`.
+"""
 
 
 def make_planner(name: str, params: Params, scenario: Scenario, **options):
@@ -25,6 +29,9 @@ def make_planner(name: str, params: Params, scenario: Scenario, **options):
         params: horizon, bounds, noise and risk parameters shared by every planner.
         scenario: the team (goals, radii, obstacles).
         **options: planner-specific keyword options (see each baseline).
+
+    Raises:
+        ParamsError: an unknown name.
     """
     if name in ("ours", "paper"):
         from .planner import Planner
