@@ -58,10 +58,11 @@ class PairDistances:
         distance: smallest distance over all pairs and times [m]; inf with fewer than 2 agents.
         pair: ``(i, j)`` with ``i < j`` where it happens, or None.
         time: when it happens [s] (inside a step, from the linear motion).
-        per_pair: (n, n) symmetric minimum distance per pair [m], inf on the diagonal.
+        per_pair: (n, n) float64 symmetric minimum distance per pair [m], inf on the diagonal.
         gap: smallest ``distance - r_i - r_j`` [m] (negative: the discs overlapped).
-        gap_pair: the pair of ``gap``; gap_time: when [s].
-        gaps: (n, n) per-pair minimum gap [m], inf on the diagonal.
+        gap_pair: the pair of ``gap``, or None.
+        gap_time: when it happens [s].
+        gaps: (n, n) float64 per-pair minimum gap [m], inf on the diagonal.
     """
 
     distance: float

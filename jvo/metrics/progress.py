@@ -49,9 +49,14 @@ def arrival(states, goals, tau: float, tol: float = GOAL_TOLERANCE, window: floa
     """Arrival of each agent at its goal.
 
     Args:
-        states: (T+1, n, >=2) float64 [m]; goals: (n, 2) float64 [m]; tau: sampling time [s].
+        states: (T+1, n, >=2) float64 sampled states, positions first [m, m, ...].
+        goals: (n, 2) float64 [m] goal positions.
+        tau: sampling time [s].
         tol: arrival radius [m].
         window: length of the final averaging window [s] (the whole run if it is shorter).
+
+    Returns:
+        The `Arrival` diagnostics.
     """
     states = np.asarray(states, dtype=np.float64)
     err = np.linalg.norm(states[..., :2] - np.asarray(goals, dtype=np.float64), axis=-1)  # (T+1, n)
@@ -111,8 +116,8 @@ def deadlocks(
     A run shorter than one window has no window, so no deadlock.
 
     Args:
-        states: (T+1, n, >=2) float64 [m].
-        goals: (n, 2) float64 [m].
+        states: (T+1, n, >=2) float64 sampled states, positions first [m, m, ...].
+        goals: (n, 2) float64 [m] goal positions.
         tau: sampling time [s].
         window: the window length above [s].
         speed: the net-speed threshold above [m/s].
@@ -146,13 +151,28 @@ def deadlocks(
 
 
 def path_lengths(states) -> np.ndarray:
-    """Per agent: travelled path length [m] of the sampled positions; states (T+1, n, >=2) -> (n,)."""
+    """Per agent: travelled path length of the sampled positions.
+
+    Args:
+        states: (T+1, n, >=2) float64 sampled states, positions first [m, m, ...].
+
+    Returns:
+        (n,) float64 [m] path lengths.
+    """
     pos = np.asarray(states, dtype=np.float64)[..., :2]
     return np.linalg.norm(np.diff(pos, axis=0), axis=-1).sum(axis=0)
 
 
 def path_length_ratio(states, goals) -> np.ndarray:
-    """Per agent: travelled path length over the straight start->goal distance; (n,), NaN if 0."""
+    """Per agent: travelled path length over the straight start->goal distance.
+
+    Args:
+        states: (T+1, n, >=2) float64 sampled states, positions first [m, m, ...].
+        goals: (n, 2) float64 [m] goal positions.
+
+    Returns:
+        (n,) float64 ratios (dimensionless); NaN where the start is the goal.
+    """
     pos = np.asarray(states, dtype=np.float64)[..., :2]
     length = np.linalg.norm(np.diff(pos, axis=0), axis=-1).sum(axis=0)
     straight = np.linalg.norm(np.asarray(goals, dtype=np.float64) - pos[0], axis=-1)

@@ -24,14 +24,22 @@ def mean_squared_jerk(inputs, tau: float) -> float:
     """``mean_{t, i} ||(u_{t+1} - u_t) / tau||²`` [m²/s⁶] over agents and steps; NaN if T < 2.
 
     Args:
-        inputs: (T, n, 2) float64 [m/s²]; tau: sampling time [s].
+        inputs: (T, n, 2) float64 [m/s²] applied inputs.
+        tau: sampling time [s].
     """
     du = np.diff(np.asarray(inputs, dtype=np.float64), axis=0) / tau
     return float(np.mean(np.sum(du * du, axis=-1))) if du.size else math.nan
 
 
 def total_variation(inputs) -> np.ndarray:
-    """Per agent ``sum_t ||u_{t+1} - u_t||`` [m/s²]: (T, n, 2) -> (n,)."""
+    """Per agent ``sum_t ||u_{t+1} - u_t||``.
+
+    Args:
+        inputs: (T, n, 2) float64 [m/s²] applied inputs.
+
+    Returns:
+        (n,) float64 [m/s²] total variations.
+    """
     du = np.diff(np.asarray(inputs, dtype=np.float64), axis=0)
     return np.linalg.norm(du, axis=-1).sum(axis=0)
 
@@ -43,10 +51,12 @@ def command_inputs(commands, v0, tau: float) -> np.ndarray:
     hold each command from the step it is given (the "raw commands" of `command_smoothness`).
 
     Args:
-        commands: (T, n, 2) float64 [m/s]; v0: (n, 2) [m/s] initial velocities; tau [s].
+        commands: (T, n, 2) float64 [m/s] velocity commands.
+        v0: (n, 2) float64 [m/s] initial velocities.
+        tau: sampling time [s].
 
     Returns:
-        (T, n, 2) [m/s²].
+        (T, n, 2) float64 [m/s²] accelerations.
     """
     c = np.asarray(commands, dtype=np.float64)
     prev = np.concatenate([np.asarray(v0, dtype=np.float64)[None], c[:-1]])
@@ -61,10 +71,14 @@ def track_commands(commands, v0, tau: float, u_max: float) -> tuple[np.ndarray, 
     velocity-command planner is measured on inputs a double-integrator agent could apply.
 
     Args:
-        commands: (T, n, 2) float64 [m/s]; v0: (n, 2) [m/s]; tau [s]; u_max [m/s²].
+        commands: (T, n, 2) float64 [m/s] velocity commands.
+        v0: (n, 2) float64 [m/s] initial velocities.
+        tau: sampling time [s].
+        u_max: [m/s²] input bound per axis.
 
     Returns:
-        inputs: (T, n, 2) [m/s²]; velocities: (T+1, n, 2) [m/s].
+        inputs: (T, n, 2) float64 [m/s²] the tracking inputs.
+        velocities: (T+1, n, 2) float64 [m/s] the velocities, ``v0`` first.
     """
     c = np.asarray(commands, dtype=np.float64)
     v = np.empty((c.shape[0] + 1,) + c.shape[1:])
@@ -83,6 +97,15 @@ def command_smoothness(commands, v0, tau: float, u_max: float) -> dict:
     ``tracked``: of the inputs of `track_commands` (``|u| ≤ u_max``), plus the RMS lag
     ``lag_rms`` [m/s] of the tracked velocity behind the command. Each has ``mean_squared_jerk``
     [m²/s⁶] and ``total_variation`` [m/s², per agent, mean over agents].
+
+    Args:
+        commands: (T, n, 2) float64 [m/s] velocity commands.
+        v0: (n, 2) float64 [m/s] initial velocities.
+        tau: sampling time [s].
+        u_max: [m/s²] input bound per axis.
+
+    Returns:
+        ``{"raw": {...}, "tracked": {...}}`` of floats, None where not finite (JSON null).
     """
     raw = command_inputs(commands, v0, tau)
     tracked, v = track_commands(commands, v0, tau, u_max)

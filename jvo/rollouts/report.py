@@ -20,7 +20,9 @@ def wilson_interval(k, n, confidence: float = 0.95):
     ``(p̂ + z²/2n ± z sqrt(p̂(1 − p̂)/n + z²/4n²)) / (1 + z²/n)`` with ``z = Φ⁻¹(1 − (1 − c)/2)``.
 
     Args:
-        k: successes (array-like, ints); n: trials (> 0, broadcast); confidence: two-sided level.
+        k: (...) int successes (array-like).
+        n: (...) int trials (> 0; broadcast against `k`).
+        confidence: two-sided level in (0, 1).
 
     Returns:
         (low, high) float64 arrays in [0, 1] (NaN where n = 0).
@@ -43,18 +45,31 @@ def wilson_interval(k, n, confidence: float = 0.95):
 class RiskReport:
     """Empirical risk of every agent's plan at one control step.
 
-    rows: dict of (R,) arrays, one entry per existing row: ``agent``, ``kind`` ("vo" /
-    "obstacle"), ``other`` (neighbour j / polygon o), ``step`` (k, 0-based: x_{k+1}), ``side``
-    (m / edge e), ``active`` (the plan's chosen side), ``soft`` (the agent's plan was soft: no
-    promise), ``allocated`` (δ_row), ``violations``, ``frequency``, ``low``, ``high`` (Wilson).
-    groups: the same keys per disjunction (no ``side``/``active``), the event "every side
-    violated" (inside the velocity obstacle / the polygon).
-    joint: dict of (n, N, kinds) arrays: ``frequency``, ``low``, ``high`` of "some active row of
-    the kind violated at step k", ``inside`` the frequency of "inside some forbidden set", and
-    ``budget`` (δ_i / ε_i); ``kinds`` names the last axis.
-    horizon: dict of (n, kinds) frequencies of "some active row violated at some step" (not
-    bounded by δ_i: the chance constraints are per step, SPEC §4).
-    n_samples: S; confidence: the intervals' level.
+    Attributes:
+        rows: dict of (R,) arrays, one entry per existing row:
+
+            - ``agent``: int, the ego agent i;
+            - ``kind``: str, ``"vo"`` or ``"obstacle"``;
+            - ``other``: int, neighbour j or polygon o;
+            - ``step``: int, k (0-based: x_{k+1});
+            - ``side``: int, side m or edge e;
+            - ``active``: bool, the plan's chosen side;
+            - ``soft``: bool, the agent's plan was soft (no promise);
+            - ``allocated``: float64 δ_row, the allocated risk;
+            - ``violations``: int64 samples violating the row;
+            - ``frequency``: float64 ``violations / S``;
+            - ``low``, ``high``: float64 the Wilson interval of the frequency.
+        groups: the same keys per disjunction (no ``side``/``active``), the event "every side
+            violated" (inside the velocity obstacle / the polygon).
+        joint: dict of (n, N, kinds) float64 arrays: ``frequency``, ``low``, ``high`` of "some
+            active row of the kind violated at step k", ``inside`` the frequency of "inside some
+            forbidden set", and ``budget`` (δ_i / ε_i); ``kinds`` names the last axis and
+            ``soft`` (n,) bool marks the soft plans.
+        horizon: dict: ``frequency`` (n, kinds) float64 of "some active row violated at some
+            step" (not bounded by δ_i: the chance constraints are per step, SPEC §4), and
+            ``kinds``.
+        n_samples: S, the samples drawn per agent.
+        confidence: the intervals' level.
     """
 
     rows: dict
@@ -65,7 +80,11 @@ class RiskReport:
     confidence: float
 
     def violations(self) -> dict:
-        """Active rows of hard plans whose interval lies above the allocated risk (none expected)."""
+        """Active rows of hard plans whose interval lies above the allocated risk (none expected).
+
+        Returns:
+            The `rows` dict restricted to those rows.
+        """
         r = self.rows
         bad = r["active"] & ~r["soft"] & (r["low"] > r["allocated"])
         return {k: v[bad] for k, v in r.items()}
@@ -116,7 +135,8 @@ def empirical_risk(
         plans: the plans made from ``states``; None plans them now (``planner.plan_team``, which
             advances the planner's warm-start state).
         team: the numpy team arrays of ``states`` (default: ``planner.team(states)``).
-        n_samples: Monte-Carlo samples per agent; seed: their key (``jax.random.key(seed)``).
+        n_samples: Monte-Carlo samples per agent.
+        seed: the samples' key (``jax.random.key(seed)``).
         confidence: level of the Wilson intervals.
         chunk: samples per chunk inside the jitted call (memory / speed trade-off).
 

@@ -22,13 +22,18 @@ class RowBlock(NamedTuple):
     is ``normals[i, g, m] · (L x_{steps[i, g] + 1}) ≥ bounds[i, g, m]``, ``L`` = Lv or Lp by
     ``output``.
 
-    kind: "vo" or "obstacle"; output: `VELOCITY` or `POSITION`;
-    normals: (n, G, M, 2); bounds: (n, G, M) untightened thresholds [m/s or m];
-    steps: (n, G) int, horizon step k (0-based: x_{k+1}); others: (n, G) int, neighbour j or
-    polygon o; sides: (n, G, M) int, side m or edge index e; risk: (n, G, M) allocated risk of
-    each row; active: (n, G, M) bool, the side the plan chose; valid: (n, G, M) bool, the row
-    exists (padding and groups outside B_i are False); budget: (n,) per-agent per-step bound
-    (δ_i or ε_i).
+    Attributes:
+        kind: ``"vo"`` or ``"obstacle"``.
+        output: `VELOCITY` (``L = Lv``, bounds in m/s) or `POSITION` (``L = Lp``, bounds in m).
+        normals: (n, G, M, 2) float64 unit row normals.
+        bounds: (n, G, M) float64 untightened thresholds [m/s or m, by `output`].
+        steps: (n, G) int, horizon step k (0-based: x_{k+1}).
+        others: (n, G) int, neighbour j or polygon o.
+        sides: (n, G, M) int, side m or edge index e.
+        risk: (n, G, M) float64 allocated risk of each row.
+        active: (n, G, M) bool, the side the plan chose.
+        valid: (n, G, M) bool, the row exists (padding and groups outside B_i are False).
+        budget: (n,) float64 per-agent per-step bound (δ_i or ε_i).
     """
 
     kind: str
@@ -78,7 +83,8 @@ def team_rows(planner, team, states, plans) -> list[RowBlock]:
     Args:
         planner: the `jvo.Planner` that made the plans (its params, risk bounds, group layout).
         team: the numpy `jvo.problem.TeamProblems` the plans were solved from.
-        states: (n, nx) float64 observed states x̂_0 the team arrays were computed from.
+        states: (n, nx) float64 observed states x̂_0 [m, m, m/s, m/s] the team arrays were
+            computed from.
         plans: the n `jvo.Plan` s (``sides`` select the active rows; None: no active rows).
 
     Returns:

@@ -173,7 +173,8 @@ def rollout_plan(x0_mean, us, params, key, n_samples: int):
         x0_mean: (nx,) float64 observed state x̂_0 [m, m, m/s, m/s].
         us: (N, nu) float64 [m/s²] the plan's inputs u_0..u_{N-1} (held fixed).
         params: `jvo.Params` (model A, B and the covariances P, W the planner assumed).
-        key: a `jax.random` key; n_samples: S.
+        key: a `jax.random` key.
+        n_samples: S, the sample paths drawn.
 
     Returns:
         (S, N, nx) float64 samples of x_1..x_N [m, m, m/s, m/s].
@@ -192,7 +193,9 @@ def rollout(states, us, params, key, n_samples: int):
     Args:
         states: (n, nx) float64 observed states x̂_0 [m, m, m/s, m/s].
         us: (n, N, nu) float64 [m/s²] the plans' inputs.
-        params: `jvo.Params`; key: a `jax.random` key; n_samples: S.
+        params: `jvo.Params` (model and covariances).
+        key: a `jax.random` key.
+        n_samples: S, the sample paths drawn per agent.
 
     Returns:
         (S, n, N, nx) float64 samples of x_1..x_N of each agent [m, m, m/s, m/s].
@@ -279,14 +282,24 @@ def violation_counts(
     same sample paths (common random numbers).
 
     Args:
-        block: the rows; states: (n, nx) observed x̂_0; us: (n, N, nu) the plans' inputs.
-        params: `jvo.Params`; key: a `jax.random` key; n_samples: S (rounded up to whole chunks).
+        block: the rows.
+        states: (n, nx) float64 observed states x̂_0 [m, m, m/s, m/s].
+        us: (n, N, nu) float64 [m/s²] the plans' inputs.
+        params: `jvo.Params` (model and covariances).
+        key: a `jax.random` key.
+        n_samples: S (rounded up to whole chunks).
         chunk: samples per chunk (default: about `_CHUNK_ROWS` row values and at most
             `_CHUNK_NORMALS` unit normals per chunk, at least 64 samples).
 
     Returns:
-        dict of numpy int64 counts: ``rows`` (n, G, M), ``groups`` (n, G), ``joint`` (n, N),
-        ``joint_groups`` (n, N), ``horizon`` (n,), and ``n_samples`` (the S actually drawn).
+        numpy int64 counts of samples:
+
+            - ``rows``: (n, G, M) violating each row;
+            - ``groups``: (n, G) violating every side of the group (inside the VO or polygon);
+            - ``joint``: (n, N) violating some active row at step k;
+            - ``joint_groups``: (n, N) inside some group's forbidden set at step k;
+            - ``horizon``: (n,) violating some active row at some step;
+            - ``n_samples``: int, the S actually drawn.
     """
     n, G, M = block.bounds.shape
     if chunk is None:
