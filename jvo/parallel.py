@@ -178,6 +178,7 @@ class SolvePool:
     # ------------------------------------------------------------------ lifetime
     @property
     def closed(self) -> bool:
+        """Whether the workers are stopped (after `close`)."""
         return not self._finalizer.alive
 
     def close(self) -> None:
@@ -198,7 +199,17 @@ class SolvePool:
 
     # ------------------------------------------------------------------ solving
     def plan_team(self, planner, team, states, assembly_time: float = 0.0) -> list:
-        """`jvo.Planner.plan_team` of ``planner`` with its agents solved on the workers."""
+        """`jvo.Planner.plan_team` of ``planner`` with its agents solved on the workers.
+
+        Args:
+            planner: a `jvo.Planner`.
+            team: its numpy `jvo.problem.TeamProblems` at ``states``.
+            states: (n, 4) float64 observed team states [m, m, m/s, m/s].
+            assembly_time: wall time [s] of the batched step, shared by the agents.
+
+        Returns:
+            The n `jvo.Plan` objects, as `plan_teams` gives them.
+        """
         return self.plan_teams([planner], [team], [states], [assembly_time])[0]
 
     def plan_teams(
@@ -213,7 +224,7 @@ class SolvePool:
         Args:
             planners: B distinct `jvo.Planner` objects.
             teams: B numpy `jvo.problem.TeamProblems`, ``teams[b]`` of ``planners[b]`` at ``states[b]``.
-            states: B (n_b, 4) float64 observed team states.
+            states: B (n_b, 4) float64 observed team states [m, m, m/s, m/s].
             assembly_times: B wall times [s] of the batched steps (default 0), shared by each
                 run's agents as in `jvo.Planner.plan_team`.
 

@@ -21,12 +21,13 @@ __all__ = ["Ending", "Plan", "PlanStats", "PlanStatus"]
 class PlanStatus(enum.StrEnum):
     """How one agent's plan at one control step was obtained.
 
-    `jvo.Planner`: ``optimal``, ``budget``, ``shifted`` (a hard plan), or ``fallback:<cause>``
-    with the cause of `Ending` (``step_one``, ``infeasible``, ``limit``), suffixed
-    ``:penetration`` when the applied step's geometry could not hold and the least penetration
-    was applied (`jvo.fallback.Level` ≤ 1). Baselines: ``node_limit`` / ``time_limit`` (a hard
-    incumbent at a limit), ``soft:<bnb status>`` (the pure-VO soft problem), ``soft:optimal``
-    (PB-MPC's slack QP) and ``soft:brake`` (no soft plan: braking).
+    - `jvo.Planner`: ``optimal``, ``budget``, ``shifted`` (a hard plan), or ``fallback:<cause>``
+      with the cause of `Ending` (``step_one``, ``infeasible``, ``limit``), suffixed
+      ``:penetration`` when the applied step's geometry could not hold and the least penetration
+      was applied (`jvo.fallback.Level` ≤ 1).
+    - Baselines: ``node_limit`` / ``time_limit`` (a hard incumbent at a limit), ``soft:<bnb
+      status>`` (the pure-VO soft problem), ``soft:optimal`` (PB-MPC's slack QP) and
+      ``soft:brake`` (no soft plan: braking).
     """
 
     OPTIMAL = "optimal"
@@ -48,7 +49,12 @@ class PlanStatus(enum.StrEnum):
 
     @classmethod
     def fallback(cls, ending: Ending, penetration: bool) -> PlanStatus:
-        """The status of a `jvo.Planner` fallback plan that ended for ``ending``."""
+        """The status of a `jvo.Planner` fallback plan.
+
+        Args:
+            ending: why the hard problem gave no plan.
+            penetration: the applied step gave up its geometry (least penetration).
+        """
         return cls(f"fallback:{ending.name.lower()}" + (":penetration" if penetration else ""))
 
     @classmethod
@@ -150,13 +156,13 @@ class Plan:
     """One agent's plan at one control step.
 
     Attributes:
-        u: (N, 2) [m/s²] planned inputs u_0..u_{N-1}.
-        x: (N, 4) [m, m, m/s, m/s] predicted means of x_1..x_N.
+        u: (N, 2) float64 [m/s²] planned inputs u_0..u_{N-1}.
+        x: (N, 4) float64 [m, m, m/s, m/s] predicted means of x_1..x_N.
         objective: the true cost of SPEC §2 (constant included, slack penalties excluded).
         status: how it was obtained (`PlanStatus`; its text is accepted too).
         stats: the solver's `PlanStats`.
-        sides: (G,) the chosen row of each disjunction (None without B&B).
-        command: (2,) [m/s] the velocity command of velocity-command planners
+        sides: (G,) int64 the chosen row of each disjunction (None without B&B).
+        command: (2,) float64 [m/s] the velocity command of velocity-command planners
             (baselines), None for acceleration planners.
 
     Raises:

@@ -59,7 +59,9 @@ def compare_profile(runs, agent: int = 0, kind: str = "velocity", axes=None):
     planners the acceleration that realises their command, see `jvo.baselines`).
 
     Args:
-        runs: mapping label -> `jvo.simulate.Run`; agent: the agent index.
+        runs: mapping label -> `jvo.simulate.Run`.
+        agent: the agent index.
+        kind: ``"velocity"`` or ``"input"``.
         axes: two Axes (x, y), or None for a new figure.
 
     Returns:
@@ -93,7 +95,15 @@ def compare_profile(runs, agent: int = 0, kind: str = "velocity", axes=None):
 
 def compare_solve_times(runs, ax=None):
     """Per-step computing time per agent [ms] of several planners: median over agents, min-max
-    range shaded (the paper's "computing time per agent using VO and our method"), log scale."""
+    range shaded (the paper's "computing time per agent using VO and our method"), log scale.
+
+    Args:
+        runs: mapping label -> `jvo.simulate.Run`; ``solve_time`` (T, n) [s].
+        ax: matplotlib Axes, or None for a new one.
+
+    Returns:
+        The Axes.
+    """
     ax = new_axes(ax)
     for label, run in dict(runs).items():
         ms = 1e3 * np.asarray(run.solve_time, dtype=float)
@@ -115,7 +125,16 @@ def save_comparison(runs, out_dir: str | Path, agent: int = 0, dpi: int = 120) -
     """Write the comparison figures of several runs of one scenario under ``out_dir``.
 
     ``compare_trajectories.png`` (side by side), ``compare_velocity.png`` and ``compare_input.png``
-    (agent ``agent``), ``compare_solve_times.png``. Returns the paths in that order.
+    (agent ``agent``), ``compare_solve_times.png``.
+
+    Args:
+        runs: mapping label -> `jvo.simulate.Run`.
+        out_dir: the folder (created if missing).
+        agent: the agent of the profile figures.
+        dpi: the PNGs' resolution [dots per inch].
+
+    Returns:
+        The paths written, in that order.
     """
     runs = dict(runs)
     save = Saver(out_dir, dpi)

@@ -26,6 +26,9 @@ def trajectories(run, ax=None, *, discs: bool = True, title: str | None = None):
         ax: matplotlib Axes, or None for a new one.
         discs: draw each agent's disc (radius ``run.radii``) at its final position.
         title: axes title (default: the scenario name of ``run.info``).
+
+    Returns:
+        The Axes.
     """
     ax = new_axes(ax)
     pos = np.asarray(run.states)[:, :, :2]
@@ -50,7 +53,16 @@ def trajectories(run, ax=None, *, discs: bool = True, title: str | None = None):
 
 
 def velocity_profile(run, agent: int = 0, ax=None):
-    """vx, vy and speed [m/s] of one agent vs time [s], and its velocity commands (dashed)."""
+    """vx, vy and speed [m/s] of one agent vs time [s], and its velocity commands (dashed).
+
+    Args:
+        run: a `jvo.simulate.Run`; velocities ``states[:, agent, 2:4]`` [m/s].
+        agent: the agent index.
+        ax: matplotlib Axes, or None for a new one.
+
+    Returns:
+        The Axes.
+    """
     ax = new_axes(ax)
     i = check_agent(run, agent)
     v = np.asarray(run.states)[:, i, 2:4]
@@ -70,7 +82,16 @@ def velocity_profile(run, agent: int = 0, ax=None):
 
 
 def input_profile(run, agent: int = 0, ax=None):
-    """Applied inputs ax, ay [m/s²] of one agent vs time [s] (held over each step)."""
+    """Applied inputs ax, ay [m/s²] of one agent vs time [s] (held over each step).
+
+    Args:
+        run: a `jvo.simulate.Run`; inputs ``inputs[:, agent]`` (T, 2) [m/s²].
+        agent: the agent index.
+        ax: matplotlib Axes, or None for a new one.
+
+    Returns:
+        The Axes.
+    """
     ax = new_axes(ax)
     i = check_agent(run, agent)
     u = np.asarray(run.inputs)[:, i]
@@ -86,7 +107,15 @@ def input_profile(run, agent: int = 0, ax=None):
 
 
 def solve_times(run, ax=None):
-    """Per-step solve time [ms]: median over agents, with the min-max range over agents shaded."""
+    """Per-step solve time [ms]: median over agents, with the min-max range over agents shaded.
+
+    Args:
+        run: a `jvo.simulate.Run`; ``solve_time`` (T, n) [s].
+        ax: matplotlib Axes, or None for a new one.
+
+    Returns:
+        The Axes.
+    """
     ax = new_axes(ax)
     ms = 1e3 * np.asarray(run.solve_time, dtype=float)  # shape: (T, n)
     t = run.times[:-1]
@@ -106,6 +135,12 @@ def save_figures(run, out_dir: str | Path, agent: int = 0, dpi: int = 120) -> li
 
     Figures are `matplotlib.figure.Figure` objects, not pyplot ones: nothing is left open and no
     window pops up whatever the backend.
+
+    Args:
+        run: a `jvo.simulate.Run`.
+        out_dir: the folder (created if missing).
+        agent: the agent of the velocity and input figures.
+        dpi: the PNGs' resolution [dots per inch].
 
     Returns:
         The paths written, in that order, under ``out_dir`` (created if missing).

@@ -28,7 +28,7 @@ def new_axes(ax):
 
 
 def agent_colors(n: int) -> np.ndarray:
-    """(n, 4) RGBA colours, one per agent, from a qualitative colormap (tab10, tab20, cycled)."""
+    """(n, 4) float64 RGBA colours, one per agent, from a qualitative colormap (tab10, tab20, cycled)."""
     import matplotlib
 
     cmap = matplotlib.colormaps["tab10" if n <= 10 else "tab20"]
@@ -43,7 +43,16 @@ def check_agent(run, agent: int) -> int:
 
 
 def obstacles(polys: Sequence[np.ndarray], ax=None, **style):
-    """Draw convex polygons (each (m, 2) [m]) as filled grey patches; ``style`` overrides them."""
+    """Draw convex polygons as filled grey patches.
+
+    Args:
+        polys: the polygons, (m, 2) float64 [m] vertices each.
+        ax: matplotlib Axes, or None for a new one.
+        **style: `matplotlib.collections.PatchCollection` options that override the grey style.
+
+    Returns:
+        The Axes.
+    """
     ax = new_axes(ax)
     if len(polys):
         patches = [Polygon(np.asarray(p, dtype=float), closed=True) for p in polys]

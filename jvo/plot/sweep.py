@@ -32,6 +32,9 @@ def paths_by_parameter(
         title: axes title (default: the scenario name).
         inflate: also outline each obstacle grown by the first agent's radius (the region its
             centre must avoid: no edge or corner row of `jvo.obstacles` holds there).
+
+    Returns:
+        The Axes.
     """
     if len(runs) != len(labels) or not runs:
         raise JvoError(
@@ -78,8 +81,20 @@ def save_paths_by_parameter(
     zoom: float = 0.6,
 ) -> Path:
     """Write `paths_by_parameter` as a PNG at ``path``: the whole map, and beside it a close-up
-    (half-width ``zoom`` [m]) around the first run's closest approach to an obstacle, where the
-    paths of different risk bounds part. Returns the path (parent folders are created)."""
+    around the first run's closest approach to an obstacle, where the paths of different risk
+    bounds part.
+
+    Args:
+        runs: `jvo.simulate.Run` records of the same scenario.
+        labels: one legend label per run.
+        path: the PNG file (parent folders are created).
+        title: axes title (default: the scenario name).
+        dpi: the PNG's resolution [dots per inch].
+        zoom: [m] half-width of the close-up.
+
+    Returns:
+        The path.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     first = runs[0]

@@ -55,11 +55,14 @@ class Scenario:
             (see `jvo.obstacles`; a non-convex obstacle is a list of convex parts).
         name: a label used in figures and result tables.
         duration: default simulated time [s] (used by the CLI when ``--duration`` is not given).
-        deltas, epsilons: optional (n,) per-agent VO / obstacle risk bounds δ_i, ε_i in (0, 0.5)
-            (default: ``Params.delta`` / ``Params.epsilon`` for every agent).
-        v_max, u_max: optional (n,) per-agent velocity [m/s] and input [m/s²] bounds per axis
-            (default: ``Params.v_max`` / ``Params.u_max``; `jvo.Planner` honours them, the
-            baselines use the team-wide values).
+        deltas: optional (n,) float64 per-agent VO risk bounds δ_i in (0, 0.5) (default:
+            ``Params.delta`` for every agent).
+        epsilons: optional (n,) float64 per-agent obstacle risk bounds ε_i in (0, 0.5) (default:
+            ``Params.epsilon`` for every agent).
+        v_max: optional (n,) float64 [m/s] per-agent velocity bounds per axis (default:
+            ``Params.v_max``; `jvo.Planner` honours them, the baselines use the team-wide value).
+        u_max: optional (n,) float64 [m/s²] per-agent input bounds per axis (default:
+            ``Params.u_max``; likewise).
         planner: `jvo.Params` field overrides stored with the scenario (e.g. ``{"horizon": 20}``);
             see `params`.
         noise: scale of the process noise covariance W (plant and planner), 1 = the paper's.
@@ -162,6 +165,7 @@ class Scenario:
 
     @property
     def n_agents(self) -> int:
+        """The team size n."""
         return self.starts.shape[0]
 
     @property
@@ -299,6 +303,15 @@ def random_team(
 
     Starts are pairwise at least ``separation`` [m] apart, and so are goals. Points whose disc
     meets an obstacle are redrawn. Draws are deterministic from ``seed`` (numpy's PCG64).
+
+    Args:
+        n: the team size.
+        seed: the random seed.
+        extent: [m] half-width of the square.
+        agent_radius: [m] the radius of every agent.
+        separation: [m] the least distance between two starts, and between two goals.
+        obstacles: (m, 2) float64 [m] CCW convex polygons, avoided by every start and goal disc.
+        duration: [s] the scenario's simulated time.
 
     Raises:
         ScenarioError: no placement was found in 10,000 draws per point (the square is too
