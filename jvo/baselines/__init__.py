@@ -39,7 +39,17 @@ BASELINES = {"vo": VOPlanner, "pbmpc": PBMPCPlanner, "orca": ORCAPlanner}
 
 
 def make(name: str, params: Params, scenario: Scenario, **options):
-    """The baseline called ``name`` (``"vo"``, ``"pbmpc"`` or ``"orca"``) with keyword options."""
+    """The baseline called ``name`` with keyword options.
+
+    Args:
+        name: ``"vo"``, ``"pbmpc"`` or ``"orca"`` (the keys of `BASELINES`).
+        params: the planning parameters.
+        scenario: the scenario it plans for.
+        **options: the baseline class's own keyword options.
+
+    Raises:
+        ParamsError: an unknown name.
+    """
     try:
         cls = BASELINES[name]
     except KeyError:

@@ -56,13 +56,14 @@ def preferred_velocities(positions, goals, v_max: float, tau: float, speed: str 
     the MPC planners' bound) or the disc ``‖v‖ ≤ v_max`` (``speed="disc"``, ORCA's).
 
     Args:
-        positions: (n, 2) [m].
-        goals: (n, 2) [m].
-        v_max: [m/s].
-        tau: [s].
+        positions: (n, 2) float64 [m] current positions.
+        goals: (n, 2) float64 [m] goal positions.
+        v_max: [m/s] the speed bound.
+        tau: [s] the sampling time.
+        speed: ``"box"`` or ``"disc"``, the shape of the speed bound.
 
     Returns:
-        (n, 2) [m/s].
+        (n, 2) float64 [m/s] preferred velocities.
     """
     want = (np.asarray(goals, dtype=np.float64) - np.asarray(positions, dtype=np.float64)) / tau
     if speed == "box":
@@ -83,11 +84,23 @@ def command_plan(
     status: PlanStatus | str,
     stats: PlanStats,
 ) -> Plan:
-    """The `jvo.Plan` of a velocity command ``command`` (2,) [m/s] from ``state`` (4,).
+    """The `jvo.Plan` of a velocity command.
 
     ``u[0]`` realises the command (see the module docstring), ``u[1:] = 0``; ``x`` is the
     double-integrator rollout of ``u`` without noise: ``v_k = v_1 = v + tau·u_0`` and
     ``p_k = p + tau (v + v_1)/2 + (k − 1)·tau·v_1`` (the command held at constant velocity).
+
+    Args:
+        params: the planner's parameters (horizon, tau, u_max).
+        state: (4,) float64 the agent's state [m, m, m/s, m/s].
+        command: (2,) float64 [m/s] the velocity command c.
+        realise: ``"instant"`` or ``"clipped"`` (module docstring).
+        objective: the planner's objective value, stored in the plan.
+        status: the plan's status.
+        stats: the plan's statistics.
+
+    Returns:
+        The plan: ``u`` (N, 2) [m/s²], ``x`` (N, 4) [m, m, m/s, m/s], ``command`` (2,) [m/s].
     """
     N, tau = params.horizon, params.tau
     p, v = state[:2], state[2:4]

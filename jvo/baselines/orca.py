@@ -44,9 +44,10 @@ class ORCAPlanner:
             length); the noise model is not used.
         scenario: goals, radii and obstacles.
         time_horizon: ORCA's time horizon T [s] against agents (default ``N·tau``, the MPC
-            look-ahead); time_horizon_obst: against obstacles (default = ``time_horizon``).
-        neighbor_dist: [m] RVO2's neighbour search radius (default: everyone within 100 m);
-            max_neighbors: default ``n − 1``.
+            look-ahead).
+        time_horizon_obst: ORCA's time horizon [s] against obstacles (default: ``time_horizon``).
+        neighbor_dist: [m] RVO2's neighbour search radius (default: everyone within 100 m).
+        max_neighbors: RVO2's neighbour count (default ``n − 1``).
         max_speed: [m/s] default ``v_max``.
         perturb: [m/s] symmetry breaking: a uniformly random vector of length ≤ ``perturb`` is
             added to each preferred velocity at every step (RVO2's examples do this; 0 = off).

@@ -49,16 +49,19 @@ def linearised_rows(states, LpSu, LpSx, d_safe, mask, backoff_scale=None, SigmaP
 
     Args:
         states: (n, 4) float64 observed states [m, m, m/s, m/s].
-        LpSu: (N, 2, nU), LpSx: (N, 2, nx) position prediction matrices.
-        d_safe: [m] scalar or (n, n) per pair; mask: (n, n) bool neighbour sets (False on the
-            diagonal).
-        backoff_scale: (n,) ``Φ⁻¹(1 − δ_ij)`` per agent, or None for no tightening.
-        SigmaP: (N, 2, 2) [m²] ego position covariance (needed with ``backoff_scale``).
+        LpSu: (N, 2, nU) float64 position rows of the input prediction matrices.
+        LpSx: (N, 2, nx) float64 position rows of the state prediction matrices.
+        d_safe: [m] scalar or (n, n) float64 per pair.
+        mask: (n, n) bool neighbour sets (False on the diagonal).
+        backoff_scale: (n,) float64 ``Φ⁻¹(1 − δ_ij)`` per agent, or None for no tightening.
+        SigmaP: (N, 2, 2) float64 [m²] ego position covariance (needed with ``backoff_scale``).
         tau: sampling time [s] of the constant-velocity predictions.
 
     Returns:
-        normals: (n, n, N, 2) unit ``n_ijk``; rows: (n, n, N, nU) ``n·LpSu_k``;
-        lower: (n, n, N) [m] ``b = n·p̄_j,k + d_safe + g − n·Lp Sx_k x̂_0``; backoff: (n, n, N) g.
+        normals: (n, n, N, 2) float64 unit ``n_ijk``.
+        rows: (n, n, N, nU) float64 ``n·LpSu_k``.
+        lower: (n, n, N) float64 [m] ``b = n·p̄_j,k + d_safe + g − n·Lp Sx_k x̂_0``.
+        backoff: (n, n, N) float64 [m] the tightening g.
     """
     states = np.asarray(states, dtype=np.float64)
     n = states.shape[0]

@@ -58,12 +58,13 @@ def team_velocity_obstacles(states, radii, inflation: float = 0.0):
     """Every ordered pair's velocity obstacle at the current states (one jitted call).
 
     Args:
-        states: (n, 4) float64 [m, m, m/s, m/s]; radii: (n,) [m]; inflation: added to
-            ``r_i + r_j`` [m].
+        states: (n, 4) float64 observed states [m, m, m/s, m/s].
+        radii: (n,) float64 [m] agent radii.
+        inflation: [m] added to ``r_i + r_j``.
 
     Returns:
-        normals: (n, n, 2, 2) unit normals ``N_m`` of ego i, neighbour j;
-        offsets: (n, n, 2) [m/s] ``c_m`` (v_i ∉ VO_ij iff ``N_m·v_i ≥ c_m`` for some m);
+        normals: (n, n, 2, 2) float64 unit normals ``N_m`` of ego i, neighbour j.
+        offsets: (n, n, 2) float64 [m/s] ``c_m`` (v_i ∉ VO_ij iff ``N_m·v_i ≥ c_m`` for some m).
         overlap: (n, n) bool, the discs already overlap (both rows read "separate"); False on
             the diagonal (the diagonal's rows are meaningless and never used).
     """
@@ -99,10 +100,15 @@ def vo_problem(
     ``soft_weight`` is given (rows ``N_m·v + s_g ≥ c_m``, cost ``+ soft_weight·Σ s + 1e-6·‖s‖²``).
 
     Args:
-        v_pref: (2,) [m/s] preferred velocity; the cost is ``‖v − v_pref‖²`` (const included).
-        normals: (G, 2, 2) unit normals of the G neighbours' VOs; offsets: (G, 2) [m/s].
-        v_max: speed bound [m/s]; speed: ``"box"`` (per axis) or ``"disc"``: the regular
-            ``disc_sides``-gon inscribed in ``‖v‖ ≤ v_max`` (edges at ``v_max·cos(π/sides)``).
+        v_pref: (2,) float64 [m/s] preferred velocity; the cost is ``‖v − v_pref‖²`` (const
+            included).
+        normals: (G, 2, 2) float64 unit normals of the G neighbours' VOs.
+        offsets: (G, 2) float64 [m/s] their offsets ``c_m``.
+        v_max: speed bound [m/s].
+        speed: ``"box"`` (per axis) or ``"disc"``: the regular ``disc_sides``-gon inscribed in
+            ``‖v‖ ≤ v_max`` (edges at ``v_max·cos(π/sides)``).
+        disc_sides: the sides of that polygon.
+        soft_weight: [cost per m/s] the slack weight, or None for the hard problem.
     """
     v_pref = np.asarray(v_pref, dtype=np.float64)
     normals = np.asarray(normals, dtype=np.float64).reshape(-1, 2, 2)

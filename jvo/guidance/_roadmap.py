@@ -77,9 +77,9 @@ class Roadmap:
     See `jvo.guidance` for the construction and the query rules.
 
     Args:
-        obstacles: sequence of (m_o, 2) CCW convex polygons [m].
-        radii: (n,) agent radii [m].
-        goals: (n, 2) agent goals [m].
+        obstacles: sequence of (m_o, 2) float64 CCW convex polygons [m].
+        radii: (n,) float64 agent radii [m].
+        goals: (n, 2) float64 agent goals [m].
         margin: extra clearance of the roadmap nodes beyond each radius [m].
         max_arc: largest angle of a rounded corner covered by one node [rad].
 
@@ -147,7 +147,7 @@ class Roadmap:
 
     @property
     def nodes(self) -> np.ndarray:
-        """(M, 2) [m] roadmap nodes of all radius classes."""
+        """(M, 2) float64 [m] roadmap nodes of all radius classes."""
         return self._nodes
 
     def _check_positions(self, positions, agents) -> np.ndarray:
@@ -225,10 +225,15 @@ class Roadmap:
         return hop, status
 
     def plan(self, agent: int, position) -> Route:
-        """The route of ``agent`` from ``position`` (2,) [m] to its goal (see the rules of `jvo.guidance`).
+        """The route of ``agent`` from ``position`` to its goal (see the rules of `jvo.guidance`).
+
+        Args:
+            agent: the agent's index.
+            position: (2,) float64 [m] its current position.
 
         Raises:
-            ScenarioError: no such agent. StateError: a position that is not a finite (2,) array.
+            ScenarioError: no such agent.
+            StateError: a position that is not a finite (2,) array.
         """
         n = self.radii.shape[0]
         if not 0 <= int(agent) < n:
@@ -250,7 +255,10 @@ class Roadmap:
         return Route(pts, length, _STATUSES[int(status[0])])
 
     def path(self, agent: int, position) -> np.ndarray:
-        """(m, 2) [m] polyline from ``position`` to the goal of ``agent`` (`plan`'s points)."""
+        """(m, 2) float64 [m] polyline from ``position`` (2,) [m] to the goal of ``agent``.
+
+        The points of `plan`'s route.
+        """
         return self.plan(agent, position).points
 
     def references(self, positions, lookahead) -> np.ndarray:

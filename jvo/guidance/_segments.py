@@ -20,9 +20,17 @@ _CHUNK = 2**18  # (segment, polygon) pairs per block of the exact distance kerne
 class Packed:
     """Convex polygons padded to E edges, by components (the padding repeats the closing edge).
 
-    ``sx, sy`` (O, E) edge starts [m]; ``dx, dy`` (O, E) edge vectors [m]; ``inv`` (O, E)
-    ``1 / ‖d‖²`` [1/m²]; ``nx, ny`` (O, E) unit outward normals; ``c`` (O, E) offsets [m];
-    ``centre`` (O, 2), ``reach`` (O,) bounding circles [m].
+    Attributes:
+        sx: (O, E) float64 [m] edge start x.
+        sy: (O, E) float64 [m] edge start y.
+        dx: (O, E) float64 [m] edge vector x.
+        dy: (O, E) float64 [m] edge vector y.
+        inv: (O, E) float64 [1/m²] ``1 / ‖d‖²`` (0 for a zero edge).
+        nx: (O, E) float64 unit outward normal x.
+        ny: (O, E) float64 unit outward normal y.
+        c: (O, E) float64 [m] edge offsets ``n · s``.
+        centre: (O, 2) float64 [m] bounding-circle centres.
+        reach: (O,) float64 [m] bounding-circle radii.
     """
 
     sx: np.ndarray
@@ -90,10 +98,13 @@ def _pair_sq_distance(a, b, P: Packed, o) -> np.ndarray:
     separating axis among the polygon's edge normals and the segment's normal.
 
     Args:
-        a, b: (K, 2) [m] segment ends; P: packed polygons; o: (K,) polygon of each pair.
+        a: (K, 2) float64 [m] segment starts.
+        b: (K, 2) float64 [m] segment ends.
+        P: the packed polygons.
+        o: (K,) int polygon of each pair.
 
     Returns:
-        (K,) [m²].
+        (K,) float64 [m²].
     """
     sx, sy, dx, dy, inv = (np.take(x, o, axis=0) for x in (P.sx, P.sy, P.dx, P.dy, P.inv))
     ax, ay, bx, by = a[:, :1], a[:, 1:], b[:, :1], b[:, 1:]  # shape: (K, 1)
@@ -137,7 +148,8 @@ def _meets(num, den) -> np.ndarray:
     """Cyrus–Beck: does ``a + t e``, t in [0, 1], meet ``{p : n_k · p <= c_k for all k}``?
 
     Args:
-        num: (K, E) ``c_k − n_k · a``; den: (K, E) ``n_k · e``.
+        num: (K, E) float64 [m] ``c_k − n_k · a``.
+        den: (K, E) float64 [m] ``n_k · e``.
 
     Returns:
         (K,) bool (touching counts).
@@ -153,7 +165,10 @@ def within_reach(a, b, need, P: Packed) -> np.ndarray:
     """Whether each segment comes within ``need`` of each polygon's bounding circle.
 
     Args:
-        a, b: (S, 2) [m] segment ends; need: (S,) [m]; P: the packed polygons (O of them).
+        a: (S, 2) float64 [m] segment starts.
+        b: (S, 2) float64 [m] segment ends.
+        need: (S,) float64 [m] the clearance each segment needs.
+        P: the packed polygons (O of them).
 
     Returns:
         (S, O) bool (a cheap test: False means the pair is clear by more than ``need``).
@@ -181,8 +196,11 @@ def clear(a, b, need, P: Packed) -> np.ndarray:
     go through `_pair_sq_distance`.
 
     Args:
-        a, b: (S, 2) [m]; need: (S,) [m] (at least 1e-9: a segment that touches a polygon is
-            never clear); P: the packed polygons.
+        a: (S, 2) float64 [m] segment starts.
+        b: (S, 2) float64 [m] segment ends.
+        need: (S,) float64 [m] the clearance each segment needs (at least 1e-9: a segment that
+            touches a polygon is never clear).
+        P: the packed polygons.
 
     Returns:
         (S,) bool.
