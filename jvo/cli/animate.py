@@ -28,6 +28,7 @@ examples:
 
 
 def register(subparsers) -> None:
+    """Add ``animate`` to the ``jvo`` subcommands."""
     p = subparsers.add_parser(
         "animate",
         help="animate a saved run (GIF, or MP4 with imageio-ffmpeg)",
@@ -70,6 +71,7 @@ def register(subparsers) -> None:
 
 
 def cmd_animate(args) -> int:
+    """``jvo animate``: write the animation of a saved run and print its path; returns 0."""
     import jvo
     from jvo.animate import animate, output_format
 

@@ -34,6 +34,7 @@ class OneLineParser(argparse.ArgumentParser):
     """argparse with one-line errors: ``PROG: error: MESSAGE (see PROG --help)``, exit status 2."""
 
     def error(self, message):
+        """Print ``message`` in one line with the usage hint and exit with status 2."""
         self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
 
 
@@ -47,6 +48,7 @@ def int_range(lo: int, hi: int | None = None):
     words = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
 
     def parse(text: str) -> int:
+        """``text`` as an integer in the range, else an `argparse.ArgumentTypeError`."""
         try:
             value = int(text)
         except ValueError:
@@ -70,6 +72,7 @@ def real_range(lo: float = -math.inf, hi: float = math.inf, *, low_open: bool = 
     words += f" {unit}" if unit else ""
 
     def parse(text: str) -> float:
+        """``text`` as a finite number in the range, else an `argparse.ArgumentTypeError`."""
         try:
             value = float(text)
         except ValueError:
@@ -87,8 +90,15 @@ SEED = int_range(0, MAX_SEED)
 
 
 def output_folder(path: Path, flag: str = "--out") -> Path:
-    """``path`` as an output folder, created if missing; a `UsageError` when it is a file or
-    cannot be created. Call it before any run starts."""
+    """``path`` as an output folder, created if missing. Call it before any run starts.
+
+    Args:
+        path: the folder.
+        flag: the option that gave it, for the message.
+
+    Raises:
+        UsageError: ``path`` is a file or cannot be created.
+    """
     if path.exists() and not path.is_dir():
         raise UsageError(f"{flag} {path} is a file, not a folder: give a folder path")
     try:
@@ -108,7 +118,17 @@ def setup_jax() -> None:
 
 def run_params(args, horizon, scenario=None):
     """`jvo.Params` of a run: ``ours`` or ``paper`` defaults, then the scenario's own planner
-    settings and noise, then the command-line overrides (``--horizon`` wins over the file)."""
+    settings and noise, then the command-line overrides (``--horizon`` wins over the file).
+
+    Args:
+        args: the parsed flags (``planner``, ``noise`` and the optional ``delta``, ``epsilon``,
+            ``neighbours``, ``vo_horizon``, ``vo_inflation``).
+        horizon: the prediction steps N, or None for the scenario's or the default.
+        scenario: the `jvo.Scenario`, or None.
+
+    Raises:
+        UsageError: a flag's value is refused by `jvo.Params`, named with its flag.
+    """
     import numpy as np
 
     import jvo
@@ -136,6 +156,15 @@ def run_params(args, horizon, scenario=None):
 
 
 def float_list(text: str | None, option: str) -> list[float] | None:
+    """A comma-separated list of numbers given to ``option`` (None when ``text`` is None).
+
+    Args:
+        text: the flag's value, e.g. ``"0.01,0.05"``.
+        option: the flag, for the message.
+
+    Raises:
+        UsageError: not a number or a list of numbers.
+    """
     if text is None:
         return None
     try:

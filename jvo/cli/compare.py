@@ -10,6 +10,7 @@ from .common import POSITIVE, SEED, UsageError, int_range, output_folder, run_pa
 
 
 def register(subparsers) -> None:
+    """Add ``compare`` to the ``jvo`` subcommands."""
     p = subparsers.add_parser(
         "compare",
         help="run several planners on one scenario and seed; table and figures",
@@ -60,6 +61,7 @@ def _seeds(text: str) -> tuple[int, ...]:
 
 
 def cmd_compare(args) -> int:
+    """``jvo compare``: run the planners on one scenario and seeds; write runs, table and figures."""
     setup_jax()
     import jvo
     from jvo import plot

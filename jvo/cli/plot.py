@@ -20,6 +20,7 @@ def register(subparsers) -> None:
 
 
 def cmd_plot(args) -> int:
+    """``jvo plot``: write the figures of a saved run next to it and print their paths; returns 0."""
     import jvo
     from jvo import plot
 

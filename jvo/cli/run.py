@@ -169,6 +169,7 @@ def _run_one(args, scen, params, out: Path, figures: bool = True):
 
 
 def cmd_run(args) -> int:
+    """``jvo run``: check every run's size, simulate, write the outputs; returns the exit status."""
     setup_jax()
     from jvo import limits, metrics
 

@@ -39,7 +39,19 @@ def _split_top(text: str) -> list[str]:
 
 def parse_assignment(text: str, many: bool):
     """``--set NAME=VALUE`` / ``--param NAME=V1,V2``: values parsed with the types of the
-    `jvo.Params` field (`jvo.Params.parse_field`), hashable."""
+    `jvo.Params` field (`jvo.Params.parse_field`), hashable.
+
+    Args:
+        text: the flag's value.
+        many: ``--param``: a comma-separated list of distinct values (commas inside brackets
+            belong to one value).
+
+    Returns:
+        ``(name, value)``, or ``(name, values)`` as a tuple when `many`.
+
+    Raises:
+        argparse.ArgumentTypeError: no ``=``, an unknown field, a bad or repeated value.
+    """
     from .. import Params, ParamsError
 
     if "=" not in text:
@@ -58,6 +70,7 @@ def parse_assignment(text: str, many: bool):
 
 
 def register(subparsers) -> None:
+    """Add ``study`` and its subcommands ``noise`` and ``summary`` to the ``jvo`` subcommands."""
     study = subparsers.add_parser("study", help="Monte-Carlo closed-loop studies (resumable)")
     sub = study.add_subparsers(dest="study_command", required=True)
     noise = sub.add_parser(
@@ -150,7 +163,7 @@ def register(subparsers) -> None:
 
 
 def cmd_noise(args) -> int:
-
+    """``jvo study noise``: run or resume a study and print its summary; returns the exit status."""
     setup_jax()
     from .. import study
 
@@ -241,6 +254,7 @@ def _print_summary(out: Path, figures: bool) -> None:
 
 
 def cmd_summary(args) -> int:
+    """``jvo study summary``: print (and plot) the summary of a study folder; returns 0."""
     if not (args.out / "study.json").exists() and not (args.out / "runs.parquet").exists():
         raise UsageError(f"{args.out} is not a study directory (no study.json)")
     _print_summary(args.out, figures=not args.no_figures)
