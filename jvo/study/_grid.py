@@ -70,9 +70,12 @@ def resolve_scenario(spec: str):
 class Config:
     """One cell of the grid.
 
-    scenario: a scenario name or path (see `resolve_scenario`); planner: a `jvo.registry` name;
-    noise: the scale of W (plant and planner); params: sorted ``(field, value)`` overrides of
-    `jvo.Params`; steps: control steps per run (None: the scenario's duration / tau).
+    Attributes:
+        scenario: a scenario name or path (see `resolve_scenario`).
+        planner: a `jvo.registry` name.
+        noise: the scale of W (plant and planner).
+        params: sorted ``(field, value)`` overrides of `jvo.Params`.
+        steps: control steps per run (None: the scenario's duration / tau).
     """
 
     scenario: str
@@ -121,7 +124,16 @@ class Config:
 
 
 def run_seed(study_seed: int, config: Config, run_index: int) -> int:
-    """The noise seed of run ``run_index`` of ``config``: common to planners and parameters."""
+    """The noise seed of run ``run_index`` of ``config``: common to planners and parameters.
+
+    Args:
+        study_seed: the study's seed.
+        config: the grid cell (its scenario, noise and steps enter the seed).
+        run_index: the run's index within the cell.
+
+    Returns:
+        A seed in ``[0, 2³¹)``.
+    """
     text = json.dumps([int(study_seed), config.scenario, float(config.noise), config.steps, int(run_index)])
     return int(hashlib.sha256(text.encode()).hexdigest()[:8], 16) & 0x7FFFFFFF
 
@@ -130,8 +142,15 @@ def run_seed(study_seed: int, config: Config, run_index: int) -> int:
 class Task:
     """A batch of runs of one configuration (advanced in lockstep by one worker).
 
-    config_id: the resolved configuration id of ``config`` (`Cell.id`); study_config_id: the
-    study configuration id (`ResolvedSpec.id`). Build tasks with `StudySpec.tasks`.
+    Build tasks with `StudySpec.tasks`.
+
+    Attributes:
+        config: the grid cell.
+        run_indices: the runs' indices within the cell.
+        seeds: their noise seeds (`run_seed`).
+        study_seed: the study's seed.
+        config_id: the resolved configuration id of ``config`` (`Cell.id`).
+        study_config_id: the study configuration id (`ResolvedSpec.id`).
     """
 
     config: Config

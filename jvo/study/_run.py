@@ -50,9 +50,16 @@ EXECUTORS = ("inprocess", "processes", "dask")
 
 @dataclasses.dataclass(frozen=True)
 class StudyResult:
-    """out: the study directory; table: every finished run of this configuration (pyarrow
-    Table, sorted by run id); n_new: runs finished by this call; n_skipped: runs found finished;
-    wall_s: this call's time; study_config_id: the study configuration id (`ResolvedSpec.id`)."""
+    """What `run_study` returns.
+
+    Attributes:
+        out: the study directory.
+        table: every finished run of this configuration (pyarrow Table, sorted by run id).
+        n_new: runs finished by this call.
+        n_skipped: runs found finished.
+        wall_s: [s] this call's time.
+        study_config_id: the study configuration id (`ResolvedSpec.id`).
+    """
 
     out: Path
     table: object
@@ -179,9 +186,11 @@ def run_study(
     specification (see the module docstring).
 
     Args:
-        spec: the grid (`StudySpec`); out: the study directory.
-        executor: one of `EXECUTORS` (see the module docstring); workers: processes (K);
-            scheduler: address of an existing, trusted Dask scheduler (implies ``"dask"``).
+        spec: the grid (`StudySpec`).
+        out: the study directory.
+        executor: one of `EXECUTORS` (see the module docstring).
+        workers: processes (K).
+        scheduler: address of an existing, trusted Dask scheduler (implies ``"dask"``).
         trajectories: also keep every run's `jvo.Run` under ``out/trajectories``.
         progress: a progress bar over runs (tqdm, with ETA) on stderr.
         retries: task retries (Dask) / pool restarts (processes) after failures.

@@ -115,9 +115,13 @@ def _scenario_record(name: str, scenario) -> dict:
 class Cell:
     """One configuration of a resolved study.
 
-    config: the grid cell (`Config`); id: its configuration id, 12 hex characters of the SHA-256
-    of the study configuration id and the cell's key (the prefix of its run ids); scenario,
-    params, steps: the `jvo.Scenario`, `jvo.Params` and control steps its runs use.
+    Attributes:
+        config: the grid cell (`Config`).
+        id: its configuration id, 12 hex characters of the SHA-256 of the study configuration id
+            and the cell's key (the prefix of its run ids).
+        scenario: the `jvo.Scenario` its runs use.
+        params: the `jvo.Params` its runs use.
+        steps: the control steps of each run.
     """
 
     config: Config
@@ -131,8 +135,11 @@ class Cell:
 class ResolvedSpec:
     """A `StudySpec` with everything its rows depend on fixed (see the module docstring).
 
-    spec: the grid; record: the JSON record kept in ``study.json`` (``id``, ``spec``,
-    ``code_version``, ``scenarios``, ``cells``); cells: one `Cell` per configuration, in grid order.
+    Attributes:
+        spec: the grid.
+        record: the JSON record kept in ``study.json`` (``id``, ``spec``, ``code_version``,
+            ``scenarios``, ``cells``).
+        cells: one `Cell` per configuration, in grid order.
     """
 
     spec: StudySpec
@@ -243,6 +250,14 @@ def differences(old: dict, new: dict, where: str) -> list[str]:
     """What differs between two study records, one ``"what: A in WHERE, B requested"`` each.
 
     ``runs`` and ``batch_size`` are not compared (they change no row).
+
+    Args:
+        old: the record kept in the study folder (`ResolvedSpec.record`).
+        new: the record of the study requested.
+        where: how the messages name the folder.
+
+    Returns:
+        One line per difference; empty when the records agree.
     """
     out = []
 
@@ -285,11 +300,17 @@ def differences(old: dict, new: dict, where: str) -> list[str]:
 class StudySpec:
     """The grid of a study.
 
-    scenarios, planners: names; noise: W scales; grid: ``(field, values)`` pairs of `jvo.Params`
-    overrides, crossed (a group's fields by dotted name, ``"solver.time_budget"``); fixed:
-    ``(field, value)`` overrides of every configuration; runs: runs
-    per configuration (run indices 0..runs-1); seed: the study seed; steps: control steps per
-    run (None: each scenario's duration); batch_size: runs per lockstep batch (one task).
+    Attributes:
+        scenarios: scenario names or paths (`resolve_scenario`).
+        planners: `jvo.registry` names.
+        noise: scales of W.
+        grid: ``(field, values)`` pairs of `jvo.Params` overrides, crossed (a group's fields by
+            dotted name, ``"solver.time_budget"``).
+        fixed: ``(field, value)`` overrides of every configuration.
+        runs: runs per configuration (run indices 0..runs-1).
+        seed: the study seed.
+        steps: control steps per run (None: each scenario's duration).
+        batch_size: runs per lockstep batch (one task).
     """
 
     scenarios: tuple[str, ...]

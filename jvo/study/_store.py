@@ -194,7 +194,16 @@ class ResultStore:
         return pa.schema([(c, types.get(c, pa.int64() if c in ints else pa.float64())) for c in COLUMNS])
 
     def write_part(self, name: str, rows: list[dict], runs=None) -> Path:
-        """Write one finished task: its trajectories (if any), then its rows (atomically)."""
+        """Write one finished task: its trajectories (if any), then its rows (atomically).
+
+        Args:
+            name: the part's name (`Task.name`).
+            rows: the task's result rows (`run_row`), one per run.
+            runs: the task's `jvo.Run` records, kept under ``trajectories/``; or None.
+
+        Returns:
+            The part's Parquet file.
+        """
         import pyarrow as pa
         import pyarrow.parquet as pq
 

@@ -23,17 +23,30 @@ def summarize_table(table, confidence: float = 0.95) -> list[dict]:
     configurations (another seed, scenario file, code version, ...: ``jvo.study._spec``) are
     never pooled, even where scenario, planner, noise and params read the same.
 
-    Keys: config_id, study_config_id, scenario, planner, noise, params, runs; success, safe,
-    reached (rates) with Wilson
-    ``*_low``/``*_high`` intervals at ``confidence``; collision_rate (runs with a collision, the
-    empirical collision risk per run) with its interval; min_distance_mean and min_distance_min
-    over the successful runs (the paper's Table II convention) and min_distance_all (over all
-    runs) [m]; soft_steps_mean; first_step_slack_max (the largest slack of an applied step over
-    the runs, SPEC §6; inf when an agent braked; None when no row recorded it); solve_ms_median
-    (median of the runs' medians), solve_ms_p90 (median of the runs' p90), solve_ms_max [ms];
-    time_limited_runs; deadlocked_runs (runs with an agent stuck away from its goal,
-    `jvo.metrics.deadlocks`) and deadlocked_rate (over the runs that recorded it; both None when
-    no row did: parts written before the column existed).
+    Args:
+        table: the study's rows (``runs.parquet``).
+        confidence: the level of the Wilson intervals.
+
+    Returns:
+        One dict per configuration, with the keys:
+
+            - ``config_id``, ``study_config_id``, ``scenario``, ``planner``, ``noise``, ``params``,
+              ``runs``: the configuration and its number of runs;
+            - ``success``, ``safe``, ``reached``: rates, each with Wilson ``*_low``/``*_high``
+              intervals at ``confidence``;
+            - ``collision_rate``: runs with a collision (the empirical collision risk per run), with
+              its interval;
+            - ``min_distance_mean``, ``min_distance_min`` [m]: over the successful runs (the paper's
+              Table II convention), and ``min_distance_all`` [m] over all runs;
+            - ``soft_steps_mean``;
+            - ``first_step_slack_max``: the largest slack of an applied step over the runs (SPEC §6;
+              inf when an agent braked; None when no row recorded it);
+            - ``solve_ms_median`` (median of the runs' medians), ``solve_ms_p90`` (median of the
+              runs' p90), ``solve_ms_max`` [ms];
+            - ``time_limited_runs``;
+            - ``deadlocked_runs``: runs with an agent stuck away from its goal
+              (`jvo.metrics.deadlocks`), and ``deadlocked_rate`` over the runs that recorded it (both
+              None when no row did: parts written before the column existed).
     """
     rows = table.to_pylist() if hasattr(table, "to_pylist") else list(table)
     groups: dict = {}
@@ -142,7 +155,15 @@ def _labels(series) -> dict:
 
 
 def plot_success(summary: list[dict], ax=None):
-    """Success rate [%] against the noise scale, one line per planner, Wilson error bars."""
+    """Success rate [%] against the noise scale, one line per planner, Wilson error bars.
+
+    Args:
+        summary: the dicts of `summarize_table`.
+        ax: matplotlib Axes, or None for the current one.
+
+    Returns:
+        The Axes.
+    """
     import matplotlib.pyplot as plt
 
     ax = ax or plt.gca()
@@ -170,7 +191,16 @@ def plot_success(summary: list[dict], ax=None):
 
 
 def plot_min_distance(summary: list[dict], ax=None, safety: float | None = None):
-    """Minimum distance (mean and min over successful runs) against the noise scale."""
+    """Minimum distance [m] (mean and min over successful runs) against the noise scale.
+
+    Args:
+        summary: the dicts of `summarize_table`.
+        ax: matplotlib Axes, or None for the current one.
+        safety: [m] a horizontal line at the collision distance, or None.
+
+    Returns:
+        The Axes.
+    """
     import matplotlib.pyplot as plt
 
     ax = ax or plt.gca()

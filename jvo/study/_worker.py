@@ -74,7 +74,19 @@ def _count(status: np.ndarray, test) -> int:
 
 
 def run_row(run, scenario, task, config, b: int, code_version: str) -> dict:
-    """The result row of run ``b`` of ``task`` (SPEC §9 metrics from `jvo.metrics.summarize`)."""
+    """The result row of run ``b`` of ``task`` (SPEC §9 metrics from `jvo.metrics.summarize`).
+
+    Args:
+        run: the finished `jvo.Run`.
+        scenario: its `jvo.Scenario`.
+        task: the `Task` it belongs to.
+        config: the task's grid cell (`Config`).
+        b: the run's index within the task.
+        code_version: the code version recorded with the row.
+
+    Returns:
+        The row: ids, configuration, metrics and solve-time statistics [ms].
+    """
     from .. import metrics
 
     m = metrics.summarize(run, scenario)
