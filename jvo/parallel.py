@@ -13,14 +13,13 @@ worker's copy of a planner is taken at the planner's first parallel step.
 
 Bitwise equality with the serial path holds when no wall clock decides a solve: with
 ``Params.solver.time_budget`` and ``time_limit`` larger than any solve takes, node limits
-(``solver.node_limit``, ``solver.fallback_node_limit``) are the only limits, and every field of a `jvo.Run`
-but ``solve_time`` and ``info["wall_time_s"]`` is bitwise that of the serial run (tested). Under
-a wall-clock budget (the default, 0.02 s) no two runs are bitwise equal, serial ones included:
-where the budget cuts depends on the load. Statuses that a wall clock set say so (``budget``,
-``shifted``, ``fallback:limit``). One exception is known: ProxQP's solution can differ in the
-last bit with where its input arrays sit in memory (2 results in 30 rebuilds of one recorded
-fallback problem, in one process), so a run can then differ from its serial twin even without a
-wall clock; the tests use seeds where it does not.
+(``solver.node_limit``, ``solver.fallback_node_limit``) are the only limits, and every field of a
+`jvo.Run` but ``solve_time`` and ``info["wall_time_s"]`` is bitwise that of the serial run
+(tested). Under a wall-clock budget (the default, 0.02 s) no two runs are bitwise equal, serial
+ones included: where the budget cuts depends on the load. Statuses that a wall clock set say so
+(``budget``, ``shifted``, ``fallback:limit``). One exception is known: ProxQP's solution can
+differ in the last bit with where its input arrays sit in memory, so a run can then differ from
+its serial twin even without a wall clock; the tests use seeds where it does not.
 """
 
 from __future__ import annotations
@@ -132,10 +131,9 @@ def _shutdown(procs, conns) -> None:
 class SolvePool:
     """``workers`` processes that solve the agents of control steps, bitwise like the serial path.
 
-    Use it as a context manager (or call `close`); `jvo.simulate` and
-    `jvo.simulate.simulate_batch` take one as ``workers=`` (an int there makes a pool for the
-    call). Start-up takes about a second per worker (spawn and imports), so share one pool over
-    many runs.
+    Use it as a context manager (or call `close`); `jvo.simulate` and `jvo.simulate.simulate_batch`
+    take one as ``workers=`` (an int there makes a pool for the call). Start-up takes about a
+    second per worker (spawn and imports), so share one pool over many runs.
 
     Args:
         workers: number of worker processes (>= 1); more than the machine's cores only adds load.
@@ -199,16 +197,13 @@ class SolvePool:
 
     # ------------------------------------------------------------------ solving
     def plan_team(self, planner, team, states, assembly_time: float = 0.0) -> list:
-        """`jvo.Planner.plan_team` of ``planner`` with its agents solved on the workers.
+        """`jvo.Planner.plan_team` of ``planner`` with its agents solved on the workers (`plan_teams`).
 
         Args:
             planner: a `jvo.Planner`.
             team: its numpy `jvo.problem.TeamProblems` at ``states``.
             states: (n, 4) float64 observed team states [m, m, m/s, m/s].
             assembly_time: wall time [s] of the batched step, shared by the agents.
-
-        Returns:
-            The n `jvo.Plan` objects, as `plan_teams` gives them.
         """
         return self.plan_teams([planner], [team], [states], [assembly_time])[0]
 
