@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .problem import cholesky_factors
+from .factors import cholesky_factors
 
 
 def _split(z: np.ndarray, l: np.ndarray, u: np.ndarray):

@@ -37,7 +37,7 @@ from enum import Enum
 import numpy as np
 from scipy.linalg import blas, lapack, qr_delete
 
-from .problem import cholesky_factors
+from .factors import cholesky_factors
 
 
 class ActiveSetStatus(Enum):

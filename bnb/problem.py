@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from ._errors import BnBError
+from .factors import extreme_eigenvalues
 
 #: Relative tolerance on the asymmetry and on the most negative eigenvalue of P.
 PSD_RTOL = 1e-9
@@ -138,44 +138,6 @@ def _check_disjoint(group_rows: np.ndarray, ptr: list) -> tuple[np.ndarray, np.n
     return group_rows, np.asarray(ptr, dtype=np.int64)
 
 
-_EIG_CACHE_MAX_N = 256  # larger P are decomposed every time (their bytes would make large keys)
-
-
-@functools.lru_cache(maxsize=16)
-def _extreme_eigenvalues(data: bytes, n: int) -> tuple[float, float]:
-    """Smallest and largest eigenvalue of the symmetric (n, n) float64 matrix with bytes ``data``.
-
-    Cached by the exact bytes: callers such as a planner build many problems with the same P, so
-    the eigen-decomposition runs once per distinct matrix."""
-    eig = np.linalg.eigvalsh(np.frombuffer(data, dtype=np.float64).reshape(n, n))
-    return float(eig[0]), float(eig[-1])
-
-
-@functools.lru_cache(maxsize=16)
-def _factors(data: bytes, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    P = np.frombuffer(data, dtype=np.float64).reshape(n, n)
-    C = np.linalg.cholesky(P)
-    Ci = scipy.linalg.solve_triangular(C, np.eye(n), lower=True)
-    out = (C, Ci, Ci.T @ Ci)
-    for a in out:
-        a.flags.writeable = False
-    return out
-
-
-def cholesky_factors(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(C, C⁻¹, P⁻¹), each (n, n) and read-only, of the positive definite (n, n) float64 P = C Cᵀ.
-
-    Cached by P's exact bytes (for n ≤ 256), like its eigenvalues: a planner's problems share
-    one P, so the factorisation runs once per distinct matrix. Raises
-    `numpy.linalg.LinAlgError` when P is not positive definite.
-    """
-    P = np.ascontiguousarray(P, dtype=np.float64)
-    n = P.shape[0]
-    if n <= _EIG_CACHE_MAX_N:
-        return _factors(P.tobytes(), n)
-    return _factors.__wrapped__(P.tobytes(), n)
-
-
 def row_ranges(A: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Interval arithmetic: the smallest and largest value of A[r]·x over the box lb ≤ x ≤ ub.
 
@@ -234,10 +196,7 @@ class DisjunctiveQP:
         if asym > PSD_RTOL * scale:
             raise BnBError(f"P must be symmetric: max |P - Pᵀ| = {asym:.3g} > {PSD_RTOL * scale:.3g}")
         P = 0.5 * (P + P.T)
-        if n <= _EIG_CACHE_MAX_N:
-            eig = _extreme_eigenvalues(np.ascontiguousarray(P).tobytes(), n)
-        else:
-            eig = np.linalg.eigvalsh(P)[[0, -1]]
+        eig = extreme_eigenvalues(P)
         if eig[0] < -PSD_RTOL * max(1.0, abs(eig[1])):
             raise BnBError(
                 f"P must be positive semidefinite: its smallest eigenvalue is {eig[0]:.3g} "

@@ -302,7 +302,7 @@ def test_a_problem_without_warm_preferences_solves_its_root_once(monkeypatch):
 
 
 def test_cholesky_factors_are_cached_and_exact():
-    from bnb.problem import cholesky_factors
+    from bnb.factors import cholesky_factors
 
     rng = np.random.default_rng(3)
     L = rng.standard_normal((6, 6))
