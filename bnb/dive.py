@@ -28,7 +28,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ._errors import BnBError
-from .relaxation import QPStatus
+from .dual_active_set import ActiveSetStatus
+from .node_stages import Warm
+from .relaxation import QPResult, QPStatus
 
 __all__ = ["LinkedDive", "Links", "check_links"]
 
@@ -87,18 +89,29 @@ class LinkedDive:
             return count[0] >= qp_limit or self.clock() > self.deadline
 
         def settle(fixed, warm):
+            """The relaxation with `fixed` and its basis (None unless the active-set method
+            solved it). A Farkas ray ends a branch of the dive (it proves nothing here: the
+            dive only looks for a point); ProxQP runs only where the active-set method fails."""
             count[0] += 1
             l, u = self._bounds(fixed)
             rows = self._active(fixed)
-            res = self._polish_node(l, u, rows, warm) if warm is not None else None
+            if self.das is not None:
+                basis = warm.basis if isinstance(warm, Warm) else None
+                z0 = None if warm is None else warm.z
+                out = self.das.solve(l, u, self.prob.lb, self.prob.ub, rows, z0, basis)
+                if out.status is ActiveSetStatus.SOLVED:
+                    return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0, exact=True), out.basis
+                if out.status is ActiveSetStatus.INFEASIBLE:
+                    return QPResult(QPStatus.INFEASIBLE, out.x, out.z, 0, 0.0), None
+            res = self._polish_node(l, u, rows, warm) if warm is not None and self.das is None else None
             if res is None:
                 res = self._qp(l, u, warm, max_iter=self.second_stage, rows=rows)
-            return res
+            return res, None
 
         def descend(fixed, warm) -> bool:
             if spent():
                 return False
-            res = settle(fixed, warm)
+            res, basis = settle(fixed, warm)
             if res.status is not QPStatus.SOLVED:
                 return False
             gv = self._group_violation(res.x, fixed)
@@ -120,7 +133,7 @@ class LinkedDive:
                     if hit.size:
                         add.append(int(hit[0]))
                 child = np.concatenate([fixed, np.asarray(add, dtype=np.int64)])
-                if descend(child, (res.x, res.z)):
+                if descend(child, Warm(res.x, res.z, basis)):
                     return True
                 if spent():
                     return False

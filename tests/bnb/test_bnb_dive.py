@@ -104,3 +104,19 @@ def test_the_time_limit_is_counted_on_the_given_clock():
     ticks = iter(range(0, 10**6, 10))
     jumping = bnb.solve(prob, time_limit=5.0, heuristics=False, clock=lambda: float(next(ticks)))
     assert jumping.status is bnb.Status.TIME_LIMIT
+
+
+def test_an_infeasible_family_choice_ends_by_its_ray_without_proxqp():
+    """The always-on row x_0 ≤ 0.5 rules out the family's first choice (every x_k ≥ 1): the
+    active-set method's Farkas ray ends that branch, the dive's second choice is the plan, and
+    no relaxation went to ProxQP."""
+    prob, links = _chain(6)
+    A = np.vstack([prob.A, np.eye(6)[:1]])
+    l, u = np.append(prob.l, -np.inf), np.append(prob.u, 0.5)
+    groups = bnb.Groups(prob.group_rows, prob.group_ptr)
+    prob = bnb.DisjunctiveQP(prob.P, prob.q, A, l, u, groups, lb=prob.lb, ub=prob.ub)
+    sol = bnb.solve(prob, node_limit=1, heuristics=False, links=links)
+    assert sol.stats.dive_found and sol.x is not None and prob.violation(sol.x) <= 1e-6
+    assert np.all(sol.x <= -1.0 + 1e-9)
+    assert sol.stats.dive_qps >= 3  # root, the infeasible family, the feasible one
+    assert sol.qp_solves == 0
