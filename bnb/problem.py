@@ -127,6 +127,8 @@ def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_disjoint(group_rows: np.ndarray, ptr: list) -> tuple[np.ndarray, np.ndarray]:
+    if group_rows.size < 2 or bool((group_rows[1:] > group_rows[:-1]).all()):  # increasing: disjoint
+        return group_rows, np.asarray(ptr, dtype=np.int64)
     uniq, counts = np.unique(group_rows, return_counts=True)
     if (counts > 1).any():
         r = int(uniq[counts > 1][0])
@@ -136,6 +138,33 @@ def _check_disjoint(group_rows: np.ndarray, ptr: list) -> tuple[np.ndarray, np.n
             "and hold each row once"
         )
     return group_rows, np.asarray(ptr, dtype=np.int64)
+
+
+_HESSIAN_CACHE_MAX_N = 256  # larger P are checked every time (their bytes would make large keys)
+
+
+@functools.lru_cache(maxsize=16)
+def _checked_hessian(data: bytes, n: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """The (n, n) float64 Hessian with bytes ``data`` checked (finite, symmetric, PSD within
+    `PSD_RTOL`) and symmetrised, read-only, with its extreme eigenvalues.
+
+    Cached by the exact bytes, so a planner's many problems with one P check it once; a P that
+    fails raises `BnBError` (exceptions are not cached)."""
+    P = np.frombuffer(data, dtype=np.float64).reshape(n, n)
+    _finite("P", P)
+    scale = max(1.0, float(np.abs(P).max()))
+    asym = float(np.abs(P - P.T).max())
+    if asym > PSD_RTOL * scale:
+        raise BnBError(f"P must be symmetric: max |P - Pᵀ| = {asym:.3g} > {PSD_RTOL * scale:.3g}")
+    P = 0.5 * (P + P.T)
+    eig = extreme_eigenvalues(P)
+    if eig[0] < -PSD_RTOL * max(1.0, abs(eig[1])):
+        raise BnBError(
+            f"P must be positive semidefinite: its smallest eigenvalue is {eig[0]:.3g} "
+            "(a nonconvex QP is not supported)"
+        )
+    P.flags.writeable = False
+    return P, eig
 
 
 def row_ranges(A: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -186,22 +215,14 @@ class DisjunctiveQP:
     lambda_min: float = field(init=False, repr=False)
 
     def __post_init__(self):
-        P = np.array(self.P, dtype=np.float64)
+        P = np.ascontiguousarray(self.P, dtype=np.float64)
         if P.ndim != 2 or P.shape[0] != P.shape[1] or P.shape[0] == 0:
             raise BnBError(f"P must be a square (n, n) matrix with n ≥ 1, got shape {P.shape}")
         n = P.shape[0]
-        _finite("P", P)
-        scale = max(1.0, float(np.abs(P).max()))
-        asym = float(np.abs(P - P.T).max())
-        if asym > PSD_RTOL * scale:
-            raise BnBError(f"P must be symmetric: max |P - Pᵀ| = {asym:.3g} > {PSD_RTOL * scale:.3g}")
-        P = 0.5 * (P + P.T)
-        eig = extreme_eigenvalues(P)
-        if eig[0] < -PSD_RTOL * max(1.0, abs(eig[1])):
-            raise BnBError(
-                f"P must be positive semidefinite: its smallest eigenvalue is {eig[0]:.3g} "
-                "(a nonconvex QP is not supported)"
-            )
+        if n <= _HESSIAN_CACHE_MAX_N:
+            P, eig = _checked_hessian(P.tobytes(), n)
+        else:
+            P, eig = _checked_hessian.__wrapped__(P.tobytes(), n)
         q = _vector("q", self.q, n)
         _finite("q", q)
         A = np.array(self.A, dtype=np.float64)
@@ -225,7 +246,7 @@ class DisjunctiveQP:
         in_group = np.zeros(m, bool)
         in_group[group_rows] = True
         n_groups = len(group_ptr) - 1
-        groups = tuple(group_rows[group_ptr[g] : group_ptr[g + 1]] for g in range(n_groups))
+        groups = tuple(np.split(group_rows, group_ptr[1:-1])) if n_groups else ()
         for name, value in dict(
             P=P,
             q=q,

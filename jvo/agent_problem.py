@@ -163,8 +163,15 @@ def assemble(team: TeamProblems, agent: int, rows: AgentRows) -> AgentProblem:
         rows: the planner's fixed matrices (`AgentRows`).
     """
     i = agent
-    N, M = rows.horizon, rows.n_sides
     slots = np.flatnonzero(team.mask[i])  # B_i's slots, in increasing neighbour j
+    if not slots.size and not team.obs_active[i].any() and not team.obs_stop_active[i].any():
+        return _without_groups(team, i, rows)
+    return _with_groups(team, i, rows, slots)
+
+
+def _with_groups(team: TeamProblems, i: int, rows: AgentRows, slots: np.ndarray) -> AgentProblem:
+    """`assemble` in general: ``slots`` (nj,) are agent i's neighbour slots."""
+    N, M = rows.horizon, rows.n_sides
     js = team.neighbours[i, slots]
     normals = team.vo_normals[i, slots]  # shape: (nj, N, M, 2)
     G_vo = js.size * N
@@ -229,6 +236,40 @@ def assemble(team: TeamProblems, agent: int, rows: AgentRows) -> AgentProblem:
         n_always=n_always,
         overlaps=int(team.overlap[i, slots].sum()),
         group_stop=np.concatenate([np.zeros(G_vo + G_o, bool), np.ones(G_s, bool)]),
+    )
+
+
+_NO_INT = np.zeros(0, np.int64)
+_NO_INT.flags.writeable = False
+_NO_GROUPS = bnb.Groups(_NO_INT, np.zeros(1, np.int64))
+
+
+def _without_groups(team: TeamProblems, i: int, rows: AgentRows) -> AgentProblem:
+    """`assemble` for an agent with no neighbour and no polygon in range: the velocity rows only
+    (most agent-steps in open space; the general path gives the same problem)."""
+    qp = bnb.DisjunctiveQP(
+        rows.H,
+        team.q[i],
+        rows.vel_rows,
+        team.vel_lower[i],
+        team.vel_upper[i],
+        _NO_GROUPS,
+        lb=rows.lb[i],
+        ub=rows.ub[i],
+        const=float(team.const[i]),
+    )
+    return AgentProblem(
+        qp=qp,
+        group_neighbour=_NO_INT,
+        group_obstacle=_NO_INT,
+        group_step=_NO_INT,
+        group_ptr=np.zeros(1, np.int64),
+        backoff=np.zeros(0),
+        ttc=np.zeros(0),
+        row_side=_NO_INT,
+        n_always=rows.vel_rows.shape[0],
+        overlaps=0,
+        group_stop=np.zeros(0, bool),
     )
 
 

@@ -125,3 +125,39 @@ def test_cost_data_reproduces_the_true_cost():
         J += e @ (params.Q if k < 6 else params.QN) @ e
     u = U.ravel()
     np.testing.assert_allclose(0.5 * u @ H @ u + np.asarray(team.q)[0] @ u + team.const[0], J, rtol=1e-11)
+
+
+def test_an_agent_without_groups_gets_the_general_assembly():
+    """`assemble`'s shortcut for an agent with no neighbour and no polygon in range gives the
+    same problem, field by field, as the general path."""
+    from jvo import agent_problem as ap
+
+    angles = np.linspace(0.0, 2 * np.pi, 6, endpoint=False)
+    starts = 20.0 * np.stack([np.cos(angles), np.sin(angles)], 1)  # far apart: no neighbours
+    square = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    scen = jvo.scenarios.Scenario(
+        starts, -starts, np.full(6, 0.2), obstacles=[square + [20.0, 2.5], square + [0.0, 50.0]]
+    )
+    planner = jvo.Planner(jvo.Params(horizon=6), scen)
+    team = planner.team(scen.initial_states)
+    fast = [a for a in range(6) if not team.mask[a].any() and not team.obs_active[a].any()]
+    assert fast, "the scene should give agents without groups"
+    for a in fast:
+        got = planner.agent_problem(team, a)
+        want = ap._with_groups(team, a, planner._rows, np.flatnonzero(team.mask[a]))
+        for name in ("P", "q", "A", "l", "u", "lb", "ub", "group_rows", "group_ptr", "always_on"):
+            assert np.array_equal(getattr(got.qp, name), getattr(want.qp, name)), name
+        assert got.qp.const == want.qp.const and got.qp.lambda_min == want.qp.lambda_min
+        for name in (
+            "group_neighbour",
+            "group_obstacle",
+            "group_step",
+            "group_ptr",
+            "backoff",
+            "ttc",
+            "row_side",
+        ):
+            g, w = getattr(got, name), getattr(want, name)
+            assert g.shape == w.shape and np.array_equal(g, w) and g.dtype.kind == w.dtype.kind, name
+        assert (got.n_always, got.overlaps) == (want.n_always, want.overlaps)
+        assert np.array_equal(ap.stop_groups(got), ap.stop_groups(want))
