@@ -21,10 +21,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ._errors import BnBError
-from .factors import extreme_eigenvalues
-
-#: Relative tolerance on the asymmetry and on the most negative eigenvalue of P.
-PSD_RTOL = 1e-9
+from .factors import PSD_RTOL as PSD_RTOL
+from .factors import checked_hessian
 
 
 def _vector(name: str, value, size: int, default: float | None = None) -> np.ndarray:
@@ -140,33 +138,6 @@ def _check_disjoint(group_rows: np.ndarray, ptr: list) -> tuple[np.ndarray, np.n
     return group_rows, np.asarray(ptr, dtype=np.int64)
 
 
-_HESSIAN_CACHE_MAX_N = 256  # larger P are checked every time (their bytes would make large keys)
-
-
-@functools.lru_cache(maxsize=16)
-def _checked_hessian(data: bytes, n: int) -> tuple[np.ndarray, tuple[float, float]]:
-    """The (n, n) float64 Hessian with bytes ``data`` checked (finite, symmetric, PSD within
-    `PSD_RTOL`) and symmetrised, read-only, with its extreme eigenvalues.
-
-    Cached by the exact bytes, so a planner's many problems with one P check it once; a P that
-    fails raises `BnBError` (exceptions are not cached)."""
-    P = np.frombuffer(data, dtype=np.float64).reshape(n, n)
-    _finite("P", P)
-    scale = max(1.0, float(np.abs(P).max()))
-    asym = float(np.abs(P - P.T).max())
-    if asym > PSD_RTOL * scale:
-        raise BnBError(f"P must be symmetric: max |P - Pᵀ| = {asym:.3g} > {PSD_RTOL * scale:.3g}")
-    P = 0.5 * (P + P.T)
-    eig = extreme_eigenvalues(P)
-    if eig[0] < -PSD_RTOL * max(1.0, abs(eig[1])):
-        raise BnBError(
-            f"P must be positive semidefinite: its smallest eigenvalue is {eig[0]:.3g} "
-            "(a nonconvex QP is not supported)"
-        )
-    P.flags.writeable = False
-    return P, eig
-
-
 def row_ranges(A: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Interval arithmetic: the smallest and largest value of A[r]·x over the box lb ≤ x ≤ ub.
 
@@ -219,10 +190,7 @@ class DisjunctiveQP:
         if P.ndim != 2 or P.shape[0] != P.shape[1] or P.shape[0] == 0:
             raise BnBError(f"P must be a square (n, n) matrix with n ≥ 1, got shape {P.shape}")
         n = P.shape[0]
-        if n <= _HESSIAN_CACHE_MAX_N:
-            P, eig = _checked_hessian(P.tobytes(), n)
-        else:
-            P, eig = _checked_hessian.__wrapped__(P.tobytes(), n)
+        P, eig = checked_hessian(P)
         q = _vector("q", self.q, n)
         _finite("q", q)
         A = np.array(self.A, dtype=np.float64)
