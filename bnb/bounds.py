@@ -99,7 +99,8 @@ class ChildBounds:
         self.Ar = Ar
 
     def parent(self, q, l, u, lb, ub, z: np.ndarray):
-        """(d(z), x₀ (n,)) for the parent with row bounds l, u (m,) and multipliers z (m + n,)."""
+        """(d(z), x₀ (n,)) for the parent with linear cost q (n,), row bounds l, u (m,), box
+        lb, ub (n,) and multipliers z (m + n,)."""
         L, U = np.concatenate([l, lb]), np.concatenate([u, ub])
         zz, h = _split(z, L, U)
         c = q + self.G.T @ zz
@@ -107,7 +108,9 @@ class ChildBounds:
         return float(0.5 * (c @ x0) - h), x0
 
     def gain(self, x0: np.ndarray, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """Bound increase of each child adding row idx[i] (index into `rows`) with lo ≤ a x ≤ hi."""
+        """(k,) bound increase of each child adding row idx[i] (index into `rows`, idx (k,)) with
+        lo ≤ a x ≤ hi (lo, hi (k,)), from the parent's unconstrained minimiser x0 (n,) of
+        `parent`."""
         a = self.Ar[idx] @ x0
         delta = np.maximum(np.maximum(lo - a, a - hi), 0.0)
         return 0.5 * delta * delta / self.w[idx]

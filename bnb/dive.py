@@ -75,7 +75,11 @@ class LinkedDive:
     def linked_dive(self, links: Links, t0: float, qp_limit: int) -> bool:
         """Search for a feasible point by family-wise fixing; True when it found an incumbent.
 
-        ``links`` is for the original problem; presolve's kept groups and rows are mapped to it.
+        Args:
+            links: the families (`bnb.Links`) of the original problem; presolve's kept groups and
+                rows are mapped to it.
+            t0: `time.perf_counter` at the start of the solve.
+            qp_limit: the most relaxations the dive may solve.
         """
         red = self.red
         if self.gr.size == 0:

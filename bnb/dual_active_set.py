@@ -117,11 +117,17 @@ class DualActiveSet:
     ) -> ActiveSetResult:
         """The QP over rows `rows` (k,) of A with bounds l, u (m,) and the box lb, ub (n,).
 
-        warm_basis: the `Basis` of a solve with the same bounds on its rows (a parent node's), the
-        start when every one of its rows is among this solve's. Else warm_z: (m + n,)
-        multipliers whose nonzero entries give the starting active set (ProxQP's convention), or
-        None. cutoff: stop with CUTOFF once the dual objective (without P's
-        constant) reaches it. tol: largest violation of a row, relative to 1 + |L| + |U|.
+        Args:
+            l, u: (m,) row bounds (only the entries of ``rows`` are read).
+            lb, ub: (n,) the variable box.
+            rows: (k,) sorted int indices of the rows of A kept.
+            warm_z: (m + n,) multipliers whose nonzero entries give the starting active set
+                (ProxQP's convention), or None; used when ``warm_basis`` does not apply.
+            warm_basis: the `Basis` of a solve with the same bounds on its rows (a parent
+                node's): the start when every one of its rows is among this solve's.
+            cutoff: stop with CUTOFF once the dual objective (without P's constant) reaches it.
+            max_steps: the most active-set changes before giving up with FAILED.
+            tol: the largest violation of a row, relative to 1 + |L| + |U|.
         """
         n = self.n
         idx = np.concatenate([rows, self.box])

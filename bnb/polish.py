@@ -42,7 +42,8 @@ def polish(
     max_rounds: int = 8,
     singular: bool = True,
 ) -> Polished | None:
-    """Polish (x0, z0) for the QP above. G (k, n), L, U (k,), z0 (k,), x0 (n,). None on failure.
+    """Polish (x0, z0) for the QP above. P (n, n), q (n,), G (k, n), L, U (k,), z0 (k,), x0 (n,).
+    None on failure; tol: the largest row violation accepted; max_rounds: active-set rounds.
 
     With `singular` (the default) a singular KKT system is solved by least squares (slow on
     large systems); without it the polish gives up on it.

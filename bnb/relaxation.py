@@ -206,7 +206,8 @@ def lp_feasible(
 def lp_unbounded(P, q, A, l, u, lb, ub, rtol: float = 1e-9) -> bool:
     """Does ½xᵀPx + qᵀx decrease without bound along a recession direction of the polyhedron?
 
-    A (m, n), l, u (m,), lb, ub (n,). Looks for d = N w with N a basis of P's null space, d in the
+    P (n, n), q (n,), A (m, n), l, u (m,), lb, ub (n,); rtol: the relative size of a null-space
+    eigenvalue and of a decrease that count. Looks for d = N w with N a basis of P's null space, d in the
     recession cone (A_r d ≥ 0 where l_r is finite, ≤ 0 where u_r is finite, d_i ≥ 0 where lb_i is
     finite, ≤ 0 where ub_i is finite), |w| ≤ 1, and qᵀd < 0. Only meaningful on a feasible
     polyhedron.

@@ -96,6 +96,7 @@ class Tree(LinkedDive, NodeStages):
     # -- bookkeeping -------------------------------------------------------------------------------
     @property
     def has_incumbent(self) -> bool:
+        """Whether a feasible point has been found."""
         return self.x is not None
 
     def threshold(self) -> float:
@@ -103,6 +104,7 @@ class Tree(LinkedDive, NodeStages):
         return self.incumbent - self.gap_tol * max(1.0, abs(self.incumbent))
 
     def note_pruned(self, bound: float) -> None:
+        """Count a node pruned by its lower ``bound`` (objective units), keeping the smallest."""
         self.pruned_bound += 1
         self.pruned_min = min(self.pruned_min, bound)
 
@@ -148,7 +150,16 @@ class Tree(LinkedDive, NodeStages):
 
     # -- nodes -------------------------------------------------------------------------------------
     def try_warm(self, warm_row: np.ndarray, t0: float):
-        """Solve the QP with every preferred side fixed; a feasible result seeds the incumbent."""
+        """Solve the QP with every preferred side fixed; a feasible result seeds the incumbent.
+
+        Args:
+            warm_row: (kept groups,) int, the preferred row of each kept group as an index into
+                the reduced group rows (`map_warm`), −1 for none.
+            t0: `time.perf_counter` at the start of the solve (for the first-incumbent time).
+
+        Returns:
+            the QP's `Warm` start for the root, or None when it was not solved.
+        """
         fixed = warm_row[warm_row >= 0]
         l, u = self._bounds(fixed)
         res = self._heuristic_qp(l, u, self._active(fixed), None)
@@ -166,6 +177,11 @@ class Tree(LinkedDive, NodeStages):
         it and the root relaxation's point: cheap, and it finds a plan when some "stay in the
         middle" point (e.g. keeping the current velocity) already avoids everything, where a
         depth-first dive guided by the relaxation can thrash for a long time.
+
+        Args:
+            points: list of (n,) points.
+            warm: the start of each QP (the root's `Warm`), or None.
+            t0: `time.perf_counter` at the start of the solve.
         """
         for x in points:
             if self.gr.size == 0 or not np.isfinite(x).all():
@@ -204,6 +220,12 @@ class Tree(LinkedDive, NodeStages):
         dual bound past the incumbent (checked by `_verified_bound`). With P only semidefinite,
         the polish (`bnb.polish`) from the parent's point instead. Only if that gives no verified
         answer, ProxQP in stages (`_proxqp_stages`).
+
+        Args:
+            node: (fixed, excluded), int arrays of reduced group rows fixed on and excluded.
+            warm: the parent's `Warm` (its point, multipliers and basis), or None at the root.
+            key: the parent's lower bound (objective units), a floor for this node's.
+            t0: `time.perf_counter` at the start of the solve.
         """
         fixed, excluded = node
         self.nodes += 1
@@ -324,6 +346,9 @@ class Tree(LinkedDive, NodeStages):
 
     # -- result ------------------------------------------------------------------------------------
     def solution(self, status: Status, t0: float, bound: float, warm) -> Solution:
+        """The `Solution` of the search: the incumbent, its sides in the original groups, and
+        the statistics. status: how it ended; t0: `time.perf_counter` at its start; bound: the
+        proven lower bound (objective units); warm: the warm sides given (None: none)."""
         elapsed = time.perf_counter() - t0
         sides = None
         if self.x is not None:

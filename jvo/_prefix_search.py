@@ -86,7 +86,20 @@ class PrefixSearch:
         return np.where(self.group_poly, step < K1, step < K3)
 
     def solve(self, K1: int, K3: int, K4p: int, K4v: int = 0, optimal: bool = False):
-        """Solve the prefix problem; (U, sides) or None (infeasible, or stopped by a limit)."""
+        """Solve the prefix problem; (U, sides) or None (infeasible, or stopped by a limit).
+
+        Args:
+            K1: the polygon groups of steps < K1 are kept (the others dropped).
+            K3: the VO groups of steps < K3 are kept.
+            K4p: the kept polygon rows of steps < K4p keep their tightening (the others hold
+                with the geometry only, `level_one_lower`).
+            K4v: likewise for the VO rows.
+            optimal: solve to optimality (the cost level), else stop at the first feasible
+                point (a check).
+
+        Returns:
+            (U (nU,) [m/s²], sides (G,) int of the whole problem), or None.
+        """
         start = self.clock()
         left = self.deadline - start
         if left <= max(CHECK_RESERVE, self.last_check):
@@ -143,6 +156,11 @@ class PrefixSearch:
         Tries K = hi first (the whole horizon, the common case) unless it is known to fail, then
         gallops up from lo (lo+1, lo+2, lo+4, …: short prefixes are the usual answer in a jam)
         and bisects the last bracket. A check stopped by a limit counts as infeasible.
+
+        Args:
+            lo, hi: the range of K; K = lo is known feasible.
+            make: K ↦ the arguments of `solve` for the prefix of length K.
+            hi_known_infeasible: K = hi is known to fail (skip trying it first).
         """
         if hi <= lo:
             return lo

@@ -154,6 +154,11 @@ def _group_shortfall(prob, U: np.ndarray, lower: np.ndarray) -> np.ndarray:
 def assess(prob, U: np.ndarray, tol: float = 1e-6) -> tuple[int, float, float]:
     """The priority level (`Level`, 0–4) a plan U meets, and its slacks.
 
+    Args:
+        prob: the agent's `jvo.agent_problem.AgentProblem`.
+        U: (nU,) the plan's inputs [m/s²].
+        tol: a row holds when it misses its bound by at most this (the rows' units).
+
     Returns:
         (level, max_slack, first_slack): level as in `Level` (4 = every hard row holds; the
         caller knows whether it is optimal); the largest shortfall of any group from its tightened

@@ -51,7 +51,8 @@ class PlanarRows:
     hi: np.ndarray
 
     def group_margin(self, points: np.ndarray, shift: np.ndarray | float = 0.0) -> np.ndarray:
-        """(P, G) for each point and group the best row's margin ``max_r (a_r·u − b_r + shift_r)``."""
+        """(P, G) for each of the points (P, 2) [m/s²] and each group the best row's margin
+        ``max_r (a_r·u − b_r + shift_r)``; shift: scalar or (R,) relaxation of the bounds."""
         if self.ptr.size <= 1:
             return np.zeros((points.shape[0], 0))
         m = points @ self.a.T - (self.b - shift)  # shape: (P, R)
@@ -139,6 +140,13 @@ def least_penetration(
     Minimises the worst weighted penetration ``max_g min_{r∈g} (b_r − base_r − a_r·u)/w_r`` over
     the box and the always-on rows: rows with ``w_r = 0`` are not relaxed (they must hold with
     ``base_shift``, which the caller has made satisfiable).
+
+    Args:
+        rows: the planar constraints.
+        weights: scalar or (R,) weight w_r ≥ 0 of each group row's penetration.
+        base_shift: scalar or (R,) relaxation base_r applied to every group row first.
+        t_tol: the accuracy of t (the bisection's stopping width).
+        tol: a row holds when violated by at most this (`feasible_point`).
 
     Returns:
         (t, u): t to within ``t_tol`` (the set at t is non-empty; at ``t − t_tol`` it is empty unless

@@ -20,57 +20,9 @@ import jvo
 
 PACKAGES = (jvo, bnb)
 
-# Known gaps in modules that are being changed elsewhere; empty this set as they are fixed
-# ("module:qualname" for a missing docstring, "module:qualname(param)" for an undescribed
-# parameter). An entry that no longer fails is reported too, so the set only shrinks.
-PENDING = {
-    # bnb/tree.py
-    "bnb.tree:Tree.has_incumbent",
-    "bnb.tree:Tree.note_pruned",
-    "bnb.tree:Tree.solution",
-    "bnb.tree:Tree.process(warm)",
-    "bnb.tree:Tree.process(key)",
-    "bnb.tree:Tree.process(t0)",
-    "bnb.tree:Tree.try_points(points)",
-    "bnb.tree:Tree.try_points(warm)",
-    "bnb.tree:Tree.try_points(t0)",
-    "bnb.tree:Tree.try_warm(warm_row)",
-    "bnb.tree:Tree.try_warm(t0)",
-    # bnb/bounds.py
-    "bnb.bounds:ChildBounds.gain(x0)",
-    "bnb.bounds:ChildBounds.parent(q)",
-    "bnb.bounds:ChildBounds.parent(lb)",
-    "bnb.bounds:ChildBounds.parent(ub)",
-    # bnb/dive.py
-    "bnb.dive:LinkedDive.linked_dive(t0)",
-    "bnb.dive:LinkedDive.linked_dive(qp_limit)",
-    # bnb/dual_active_set.py
-    "bnb.dual_active_set:DualActiveSet.solve(max_steps)",
-    # bnb/polish.py
-    "bnb.polish:polish(P)",
-    "bnb.polish:polish(q)",
-    # bnb/relaxation.py
-    "bnb.relaxation:lp_unbounded(q)",
-    "bnb.relaxation:lp_unbounded(rtol)",
-    # jvo/_prefix_search.py
-    "jvo._prefix_search:PrefixSearch.prefix(hi_known_infeasible)",
-    "jvo._prefix_search:PrefixSearch.solve(K1)",
-    "jvo._prefix_search:PrefixSearch.solve(K3)",
-    "jvo._prefix_search:PrefixSearch.solve(K4p)",
-    "jvo._prefix_search:PrefixSearch.solve(K4v)",
-    "jvo._prefix_search:PrefixSearch.solve(optimal)",
-    # jvo/fallback.py
-    "jvo.fallback:assess(prob)",
-    "jvo.fallback:assess(tol)",
-    # jvo/step_one.py
-    "jvo.step_one:PlanarRows.group_margin(points)",
-    "jvo.step_one:PlanarRows.group_margin(shift)",
-    "jvo.step_one:least_penetration(weights)",
-    "jvo.step_one:least_penetration(tol)",
-    # jvo/simulate/record.py
-    "jvo.simulate.record:Run.n_agents",
-    "jvo.simulate.record:Run.n_steps",
-}
+# Known gaps ("module:qualname" for a missing docstring, "module:qualname(param)" for an
+# undescribed parameter). An entry that no longer fails is reported too, so the set only shrinks.
+PENDING: set[str] = set()
 
 
 def _modules():

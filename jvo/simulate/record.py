@@ -70,10 +70,12 @@ class Run:
 
     @property
     def n_steps(self) -> int:
+        """T, the number of control steps."""
         return self.inputs.shape[0]
 
     @property
     def n_agents(self) -> int:
+        """n, the number of agents."""
         return self.states.shape[1]
 
     @property
