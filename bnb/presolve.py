@@ -47,10 +47,14 @@ class PresolveReport:
 class Reduced:
     """The problem's structure after presolve (rows still index the original A).
 
-    always_rows: (k,) rows enforced at every node (original always-on rows + promoted ones).
-    group_rows, group_ptr: CSR of the remaining groups; group_ids (n_kept,) their original ids;
-    group_pos (len(group_rows),) each row's position in its original group.
-    fixed_pos: (n_groups,) position of the promoted row for groups made always-on, else -1.
+    Attributes:
+        always_rows: (k,) rows enforced at every node (original always-on rows + promoted ones).
+        group_rows: (R',) the rows of the remaining groups (CSR with ``group_ptr``).
+        group_ptr: (n_kept + 1,) their offsets.
+        group_ids: (n_kept,) the remaining groups' original ids.
+        group_pos: (R',) each row's position in its original group.
+        fixed_pos: (n_groups,) position of the promoted row for groups made always-on, else -1.
+        report: the `PresolveReport`.
     """
 
     always_rows: np.ndarray

@@ -46,9 +46,13 @@ def _finite(name: str, arr: np.ndarray) -> None:
 class Groups(NamedTuple):
     """Groups in compressed form: group g is ``rows[ptr[g]:ptr[g + 1]]``.
 
-    rows: (R,) int row indices into A; ptr: (n_groups + 1,) int offsets, ptr[0] = 0,
-    ptr[-1] = R, strictly increasing (no empty group). Validated without a per-group loop, for
-    callers (the planner) that build many groups of different sizes.
+    Validated without a per-group loop, for callers (the planner) that build many groups of
+    different sizes.
+
+    Attributes:
+        rows: (R,) int row indices into A.
+        ptr: (n_groups + 1,) int offsets, ptr[0] = 0, ptr[-1] = R, strictly increasing (no empty
+            group).
     """
 
     rows: np.ndarray

@@ -39,10 +39,18 @@ class QPStatus(Enum):
 
 @dataclass(frozen=True, eq=False)
 class QPResult:
-    """x (n,), z (m + n,) ProxQP multipliers (positive on upper, negative on lower bounds; the last
-    n for the box), the iteration count and the seconds spent inside ProxQP. ``exact``: x solves
-    its relaxation to round-off (the dual active-set method's or the polish's point, not a
-    ProxQP iterate), so a leaf there needs no polish."""
+    """A relaxation's answer.
+
+    Attributes:
+        status: how the solve ended (`QPStatus`).
+        x: (n,) the point.
+        z: (m + n,) multipliers in ProxQP's convention (positive on upper, negative on lower
+            bounds; the last n for the box).
+        iterations: ProxQP's iteration count (0 for the active-set method and the polish).
+        seconds: the time spent inside ProxQP.
+        exact: x solves its relaxation to round-off (the dual active-set method's or the
+            polish's point, not a ProxQP iterate), so a leaf there needs no polish.
+    """
 
     status: QPStatus
     x: np.ndarray

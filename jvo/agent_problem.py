@@ -89,10 +89,12 @@ class AgentMemory:
     the agents of a control step can be solved anywhere (`jvo.parallel`) and their memory put back
     (`Planner.restore`).
 
-    agents: (a,) int64 agent indices; sides: (a, n, N) int64 VO side chosen against neighbour j
-    at step k (−1: none); obs_sides: (a, O, N) int64 polygon row per obstacle and step; stop_sides:
-    (a, O) int64 stop-point row per obstacle; U: a previous plans (2N,) [m/s²], None before the
-    first step.
+    Attributes:
+        agents: (a,) int64 agent indices.
+        sides: (a, n, N) int64 VO side chosen against neighbour j at step k (−1: none).
+        obs_sides: (a, O, N) int64 polygon row per obstacle and step.
+        stop_sides: (a, O) int64 stop-point row per obstacle.
+        U: a previous plans (2N,) [m/s²], None before the first step.
     """
 
     agents: np.ndarray
@@ -140,8 +142,10 @@ class AgentRows:
         LvSu: (N, 2, nU) the predicted velocities v_{k+1} = LvSu[k] U + (state part) [m/s].
         LpSu: (N, 2, nU) the predicted positions p_{k+1} = LpSu[k] U + (state part) [m].
         vel_rows: (2N, nU) the always-on velocity-bound rows.
-        lb, ub: (n, nU) each agent's input box [m/s²] (tightened by a feedback's spread).
-        horizon: N; n_sides: M, rows of a VO group.
+        lb: (n, nU) each agent's lower input bounds [m/s²] (tightened by a feedback's spread).
+        ub: (n, nU) the upper input bounds [m/s²].
+        horizon: N.
+        n_sides: M, rows of a VO group.
     """
 
     H: np.ndarray

@@ -77,13 +77,20 @@ class Level:
 class FallbackReport:
     """What each priority level reached.
 
-    polygon_penetration: t_1 [m] worst polygon penetration accepted at the first step (0: none);
-    vo_penetration: t_2 [m/s] worst first-step VO penetration accepted (0: none);
-    polygon_steps, vo_steps, tightened_steps: the prefixes K_1, K_3, K_4 (steps 1…K held; the
-    horizon N when all did; K_4 the shorter of the polygons' and the VOs' tightening prefixes,
-    which are searched in that order: polygon_tightened_steps, vo_tightened_steps);
-    checks: feasibility solves made; budget_out: the time budget ended the search before every
-    level was settled (the prefixes are then valid but maybe short).
+    Attributes:
+        polygon_penetration: t_1 [m] worst polygon penetration accepted at the first step (0: none).
+        vo_penetration: t_2 [m/s] worst first-step VO penetration accepted (0: none).
+        polygon_steps: the prefix K_1 of steps whose polygon geometry held (steps 1…K; the
+            horizon N when all did).
+        vo_steps: the prefix K_3 of steps whose VO geometry held.
+        tightened_steps: K_4, the shorter of the polygons' and the VOs' tightening prefixes.
+        checks: feasibility solves made.
+        budget_out: the time budget ended the search before every level was settled (the
+            prefixes are then valid but maybe short).
+        polygon_tightened_steps: the prefix of steps whose polygon rows kept their tightening
+            (searched first).
+        vo_tightened_steps: likewise for the VO rows (searched second).
+        stop_penetration: [m] worst penetration of the first step's stop-point rows accepted.
     """
 
     polygon_penetration: float
@@ -204,7 +211,8 @@ def fallback(
 
     Args:
         prob: the `jvo.planner.AgentProblem` whose hard problem has no (known) solution.
-        nu: input dimension; horizon: N.
+        nu: input dimension.
+        horizon: N.
         warm: (G,) warm-start sides (−1: none).
         deadline: ``clock()`` value after which no new check starts (the budget).
         node_limit: B&B node limit of each check.

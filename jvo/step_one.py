@@ -34,11 +34,15 @@ _PARALLEL = 1e-12
 
 @dataclasses.dataclass(frozen=True)
 class PlanarRows:
-    """The first step's constraints in the plane of ``u_0``.
+    """The first step's constraints in the plane of ``u_0`` [m/s²].
 
-    a: (R, 2) grouped row normals; b: (R,) lower bounds (a_r · u ≥ b_r); ptr: (G+1,) CSR offsets
-    of the groups into the rows (group g is rows ``ptr[g]:ptr[g+1]``); C: (K, 2) always-on rows
-    with bounds cl ≤ C u ≤ cu (K may be 0; infinite bounds mean none); lo, hi: (2,) the input box.
+    Attributes:
+        a: (R, 2) grouped row normals.
+        b: (R,) lower bounds (a_r · u ≥ b_r).
+        ptr: (G+1,) CSR offsets of the groups into the rows (group g is rows ``ptr[g]:ptr[g+1]``).
+        C: (K, 2) always-on rows (K may be 0).
+        cl, cu: (K,) their bounds cl ≤ C u ≤ cu (infinite bounds mean none).
+        lo, hi: (2,) the input box.
     """
 
     a: np.ndarray

@@ -39,7 +39,8 @@ class Run:
         status: (T, n) array of str, each agent-step's `jvo.plans.PlanStatus` value (``PlanStatus(s)``
             reads one back).
         objective: (T, n) float64 true cost of each plan (SPEC §2, constant included).
-        goals: (n, 2) float64 [m]; radii: (n,) float64 [m].
+        goals: (n, 2) float64 [m] the agents' goals.
+        radii: (n,) float64 [m] the agents' radii.
         obstacles: tuple of (m_o, 2) CCW vertex arrays [m].
         commands: (T, n, 2) float64 [m/s] velocity commands of velocity-command planners, else None.
         plans: (T, n, N, 2) float64 [m] the predicted positions of each step's plan, ``plans[t, i,
