@@ -148,8 +148,9 @@ class SolverOptions:
             left (at most ``time_limit``); when it ends without a plan the previous plan
             shifted by one step is used if it still satisfies the applied step's rows, else the
             prioritised fallback (`jvo.fallback`) runs until the budget is spent and returns the
-            best plan it has. The budget is checked between B&B nodes, so a step can overrun it by
-            one node's relaxation; `bench/suite.py` reports overruns.
+            best plan it has. The searches stop a reserve short of the budget (a tenth of it, at
+            most 2 ms: `jvo.planner.FINISH_RESERVE`), for the node that overruns a limit and for
+            the plan's assessment; `bench/suite.py` reports the steps that still overrun.
         clock: what the budget and the B&B time limits count: ``"wall"`` (default) the
             elapsed time, the real-time contract; ``"cpu"`` the CPU time of the solving
             thread (`time.thread_time`), so that a solve does the same work whatever else

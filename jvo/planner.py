@@ -46,6 +46,11 @@ __all__ = ["AgentMemory", "AgentProblem", "Planner", "to_numpy"]
 log = logging.getLogger(__name__)
 
 _CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
+
+FINISH_RESERVE = 0.1
+"""The fraction of `SolverOptions.time_budget` (at most 2 ms) kept for what follows the last
+search: the node or check that overruns its limit, and the plan's assessment and record. Without
+it the fallback's steps ended a median of 1 ms past the budget (3.6 % of the door's agent-steps)."""
 """`SolverOptions.clock` names: the clock the budget's deadline is set on."""
 
 
@@ -239,7 +244,8 @@ class Planner:
         nu = p.model.nu
         t0 = time.perf_counter()
         clock = _CLOCKS[opt.clock]
-        left = opt.time_budget - t_assembly  # the budget counts the agent's assembly too
+        reserve = min(FINISH_RESERVE * opt.time_budget, 0.002)
+        left = opt.time_budget - t_assembly - reserve  # the budget counts the agent's assembly too
         deadline = clock() + max(left, 0.0)
         warm = self._warm_sides(agent, prob)
         shifted = self._shifted(agent)

@@ -68,3 +68,30 @@ def test_thread_time_does_not_count_time_the_thread_waits(monkeypatch):
 def test_the_clock_is_validated():
     with pytest.raises(jvo.ParamsError, match="'wall' or 'cpu'"):
         jvo.SolverOptions(clock="gpu")
+
+
+def test_the_searches_keep_a_reserve_of_the_budget(monkeypatch):
+    """The hard B&B gets half of the budget less its reserve (a tenth, at most 2 ms) and the
+    agent's assembly; a frozen clock keeps the fallback's searches from ending it."""
+    monkeypatch.setitem(jvo.planner._CLOCKS, "cpu", lambda: 0.0)
+    limits = []
+    solve = bnb.solve
+
+    def spy(prob, *args, **kw):
+        if "first_feasible" not in kw:  # the hard B&B (the fallback's checks pass it)
+            limits.append(kw["time_limit"])
+        return solve(prob, *args, **kw)
+
+    monkeypatch.setattr(bnb, "solve", spy)
+    scen = jvo.scenarios.antipodal_circle(6, 2.0, 0.2)
+    for budget, reserve in ((1.0, 0.002), (0.01, 0.001)):
+        opts = jvo.SolverOptions(time_budget=budget, time_limit=30.0, clock="cpu")
+        planner = jvo.Planner(jvo.Params(solver=opts), scen)
+        planner.plan_all(_crossing_states(scen))  # compiles the team step
+        planner.reset()
+        limits.clear()
+        planner.plan_all(_crossing_states(scen))
+        assert limits
+        for limit in limits:  # the assembly (wall time) takes what the reserve leaves
+            assert 0.0 < limit <= 0.5 * (budget - reserve) + 1e-12
+        assert max(limits) > 0.5 * (budget - reserve) - 0.25 * budget
