@@ -46,12 +46,10 @@ __all__ = ["AgentMemory", "AgentProblem", "Planner", "to_numpy"]
 log = logging.getLogger(__name__)
 
 _CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
-
+"""`SolverOptions.clock` names: the clock the budget's deadline is set on."""
 FINISH_RESERVE = 0.1
 """The fraction of `SolverOptions.time_budget` (at most 2 ms) kept for what follows the last
-search: the node or check that overruns its limit, and the plan's assessment and record. Without
-it the fallback's steps ended a median of 1 ms past the budget (3.6 % of the door's agent-steps)."""
-"""`SolverOptions.clock` names: the clock the budget's deadline is set on."""
+search: the node or check that overruns its limit, and the plan's assessment."""
 
 
 class Planner:
