@@ -78,6 +78,10 @@ class Basis:
     w: np.ndarray
 
 
+_qr_delete = getattr(qr_delete, "__wrapped__", qr_delete)
+"""SciPy's Cython update itself: from SciPy 1.15 the public name wraps it in a batching layer that
+costs four times the update (8 against 2 µs for a 40 × 20 factor)."""
+
 _DEPENDENT = 1e-10
 """A row is taken as in the span of the active rows when its part outside is below this times its norm."""
 
@@ -340,7 +344,7 @@ class _State:
 
     def drop(self, j: int) -> None:
         k = self.k
-        Q, R = qr_delete(self.Q[:, :k], self.R[:k, :k], j, which="col", check_finite=False)
+        Q, R = _qr_delete(self.Q[:, :k], self.R[:k, :k], j, which="col", check_finite=False)
         k -= 1
         self.Q[:, :k], self.R[:k, :k] = Q[:, :k], R[:k, :k]
         for arr in (self.act, self.sgn, self.u, self.d):
