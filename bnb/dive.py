@@ -127,7 +127,7 @@ class LinkedDive:
             free = np.ones(self.gp.size - 1, bool)
             free[self.row_group[fixed]] = False
             family = np.flatnonzero(free & (cls == cls[g]) & (cls >= 0))
-            for r in self._order(g, res.x)[: self.dive_width]:
+            for r in self.br.order(g, res.x)[: self.dive_width]:
                 add = [r]
                 for h in family:
                     if h == g:

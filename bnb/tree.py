@@ -145,9 +145,6 @@ class Tree(LinkedDive, NodeStages):
     def _candidates(self, gv) -> np.ndarray:
         return self.br.candidates(gv, self.has_incumbent)
 
-    def _order(self, g: int, x) -> np.ndarray:
-        return self.br.order(g, x)
-
     # -- nodes -------------------------------------------------------------------------------------
     def try_warm(self, warm_row: np.ndarray, t0: float):
         """Solve the QP with every preferred side fixed; a feasible result seeds the incumbent.

@@ -152,9 +152,9 @@ def _ensure_x64(configure: bool) -> None:
 def _check_code_version(expected: str) -> None:
     """Refuse to make rows labelled with another code version than this process runs."""
     from .._errors import StudyError
-    from . import _spec
+    from ._spec import code_version  # read at call time: a test may replace it
 
-    mine = _spec.code_version()
+    mine = code_version()
     if mine != expected:
         raise StudyError(
             f"this worker runs jvo {mine}, the study was specified with {expected}: install the "
