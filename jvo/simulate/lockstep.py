@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .._errors import ParamsError, StateError
 from .._threads import single_threaded_blas
 from ..limits import check_scenario
 from ..scenarios import Scenario
@@ -61,6 +62,10 @@ def lockstep_teams(planners: Sequence, states) -> list:
     Returns:
         B numpy `jvo.problem.TeamProblems`; ``out[b]`` is bitwise ``planners[b].team(states[b])``
         (tested); a ``vmap`` over runs differed by ~1e-12, which B&B can turn into other sides.
+
+    Raises:
+        StateError: ``states`` is not (B, n, nx).
+        ParamsError: the planners differ in formulation or team size, or are not `jvo.Planner`.
     """
     import jax
 
@@ -69,9 +74,9 @@ def lockstep_teams(planners: Sequence, states) -> list:
 
     states = np.asarray(states, dtype=np.float64)
     if states.shape[0] != len(planners) or not planners:
-        raise ValueError(f"states must have shape (B={len(planners)}, n, nx), got {states.shape}.")
+        raise StateError(f"states must have shape (B={len(planners)}, n, nx), got {states.shape}.")
     if not can_lockstep(planners):
-        raise ValueError("lockstep_teams needs jvo.Planner objects with one formulation and team size.")
+        raise ParamsError("lockstep_teams needs jvo.Planner objects with one formulation and team size.")
     for p, x in zip(planners, states, strict=True):
         p.check_states(x)
     p0 = planners[0]
@@ -145,6 +150,11 @@ def simulate_batch(
     Returns:
         B `Run` records; ``info["batch_size"]`` is B and ``info["wall_time_s"]`` the batch's wall
         time divided by B.
+
+    Raises:
+        ParamsError: the counts of planners, scenarios and seeds differ, a planner object is
+            given twice, or ``steps`` is not a positive integer.
+        ResourceError: the batch's memory estimate exceeds the limit (`jvo.limits`).
     """
     from ..parallel import solve_pool
 
@@ -154,12 +164,12 @@ def simulate_batch(
         scenarios = [scenarios] * B
     scenarios, seeds = list(scenarios), [int(s) for s in seeds]
     if len(scenarios) != B or len(seeds) != B or B == 0:
-        raise ValueError(
+        raise ParamsError(
             f"need one scenario and one seed per planner; got {len(planners)} planners, "
             f"{len(scenarios)} scenarios and {len(seeds)} seeds."
         )
     if len({id(p) for p in planners}) != B:
-        raise ValueError("simulate_batch needs B distinct planner objects (each keeps its run's state).")
+        raise ParamsError("simulate_batch needs B distinct planner objects (each keeps its run's state).")
     steps = check_steps(steps)
     check_scenario(scenarios[0], planners[0].params, steps, runs=B)
     models = [p.params.model for p in planners]

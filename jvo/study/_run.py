@@ -36,6 +36,7 @@ import time
 import uuid
 from pathlib import Path
 
+from .._errors import ParamsError
 from .._threads import environment
 from ._spec import StudySpec
 from ._store import ResultStore
@@ -210,9 +211,9 @@ def run_study(
     if scheduler:
         executor = "dask"
     if executor not in EXECUTORS:
-        raise ValueError(f"unknown executor {executor!r}; choose one of {EXECUTORS}.")
+        raise ParamsError(f"unknown executor {executor!r}; choose one of {EXECUTORS}.")
     if executor == "processes" and not workers:
-        raise ValueError("the 'processes' executor needs workers >= 1.")
+        raise ParamsError("the 'processes' executor needs workers >= 1.")
     t0 = time.perf_counter()
     resolved = spec.resolve()
     store = ResultStore(out)

@@ -75,3 +75,19 @@ def test_simulate_batch_rejects_shared_planners_and_bad_lengths():
         simulate_batch(scen, [p, p], 3, [0, 1])
     with pytest.raises(ValueError, match="one seed per planner"):
         simulate_batch(scen, [p], 3, [0, 1])
+
+
+def test_bad_batch_arguments_are_jvo_errors_the_cli_reports():
+    """Not bare ValueErrors: `jvo.ParamsError` and `jvo.StateError` (both `bnb.InputError`, which
+    the command line turns into a message)."""
+    scen = jvo.scenarios.antipodal_circle(2, 1.0, 0.2)
+    p, q = jvo.Planner(jvo.Params(horizon=4), scen), jvo.Planner(jvo.Params(horizon=4), scen)
+    with pytest.raises(jvo.ParamsError, match="distinct planner"):
+        simulate_batch(scen, [p, p], 3, [0, 1])
+    with pytest.raises(jvo.ParamsError, match="one seed per planner"):
+        simulate_batch(scen, [p], 3, [0, 1])
+    with pytest.raises(jvo.StateError, match="states must have shape"):
+        lockstep_teams([p, q], np.zeros((3, 2, 4)))
+    with pytest.raises(jvo.ParamsError, match="one formulation"):
+        other = jvo.Planner(jvo.Params(horizon=5), scen)
+        lockstep_teams([p, other], np.zeros((2, 2, 4)))
