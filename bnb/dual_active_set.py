@@ -166,7 +166,7 @@ class DualActiveSet:
                 steps += 1
                 if steps > max_steps:
                     return self._result(ActiveSetStatus.FAILED, st.w, None, idx, -np.inf, steps)
-                h, z, zn = st.project(n_p)
+                h, z, zn = st.project(n_p, nrm[p])
                 r = st.solve_r(h)
                 slack = float(n_p @ st.w) - d_p
                 t1 = slack / (zn * zn) if zn > _DEPENDENT * nrm[p] else np.inf
@@ -174,10 +174,11 @@ class DualActiveSet:
                 t2, drop = np.inf, -1
                 if k:
                     pos = r > 1e-12 * max(1.0, float(np.abs(r).max()))
-                    if pos.any():
-                        ratio = np.where(pos, st.u[:k] / np.where(pos, r, 1.0), np.inf)
-                        drop = int(np.argmin(ratio))
-                        t2 = float(ratio[drop])
+                    ratio = np.divide(st.u[:k], r, out=np.full(k, np.inf), where=pos)
+                    drop = int(np.argmin(ratio))
+                    t2 = float(ratio[drop])
+                    if t2 == np.inf:
+                        drop = -1
                 if t1 == np.inf and t2 == np.inf:
                     ray = np.zeros(idx.size)
                     ray[st.act[:k]] = st.sgn[:k] * np.maximum(-r, 0.0)
@@ -185,7 +186,7 @@ class DualActiveSet:
                     return self._result(ActiveSetStatus.INFEASIBLE, st.w, ray, idx, np.inf, steps)
                 t = min(t1, t2)
                 if t1 < np.inf:
-                    st.w = st.w - t * z
+                    st.w -= t * z
                 st.u[:k] -= t * r
                 u_p += t
                 if t2 < t1:
@@ -313,17 +314,17 @@ class _State:
         self.w = basis.w.copy()
         return True
 
-    def project(self, n_p):
+    def project(self, n_p, norm: float):
         """(h = Qᵀn_p, z = n_p − Q h, ‖z‖), reorthogonalised once when the first pass cancels
-        more than half of ‖n_p‖²."""
+        more than half of ‖n_p‖² (``norm`` = ‖n_p‖)."""
         k = self.k
         if k == 0:
-            return np.zeros(0), n_p.copy(), float(np.sqrt(n_p @ n_p))
+            return np.zeros(0), n_p.copy(), float(norm)
         Q = self.Q[:, :k]
         h = Q.T @ n_p
         z = n_p - Q @ h
         zz = float(z @ z)
-        if zz < 0.5 * float(n_p @ n_p):  # cancellation: orthogonalise again ("twice is enough")
+        if zz < 0.5 * norm * norm:  # cancellation: orthogonalise again ("twice is enough")
             h2 = Q.T @ z
             z -= Q @ h2
             h += h2
