@@ -34,6 +34,7 @@ import time
 import numpy as np
 import qpsolvers
 
+from ..agent_problem import brake_plan
 from ..params import Params
 from ..plans import Plan, PlanStats, PlanStatus
 from ..problem import qp_matrices
@@ -154,7 +155,6 @@ class PBMPCPlanner:
         n, N = self.scenario.n_agents, p.horizon
         t0 = time.perf_counter()
         states = check_states(states, n)
-        self._x0 = states
         free = np.einsum("kxy,iy->ikx", self._Sx, states)  # shape: (n, N, nx)
         err = free - self.scenario.references[:, None, :]
         q = 2.0 * np.einsum("kxu,kxy,iky->iu", self._Su, self._Qbar, err)
@@ -182,7 +182,9 @@ class PBMPCPlanner:
             js = np.flatnonzero(mask[i])
             A = rows[i, js].reshape(-1, self._nU)
             b = lower[i, js].reshape(-1)
-            U, status, soft, slack = self._solve(i, q[i], vel_rows, vel_lower[i], vel_upper[i], A, b, js.size)
+            U, status, soft, slack = self._solve(
+                i, states[i], q[i], vel_rows, vel_lower[i], vel_upper[i], A, b, js.size
+            )
             objective = float(0.5 * U @ self._H @ U + q[i] @ U + const[i])
             self._prev[i] = U
             x = self._Sx @ states[i] + self._Su @ U
@@ -200,8 +202,9 @@ class PBMPCPlanner:
             plans.append(Plan(u=U.reshape(N, -1), x=x, objective=objective, status=status, stats=stats))
         return plans
 
-    def _solve(self, i, q, vel_rows, vel_lower, vel_upper, A, b, n_neighbours):
+    def _solve(self, i, x0, q, vel_rows, vel_lower, vel_upper, A, b, n_neighbours):
         """Hard QP, then the soft one if it has no solution: (U, status, soft, max_slack [m]).
+        Agent ``i`` at the observed state ``x0`` (4,); the rest is its QP data.
 
         Soft, lexicographically (avoidance before cost, as SPEC §6 asks of our planner): first
         the smallest violation, one slack ``s_j ≥ 0`` [m] per neighbour shared by its N rows
@@ -237,7 +240,9 @@ class PBMPCPlanner:
         ubs = np.concatenate([ub, np.full(m, np.inf)])
         x = self._qp(Ps, qs, Gs, h, lbs, ubs, None, compute_preconditioner=False, max_iter=4000)
         if x is None:
-            return self._brake(i), PlanStatus.SOFT_BRAKE, True, float("inf")
+            box = np.full(nU, p.u_max)
+            brake = brake_plan(p.model, x0, -box, box, p.horizon)  # as `jvo.Planner`'s last resort
+            return brake, PlanStatus.SOFT_BRAKE, True, float("inf")
         slack = np.maximum(x[nU:], 0.0) + 1e-6
         h2 = np.concatenate([vel_upper, -vel_lower, -(b - E @ slack)])
         U = self._qp(self._H, q, G, h2, lb, ub, x[:nU])
@@ -255,15 +260,3 @@ class PBMPCPlanner:
         if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
             return np.clip(sol.x, lb, ub)
         return None
-
-    def _brake(self, i) -> np.ndarray:
-        """Last resort: cancel the velocity as fast as ``|u| ≤ u_max`` allows (as `jvo.Planner`)."""
-        p = self.params
-        x = self._x0[i].copy()
-        U = np.zeros((p.horizon, 2))
-        m = p.model
-        B_v = m.Lv @ m.B
-        for k in range(p.horizon):
-            U[k] = np.clip(np.linalg.lstsq(B_v, -(m.Lv @ x), rcond=None)[0], -p.u_max, p.u_max)
-            x = m.A @ x + m.B @ U[k]
-        return U.ravel()

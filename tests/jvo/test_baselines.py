@@ -253,6 +253,30 @@ def test_pbmpc_soft_fallback_when_the_rows_cannot_hold():
     assert plans[0].u[0, 0] < 0 < plans[1].u[0, 0]  # both push apart
 
 
+def test_pbmpc_brakes_from_each_agents_own_state_when_no_qp_solves(monkeypatch):
+    """The last resort, reached when no QP is solved: each agent's plan cancels its own
+    velocity as fast as the box allows (checked by rolling the double integrator forward)."""
+    states = np.array([[0.0, 0, 3.0, -1.0], [2.0, 0, -0.4, 0.2]])
+    scen = jvo.Scenario(starts=states[:, :2], goals=[[2.0, 2.0], [-2.0, 2.0]], radii=0.1)
+    params = jvo.Params(horizon=6)
+    planner = PBMPCPlanner(params, scen)
+    monkeypatch.setattr(planner, "_qp", lambda *a, **k: None)
+    plans = planner.plan_all(states)
+    A, B, Lv = params.model.A, params.model.B, params.model.Lv
+    for plan, x0 in zip(plans, states, strict=True):
+        assert plan.status == "soft:brake" and plan.stats.soft
+        assert np.all(np.abs(plan.u) <= params.u_max + 1e-12)
+        x, speeds = x0.copy(), [np.abs(Lv @ x0).max()]
+        for u in plan.u:
+            x = A @ x + B @ u
+            speeds.append(np.abs(Lv @ x).max())
+        assert np.all(np.diff(speeds) <= 1e-12) and speeds[-1] <= 1e-9  # stops, never speeds up
+        # full braking on the axes still moving: u = -u_max·sign(v) until the last step
+        first = plan.u[0]
+        moving = np.abs(Lv @ x0) > params.u_max * params.tau
+        assert np.allclose(np.abs(first[moving]), params.u_max)
+
+
 @pytest.mark.slow
 def test_paper_claims_on_the_4_and_6_agent_tasks():
     """README "Baselines": ours is smoother than pure VO (even after VO's commands go through the
