@@ -33,6 +33,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import datetime  # noqa: E402
+import functools  # noqa: E402
 import importlib  # noqa: E402
 import importlib.util  # noqa: E402
 import io  # noqa: E402
@@ -84,6 +85,7 @@ def _count_settled(package) -> dict:
     seen = {"settled": 0}
     original = tree_mod.Tree.solution
 
+    @functools.wraps(original)  # keeps the method's name and docstring (tests read them)
     def solution(self, *args, **kwargs):
         seen["settled"] = self.node_polishes
         return original(self, *args, **kwargs)
