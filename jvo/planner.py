@@ -21,7 +21,7 @@ import bnb
 
 from ._errors import ParamsError, StateError
 from ._states import check_team_states
-from ._threads import single_threaded_blas
+from ._threads import deferred_gc, single_threaded_blas
 from .agent_problem import (
     AgentMemory,
     AgentProblem,
@@ -343,7 +343,7 @@ class Planner:
         t0 = time.perf_counter()
         team = self.team(states)
         x0 = np.asarray(states, dtype=np.float64)[int(agent)]
-        with single_threaded_blas():
+        with single_threaded_blas(), deferred_gc():
             prob = self.agent_problem(team, int(agent))
             return self._solve(prob, int(agent), time.perf_counter() - t0, x0)
 
@@ -389,7 +389,7 @@ class Planner:
             assembly_share: [s] each agent's share of the batched step's time.
         """
         plans = []
-        with single_threaded_blas():
+        with single_threaded_blas(), deferred_gc():
             for i in agents:
                 t1 = time.perf_counter()
                 prob = self.agent_problem(team, i)

@@ -95,3 +95,47 @@ def test_the_searches_keep_a_reserve_of_the_budget(monkeypatch):
         for limit in limits:  # the assembly (wall time) takes what the reserve leaves
             assert 0.0 < limit <= 0.5 * (budget - reserve) + 1e-12
         assert max(limits) > 0.5 * (budget - reserve) - 0.25 * budget
+
+
+def test_the_garbage_collector_never_runs_inside_a_timed_solve(monkeypatch):
+    """A full collection (tens of ms with JAX loaded) would land on one agent's timed solve:
+    the collector is off inside every solve, of `plan_all` and of `plan`, and on again after."""
+    import gc
+
+    seen = []
+    solve = jvo.Planner._solve
+
+    def spy(self, *args, **kw):
+        seen.append(gc.isenabled())
+        return solve(self, *args, **kw)
+
+    monkeypatch.setattr(jvo.Planner, "_solve", spy)
+    scen = jvo.scenarios.antipodal_circle(4, 2.0, 0.2)
+    planner = jvo.Planner(jvo.Params(horizon=8), scen)
+    assert gc.isenabled()
+    planner.plan_all(_crossing_states(scen))
+    planner.plan(_crossing_states(scen), 1)
+    assert seen == [False] * 5
+    assert gc.isenabled()
+
+
+def test_deferred_gc_nests_and_keeps_a_disabled_collector_disabled():
+    import gc
+
+    from jvo._threads import deferred_gc
+
+    with deferred_gc():
+        with deferred_gc():
+            assert not gc.isenabled()
+        assert not gc.isenabled()
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        with deferred_gc():
+            pass
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+    with pytest.raises(RuntimeError), deferred_gc():
+        raise RuntimeError
+    assert gc.isenabled()
