@@ -2,11 +2,13 @@
 
 Most problems a planner poses in open space have no disjunction at all (83 % of the agent-steps of
 the paper's 6-agent circle). For them the presolve, the node queue and the bounding machinery of
-`bnb.tree` are pure overhead: one dual active-set solve (`bnb.dual_active_set`) over every row
-gives the optimum, exact to round-off, or a Farkas ray that `bnb.bounds.proves_infeasible`
-verifies. Anything else (P only semidefinite, a failed or unverified solve, a point that misses a
-row by more than ``feas_tol``) returns None, and `bnb.solve` runs the general search, which has
-the ProxQP and HiGHS fallbacks.
+`bnb.tree` are pure overhead. When the unconstrained minimiser ``−P⁻¹q`` meets every row (85 % of
+those problems on that circle), it is the optimum, and its objective is its own lower bound.
+Otherwise one dual active-set solve (`bnb.dual_active_set`) over every row gives the optimum,
+exact to round-off, or a Farkas ray that `bnb.bounds.proves_infeasible` verifies. Anything else
+(P only semidefinite, a failed or unverified solve, a point that misses a row by more than
+``feas_tol``) returns None, and `bnb.solve` runs the general search, which has the ProxQP and
+HiGHS fallbacks.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 
 from .bounds import dual_bound, proves_infeasible
 from .dual_active_set import ActiveSetStatus, DualActiveSet
+from .factors import cholesky_factors
 from .presolve import PresolveReport
 from .problem import DisjunctiveQP
 from .solution import Solution, Stats, Status
@@ -51,7 +54,13 @@ def solve_single_qp(
     lam = prob.lambda_min - 1e-10 * float(np.abs(P).sum(1).max())
     if not lam > 1e-8 * max(1.0, float(np.abs(P).max())):
         return None
+    # The unconstrained minimiser of the strictly convex objective, when it meets every row,
+    # is the optimum, and its objective is a lower bound on the QP's: most open-space problems.
     try:
+        x = -(cholesky_factors(P)[2] @ prob.q)
+        if prob.violation(x) <= feas_tol:
+            obj = prob.objective(x)
+            return _solution(prob, x, obj, obj, Status.OPTIMAL, warm_given, t0)
         das = DualActiveSet(P, prob.q, prob.A)
     except np.linalg.LinAlgError:
         return None

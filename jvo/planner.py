@@ -248,14 +248,15 @@ class Planner:
         warm = self._warm_sides(agent, prob)
         shifted = self._shifted(agent)
         # The exact first-step check: when no u_0 satisfies the first step's hard rows, neither
-        # does any plan, and the B&B is skipped.
-        planar = first_step_rows(prob, nu)
-        hints = np.zeros((1, nu)) if shifted is None else np.stack([shifted[:nu], np.zeros(nu)])
-        first_ok = feasible_point(planar, hints=hints) is not None
+        # does any plan, and the B&B is skipped (without a first-step group the search decides).
+        first_ok = True
+        if np.any(prob.group_step == 0):
+            planar = first_step_rows(prob, nu)
+            hints = np.zeros((1, nu)) if shifted is None else np.stack([shifted[:nu], np.zeros(nu)])
+            first_ok = feasible_point(planar, hints=hints) is not None
         nodes = qp_solves = 0
         U = sides = report = None
-        gap = np.nan
-        warm_optimal = None
+        gap, warm_optimal = np.nan, None
         if first_ok:
             sol = bnb.solve(
                 prob.qp,
@@ -299,8 +300,7 @@ class Planner:
             U, sides, report = fb.U, fb.sides, fb.report
             nodes, qp_solves = nodes + fb.nodes, qp_solves + fb.qp_solves
         level, max_slack, first_slack = assess(prob, U)
-        if ending is Ending.OPTIMAL:
-            level = Level.OPTIMAL
+        level = Level.OPTIMAL if ending is Ending.OPTIMAL else level
         self._remember(agent, prob, sides)
         self._prev_U[agent] = U
         qp = prob.qp

@@ -70,3 +70,31 @@ def test_warm_statistics_of_a_single_qp():
     assert not cold.stats.warm_sides_given and cold.stats.warm_sides_feasible is None
     assert warm.stats.warm_sides_given and warm.stats.warm_sides_feasible and warm.stats.warm_sides_optimal
     assert warm.objective == cold.objective
+
+
+@settings(
+    deadline=None,
+    max_examples=80,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(seed=st.integers(0, 2**31 - 1), scale=st.sampled_from([0.01, 0.3, 1.0]))
+def test_an_interior_unconstrained_minimiser_is_the_optimum_without_an_active_set_solve(
+    seed, scale, monkeypatch
+):
+    """When ``−P⁻¹q`` meets every row it is returned, with its objective as the bound, and no
+    active-set solve runs; otherwise the active set decides. Both against an independent QP."""
+    prob = _no_groups(seed)
+    prob = bnb.DisjunctiveQP(prob.P, scale * prob.q, prob.A, prob.l, prob.u, [], prob.lb, prob.ub, prob.const)
+    x_free = np.linalg.solve(prob.P, -prob.q)
+    interior = prob.violation(x_free) <= 1e-6
+    with monkeypatch.context() as patch:
+        if interior:
+            patch.setattr(single, "DualActiveSet", None)  # calling it would raise
+        sol = bnb.solve(prob)
+    ref = fixed_sides_qp(prob, np.zeros(0, np.int64))
+    assert sol.status is bnb.Status.OPTIMAL
+    assert abs(sol.objective - ref.objective) <= 1e-6 * max(1.0, abs(ref.objective))
+    assert sol.bound <= sol.objective + 1e-12 and sol.gap <= 1e-7
+    if interior:
+        np.testing.assert_allclose(sol.x, x_free, atol=1e-9)
+        assert sol.bound == sol.objective
