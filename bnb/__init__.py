@@ -13,6 +13,7 @@ from importlib import metadata as _metadata
 
 from ._errors import BnBError as BnBError
 from ._errors import InputError as InputError
+from ._group_view import GroupView as GroupView
 from .bigm import BigM as BigM
 from .bigm import to_big_m as to_big_m
 from .dive import Links as Links
@@ -35,6 +36,7 @@ __all__ = [
     "BigM",
     "BnBError",
     "DisjunctiveQP",
+    "GroupView",
     "Groups",
     "InputError",
     "Links",

@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._errors import BnBError
+from ._group_view import GroupView
 from .factors import PSD_RTOL as PSD_RTOL
 from .factors import checked_hessian
 
@@ -61,6 +62,8 @@ class Groups(NamedTuple):
 
 def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
     """Validate `groups` and flatten it to CSR arrays (group_rows, group_ptr)."""
+    if isinstance(groups, GroupView):  # another problem's groups
+        groups = Groups(groups.rows, groups.ptr)
     if isinstance(groups, Groups):
         rows = np.asarray(groups.rows)
         ptr = np.asarray(groups.ptr)
@@ -170,7 +173,8 @@ class DisjunctiveQP:
         ub: (n,) upper end of the variable box (default: unbounded).
         const: constant added to the objective.
 
-    Attributes beyond the arguments: `group_rows` (flat row indices) and `group_ptr`
+    After construction ``groups`` is a `bnb.GroupView` (a sequence of read-only row-index
+    arrays, one per group). Attributes beyond the arguments: `group_rows` (flat row indices) and `group_ptr`
     (n_groups + 1 offsets), so group g is `group_rows[group_ptr[g]:group_ptr[g + 1]]`;
     `always_on` (sorted indices of rows in no group); `lambda_min` (smallest eigenvalue of P).
     """
@@ -180,7 +184,7 @@ class DisjunctiveQP:
     A: np.ndarray
     l: np.ndarray
     u: np.ndarray
-    groups: tuple[np.ndarray, ...]
+    groups: Sequence[np.ndarray]
     lb: np.ndarray | None = None
     ub: np.ndarray | None = None
     const: float = 0.0
@@ -217,8 +221,6 @@ class DisjunctiveQP:
         group_rows, group_ptr = _groups_csr(self.groups, m)
         in_group = np.zeros(m, bool)
         in_group[group_rows] = True
-        n_groups = len(group_ptr) - 1
-        groups = tuple(np.split(group_rows, group_ptr[1:-1])) if n_groups else ()
         for name, value in dict(
             P=P,
             q=q,
@@ -228,7 +230,6 @@ class DisjunctiveQP:
             lb=lb,
             ub=ub,
             const=const,
-            groups=groups,
             group_rows=group_rows,
             group_ptr=group_ptr,
             always_on=np.flatnonzero(~in_group),
@@ -237,6 +238,7 @@ class DisjunctiveQP:
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "groups", GroupView(group_rows, group_ptr))
 
     # -- sizes --------------------------------------------------------------------------------
     @property

@@ -189,3 +189,26 @@ def test_csr_groups_equal_the_list_form_and_are_validated():
     ]:
         with pytest.raises(bnb.BnBError, match=match):
             bnb.DisjunctiveQP(**{**data, "groups": bnb.Groups(rows, ptr)})
+
+
+def test_groups_are_a_read_only_view_equal_to_the_split_arrays():
+    P = np.eye(2)
+    A = np.vstack([np.eye(2)] * 3)
+    prob = bnb.DisjunctiveQP(P, np.zeros(2), A, -np.ones(6), np.ones(6), [[0, 1], [2], [3, 4, 5]])
+    expect = (np.array([0, 1]), np.array([2]), np.array([3, 4, 5]))
+    view = prob.groups
+    assert isinstance(view, bnb.GroupView) and len(view) == 3
+    assert view == expect and view != expect[:2]
+    np.testing.assert_array_equal(view[-1], [3, 4, 5])
+    assert all(np.array_equal(a, b) for a, b in zip(view[1:], expect[1:], strict=True))
+    assert [list(g) for g in view] == [[0, 1], [2], [3, 4, 5]]
+    with pytest.raises(IndexError):
+        view[3]
+    with pytest.raises(ValueError):
+        view[0][0] = 5
+    assert repr(view).startswith("(array([0, 1])")
+    again = bnb.DisjunctiveQP(P, np.zeros(2), A, -np.ones(6), np.ones(6), view)
+    assert again.groups == view
+    np.testing.assert_array_equal(again.group_ptr, prob.group_ptr)
+    empty = bnb.DisjunctiveQP(P, np.zeros(2), A, -np.ones(6), np.ones(6), [])
+    assert len(empty.groups) == 0 and empty.groups == ()
