@@ -51,9 +51,9 @@ class GroupView(Sequence):
         return self._rows[self._ptr[g] : self._ptr[g + 1]]
 
     def __eq__(self, other) -> bool:
-        if not isinstance(other, Sequence) or len(other) != len(self):
-            return NotImplemented if not isinstance(other, Sequence) else False
-        return all(np.array_equal(a, b) for a, b in zip(self, other, strict=True))
+        if not isinstance(other, Sequence):
+            return NotImplemented
+        return len(other) == len(self) and all(map(np.array_equal, self, other))
 
     __hash__ = None
 

@@ -14,7 +14,8 @@ from bnb._threads import single_threaded_blas
 __all__ = ["deferred_gc", "environment", "single_threaded_blas"]
 
 _gc_lock = threading.Lock()
-_gc_holders = 0
+_gc_holders = 0  # blocks open now
+_gc_was_enabled = True  # the collector's state when the outermost block opened
 
 
 @contextlib.contextmanager
@@ -30,10 +31,10 @@ def deferred_gc():
     frees memory inside the block; only reference cycles wait. Nested and concurrent blocks are
     counted: the outermost exit restores.
     """
-    global _gc_holders
+    global _gc_holders, _gc_was_enabled
     with _gc_lock:
         if _gc_holders == 0:
-            deferred_gc.was_enabled = gc.isenabled()
+            _gc_was_enabled = gc.isenabled()
             gc.disable()
         _gc_holders += 1
     try:
@@ -41,11 +42,8 @@ def deferred_gc():
     finally:
         with _gc_lock:
             _gc_holders -= 1
-            if _gc_holders == 0 and deferred_gc.was_enabled:
+            if _gc_holders == 0 and _gc_was_enabled:
                 gc.enable()
-
-
-deferred_gc.was_enabled = True
 
 
 @contextlib.contextmanager
