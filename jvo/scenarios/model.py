@@ -18,6 +18,8 @@ __all__ = ["MAX_COORDINATE", "Scenario", "antipodal_circle", "circle_task", "cor
 MAX_COORDINATE = 1e6
 """[m] bound on every start, goal, radius and obstacle vertex: the quadratic cost of a farther
 goal overflows float64 (near 1e154 m) and its round-off beats the solvers' tolerances long before."""
+_TOUCH = 1e-12
+"""[m] how far inside a polygon a start or goal may be by round-off (a start that touches it)."""
 
 
 def _as_array(name: str, value, shape: tuple) -> np.ndarray:
@@ -134,7 +136,8 @@ class Scenario:
         for o, poly in enumerate(obstacles):
             for what, points in (("starts", self.starts), ("goals", self.goals)):
                 clear = signed_distance(points, poly) - self.radii
-                if np.any(clear < 0.0):
+                # touching within round-off is not inside; the edge and corner rows decide below
+                if np.any(clear < -_TOUCH):
                     i = int(np.argmin(clear))
                     raise ScenarioError(
                         f"agent {i}'s {what[:-1]} {points[i].tolist()} is inside obstacles[{o}] "

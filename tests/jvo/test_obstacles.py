@@ -5,7 +5,7 @@ import functools
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 from scipy.stats import norm
@@ -237,6 +237,7 @@ def test_start_on_a_corner_diagonal_is_accepted_and_meets_the_corner_row():
     scale=st.floats(0.95, 1.6),
     vertex=st.integers(0, 20),
 )
+@example(seed=0, radius=0.25, frac=0.0, scale=1.0, vertex=0)  # touching: -1e-17 m by round-off
 def test_loader_accepts_exactly_the_starts_an_agent_at_rest_can_keep(seed, radius, frac, scale, vertex):
     """A start by a random polygon's corner: the loader rejects it exactly when no row holds; if it
     accepts it, u = 0 satisfies some untightened row of every (step, polygon) group."""
