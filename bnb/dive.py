@@ -102,7 +102,7 @@ class LinkedDive:
             if self.das is not None:
                 basis = warm.basis if isinstance(warm, Warm) else None
                 z0 = None if warm is None else warm.z
-                out = self.das.solve(l, u, self.prob.lb, self.prob.ub, rows, z0, basis)
+                out = self.das.solve(l, u, self.prob.lb, self.prob.ub, rows, z0, basis, certify=False)
                 if out.status is ActiveSetStatus.SOLVED:
                     return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0, exact=True), out.basis
                 if out.status is ActiveSetStatus.INFEASIBLE:

@@ -27,17 +27,45 @@ takes it from the parent's multipliers (rows with z ≠ 0, thinned by a pivoted 
 rows with u ≥ 0); without them it starts from the unconstrained minimiser. Pruning on what it
 returns is the caller's job, after checking the certificate or the bound independently
 (`bnb.bounds`).
+
+Engines. The same method (Goldfarb–Idnani, with LDLᵀ updates) is DAQP's C solver (Arnström,
+Bemporad & Axehill, IEEE TAC 2022). With the default engine ``"daqp"`` a search sets up one DAQP
+workspace over every row of A and the box, and each solve only changes the bounds (rows not kept
+are unbounded) and marks the parent's active rows as the warm start: about a tenth of the Python
+method's time per node. Its optimum is checked here (every kept row within ``tol``) and returned
+with DAQP's multipliers, which the callers verify through `bnb.bounds`. DAQP does not return a
+Farkas ray; for a relaxation it reports infeasible, the ray comes from the elastic QP of the same
+workspace (`DualActiveSet._daqp_ray`), and only when that one does not prove it (a few per cent of
+the infeasible nodes of the dense scenes) from the Python method. ``"python"`` runs the Python
+method alone (the only one that returns a `Basis` and stops at a cut-off).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 from scipy.linalg import blas, lapack, qr_delete
 
+from .bounds import proves_infeasible
 from .factors import cholesky_factors
+
+try:
+    import daqp as _daqp
+except ImportError:  # pragma: no cover - daqp is a dependency; the Python method still works
+    _daqp = None
+
+ENGINES = ("daqp", "python")
+"""Where `DualActiveSet.solve` runs: DAQP's C solver first (the Python method for what it leaves),
+or the Python method alone."""
+
+_DAQP_INF = 1e30  # DAQP's infinity: bounds at or beyond it are absent
+_DAQP_PRIMAL_TOL = 1e-9  # DAQP adds a row violated by more; the answer is checked against `tol`
+_DAQP_RHO_SOFT = 1e-9  # the weight 1/ρ of a soft row's squared violation (`_daqp_ray`)
+_DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL, _DAQP_INFEASIBLE = 1, 2, -1  # DAQP's exit flags
+_ACTIVE, _LOWER, _SOFT = 1, 2, 8  # DAQP's sense bits: a warm-start active row, on its lower bound; soft
 
 
 class ActiveSetStatus(Enum):
@@ -93,18 +121,48 @@ class DualActiveSet:
     Cholesky factorisation of P fails.
     """
 
-    def __init__(self, P: np.ndarray, q: np.ndarray, A: np.ndarray):
+    def __init__(self, P: np.ndarray, q: np.ndarray, A: np.ndarray, engine: str = "daqp"):
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
         n, m = P.shape[0], A.shape[0]
         self.n, self.m = n, m
-        _, Ci, _ = cholesky_factors(P)  # Ci: (n, n), C⁻¹
-        self.Y = np.ascontiguousarray(np.vstack([A, np.eye(n)]) @ Ci.T)  # shape: (m + n, n)
-        self.norms = np.sqrt((self.Y * self.Y).sum(1))
-        # both sides of every row as "≤" rows: +Yᵢ w ≤ Uᵢ (first m + n), −Yᵢ w ≤ −Lᵢ (last m + n)
-        self.Y2 = np.vstack([self.Y, -self.Y])  # shape: (2 (m + n), n)
-        self.inv_norms2 = np.tile(1.0 / np.maximum(self.norms, 1e-300), 2)
-        self.w0 = -(Ci @ q)
-        self.Ct_inv = np.ascontiguousarray(Ci.T)  # x = C⁻ᵀ w
+        self.P, self.q, self.A = P, q, A
+        _, Ci, _ = cholesky_factors(P)  # Ci: (n, n), C⁻¹; raises LinAlgError when P is not ≻ 0
+        self._Ci = Ci
         self.box = np.arange(m, m + n)
+        self.engine = engine if _daqp is not None else "python"
+        self._model = None  # the DAQP workspace, set up at the first solve
+
+    # The rows of the Python method, computed at its first solve (most solves never need them).
+    @functools.cached_property
+    def Y(self) -> np.ndarray:
+        """(m + n, n) rows [A; I] C⁻ᵀ."""
+        return np.ascontiguousarray(np.vstack([self.A, np.eye(self.n)]) @ self._Ci.T)
+
+    @functools.cached_property
+    def norms(self) -> np.ndarray:
+        """(m + n,) ‖Yᵢ‖."""
+        return np.sqrt((self.Y * self.Y).sum(1))
+
+    @functools.cached_property
+    def Y2(self) -> np.ndarray:
+        """Both sides of every row as "≤" rows: +Yᵢ w ≤ Uᵢ (first m + n), −Yᵢ w ≤ −Lᵢ (last m + n)."""
+        return np.vstack([self.Y, -self.Y])
+
+    @functools.cached_property
+    def inv_norms2(self) -> np.ndarray:
+        """(2 (m + n),) 1/‖Yᵢ‖ for both signed copies of every row (the rows of Y2)."""
+        return np.tile(1.0 / np.maximum(self.norms, 1e-300), 2)
+
+    @functools.cached_property
+    def w0(self) -> np.ndarray:
+        """(n,) w₀ = −C⁻¹q, the unconstrained minimiser in w."""
+        return -(self._Ci @ self.q)
+
+    @functools.cached_property
+    def Ct_inv(self) -> np.ndarray:
+        """C⁻ᵀ: x = C⁻ᵀ w."""
+        return np.ascontiguousarray(self._Ci.T)
 
     def solve(
         self,
@@ -118,8 +176,17 @@ class DualActiveSet:
         cutoff: float = np.inf,
         max_steps: int = 200,
         tol: float = 1e-9,
+        certify: bool = True,
     ) -> ActiveSetResult:
         """The QP over rows `rows` (k,) of A with bounds l, u (m,) and the box lb, ub (n,).
+
+        With the ``"daqp"`` engine the solve runs in DAQP's C implementation of the same method
+        (`_daqp_solve`, warm-started from the same active set); its answer is returned when it is
+        optimal and meets every row within ``tol``. Otherwise (DAQP reports the relaxation
+        infeasible, or fails) the Python method below runs: it alone produces the Farkas ray an
+        infeasibility proof needs and the cut-off's early stop. ``certify=False`` skips it for an
+        infeasible report and returns INFEASIBLE with a zero ray (for callers that prove nothing
+        from it: dives and heuristics).
 
         Args:
             l, u: (m,) row bounds (only the entries of ``rows`` are read).
@@ -129,10 +196,142 @@ class DualActiveSet:
                 (ProxQP's convention), or None; used when ``warm_basis`` does not apply.
             warm_basis: the `Basis` of a solve with the same bounds on its rows (a parent
                 node's): the start when every one of its rows is among this solve's.
-            cutoff: stop with CUTOFF once the dual objective (without P's constant) reaches it.
+            cutoff: stop with CUTOFF once the dual objective (without P's constant) reaches it
+                (the Python method; DAQP's optimum is returned whatever its value).
             max_steps: the most active-set changes before giving up with FAILED.
             tol: the largest violation of a row, relative to 1 + |L| + |U|.
+            certify: whether an infeasible report needs the Python method's Farkas ray.
         """
+        if self.engine == "daqp":
+            out = self._daqp_solve(l, u, lb, ub, rows, warm_z, warm_basis, max_steps, tol)
+            if out is not None and (out.status is ActiveSetStatus.SOLVED or not certify):
+                return out
+            if out is not None:  # infeasible by DAQP: the certificate from the elastic QP
+                ray = self._daqp_ray(l, u, lb, ub, rows)
+                if ray is not None:
+                    return ActiveSetResult(ActiveSetStatus.INFEASIBLE, out.x, ray, np.inf, out.steps)
+        return self._python_solve(l, u, lb, ub, rows, warm_z, warm_basis, cutoff, max_steps, tol)
+
+    def _daqp_solve(self, l, u, lb, ub, rows, warm_z, warm_basis, max_steps, tol) -> ActiveSetResult | None:
+        """The node QP by DAQP (`solve`): SOLVED (checked here: finite, every kept row and the
+        box within ``tol``), INFEASIBLE as DAQP reports it (no ray), or None (anything else)."""
+        n, m = self.n, self.m
+        lo_r, hi_r = l[rows], u[rows]
+        if (lo_r == np.inf).any() or (hi_r == -np.inf).any() or (lb == np.inf).any() or (ub == -np.inf).any():
+            return None
+        model = self._workspace()
+        if model.settings["iter_limit"] != max_steps:
+            model.settings = {"iter_limit": int(max_steps)}
+        bu, bl = self._daqp_bounds(l, u, lb, ub, rows)
+        sense = np.zeros(n + m, np.intc)
+        if warm_basis is not None:
+            start, sgn = warm_basis.rows, warm_basis.sgn
+        elif warm_z is not None:
+            zmax = float(np.abs(warm_z).max(initial=0.0))
+            start = np.flatnonzero(np.abs(warm_z) > 1e-9 * zmax) if zmax > 0.0 else rows[:0]
+            sgn = np.sign(warm_z[start])
+        else:
+            start = sgn = None
+        if start is not None and start.size:
+            j = np.where(start < m, start + n, start - m)  # [A; I] indices → DAQP's
+            up = sgn > 0
+            ok = np.where(up, bu[j] < _DAQP_INF, bl[j] > -_DAQP_INF)  # a kept row, that side finite
+            sense[j[ok]] = np.where(up[ok], _ACTIVE, _ACTIVE | _LOWER)
+        model.update(bupper=bu, blower=bl, sense=sense)
+        x, fval, flag, info = model.solve()
+        steps = int(info["iterations"])
+        if flag == _DAQP_INFEASIBLE:
+            return ActiveSetResult(ActiveSetStatus.INFEASIBLE, x, np.zeros(m + n), np.inf, steps)
+        if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
+            return None
+        lo = np.concatenate([lo_r, lb])
+        hi = np.concatenate([hi_r, ub])
+        scale = 1.0 + np.abs(np.where(np.isfinite(lo), lo, 0.0)) + np.abs(np.where(np.isfinite(hi), hi, 0.0))
+        v = np.concatenate([self.A[rows] @ x, x])
+        if (np.maximum(v - hi, lo - v) > tol * scale).any():
+            return None
+        lam = info["lam"]
+        z = np.zeros(m + n)  # ProxQP's order and sign: the rows of A, then the box; + on upper
+        z[:m] = lam[n:]
+        z[m:] = lam[:n]
+        return ActiveSetResult(ActiveSetStatus.SOLVED, x, z, float(fval), steps)
+
+    def _daqp_ray(self, l, u, lb, ub, rows) -> np.ndarray | None:
+        """A Farkas ray (m + n,) for the rows `rows` and the box, from the elastic QP, or None.
+
+        With every kept row soft, DAQP solves min f(x) + ‖s‖²/(2ρ) s.t. l ≤ A x + s ≤ u and the
+        box (ρ = `_DAQP_RHO_SOFT`). Its row multipliers are −s/ρ: on an infeasible relaxation they
+        grow as 1/ρ along the minimum-violation direction, and Σ zᵢaᵢ = −(Px + q + box terms)
+        is negligible next to them, so z is a Farkas ray up to O(ρ). It is returned only when
+        `bnb.bounds.proves_infeasible` accepts it (the callers check it again), with the box's
+        multipliers −Aᵀz that make it an exact ray of [A; I]."""
+        n, m = self.n, self.m
+        model = self._workspace()
+        bu, bl = self._daqp_bounds(l, u, lb, ub, rows)
+        sense = np.zeros(n + m, np.intc)
+        sense[n + rows] = _SOFT
+        model.update(bupper=bu, blower=bl, sense=sense)
+        _, _, flag, info = model.solve()
+        if flag != _DAQP_SOFT_OPTIMAL:
+            return None
+        lam = info["lam"]
+        z = np.zeros(m + n)
+        z[rows] = lam[n + rows]
+        ll = np.full(m, -np.inf)
+        uu = np.full(m, np.inf)
+        ll[rows], uu[rows] = l[rows], u[rows]
+        if not proves_infeasible(self.A, ll, uu, lb, ub, z[:m]):
+            return None
+        z[m:] = -(self.A[rows].T @ z[rows])  # the box's part: [A; I]ᵀz = 0, as the Python ray
+        return z
+
+    def _daqp_bounds(self, l, u, lb, ub, rows):
+        """(bupper, blower) (n + m,) in DAQP's order: the box first, then the rows of A (those not
+        in ``rows`` unbounded), infinities as DAQP's."""
+        n, m = self.n, self.m
+        bu = np.full(n + m, _DAQP_INF)
+        bl = np.full(n + m, -_DAQP_INF)
+        bu[:n] = np.minimum(ub, _DAQP_INF)
+        bl[:n] = np.maximum(lb, -_DAQP_INF)
+        bu[n + rows] = np.minimum(u[rows], _DAQP_INF)
+        bl[n + rows] = np.maximum(l[rows], -_DAQP_INF)
+        return bu, bl
+
+    def _workspace(self):
+        """The DAQP workspace over every row of A and the box (set up once, bounds set per solve)."""
+        if self._model is None:
+            n, m = self.n, self.m
+            model = _daqp.Model()
+            # writable copies (DAQP's memoryviews refuse read-only buffers), kept alive here:
+            # DAQP reads them through pointers
+            self._setup_arrays = tuple(
+                np.array(a, dtype=np.float64, order="C") for a in (self.P, self.q, self.A)
+            )
+            P, q, A = self._setup_arrays
+            soft = np.zeros(n + m, np.intc)
+            soft[n:] = _SOFT  # rows that may be soft: DAQP sizes its workspace for them here
+            flag, _ = model.setup(P, q, A, np.full(n + m, _DAQP_INF), np.full(n + m, -_DAQP_INF), soft)
+            if flag < 0:
+                raise np.linalg.LinAlgError(f"DAQP could not set up the QP (exit flag {flag})")
+            model.settings = {"primal_tol": _DAQP_PRIMAL_TOL, "eps_prox": 0.0, "rho_soft": _DAQP_RHO_SOFT}
+            self._model = model
+        return self._model
+
+    def _python_solve(
+        self,
+        l: np.ndarray,
+        u: np.ndarray,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        rows: np.ndarray,
+        warm_z: np.ndarray | None = None,
+        warm_basis: Basis | None = None,
+        cutoff: float = np.inf,
+        max_steps: int = 200,
+        tol: float = 1e-9,
+    ) -> ActiveSetResult:
+        """The Python method (`solve`; module docstring), the only one that returns Farkas rays,
+        cut-offs and a `Basis`."""
         n = self.n
         idx = np.concatenate([rows, self.box])
         K = idx.size

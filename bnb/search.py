@@ -32,6 +32,7 @@ from . import recording as _record
 from ._errors import BnBError
 from ._threads import single_threaded_blas
 from .dive import Links, check_links
+from .dual_active_set import ENGINES
 from .problem import DisjunctiveQP
 from .single import solve_single_qp
 from .solution import Solution, Stats, Status
@@ -97,7 +98,7 @@ def solve(
     links: Links | None = None,
     dive_qp_limit: int = 8,
     clock=time.perf_counter,
-    active_set: bool = True,
+    active_set: bool | str = True,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -150,10 +151,13 @@ def solve(
             wall time); ``time.thread_time`` counts this thread's CPU time only, so that a
             limited search does the same work on a loaded machine as on an idle one.
             `Solution.time` is wall time either way.
-        active_set: settle node relaxations by the dual active-set method first (P ≻ 0);
-            False solves them with the polish and the warm-started ProxQP stages only, an
-            independent path to the same optima (slower: 1.0 against 0.46 ms per node on the
-            recorded dense-scene problems, `bench/results/bnb/nodes.md`).
+        active_set: settle node relaxations by the dual active-set method first (P ≻ 0):
+            True or ``"daqp"`` runs it in DAQP's C solver, warm-started from the parent's active
+            set, with the Python method of `bnb.dual_active_set` for what DAQP leaves and the
+            infeasibility certificates from DAQP's elastic QP; ``"python"`` runs the Python
+            method alone. False solves them with the polish and the warm-started ProxQP stages
+            only. All three are independent paths to the same optima (per node on the recorded
+            dense-scene problems, `bench/results/bnb/nodes.md`).
 
     Returns:
         `bnb.Solution`; infeasible and unbounded problems are statuses, not exceptions.
@@ -240,12 +244,15 @@ def _solve(
     )
     priorities = _check_priorities(prob, priorities)
     links = check_links(prob, links)
+    if active_set not in (True, False) + ENGINES:
+        raise BnBError(f"active_set must be True, False or one of {ENGINES}, got {active_set!r}")
     if incumbent_node_limit is not None and not (
         isinstance(incumbent_node_limit, int | np.integer) and incumbent_node_limit >= 1
     ):
         raise BnBError(f"incumbent_node_limit must be a positive int or None, got {incumbent_node_limit!r}")
+    engine = ENGINES[0] if active_set is True else active_set
     if prob.n_groups == 0 and active_set and time_limit > 0 and clock() - start <= time_limit:
-        single = solve_single_qp(prob, feas_tol, gap_tol, warm is not None, t0)
+        single = solve_single_qp(prob, feas_tol, gap_tol, warm is not None, t0, engine)
         if single is not None:
             return single
     red = _presolve.presolve(prob) if presolve else _presolve.identity(prob)
@@ -258,7 +265,7 @@ def _solve(
         eps_abs=qp_eps_abs,
         max_iter=qp_max_iter,
         priorities=None if priorities is None else priorities[red.group_ids],
-        active_set=active_set,
+        active_set=engine,
     )
     tree.clock = clock
     tree.deadline = start + time_limit

@@ -31,7 +31,7 @@ _EMPTY = np.zeros(0, np.int64)
 
 
 def solve_single_qp(
-    prob: DisjunctiveQP, feas_tol: float, gap_tol: float, warm_given: bool, t0: float
+    prob: DisjunctiveQP, feas_tol: float, gap_tol: float, warm_given: bool, t0: float, engine: str = "daqp"
 ) -> Solution | None:
     """`prob` (no groups) solved as one QP, or None when the general search must decide.
 
@@ -43,6 +43,7 @@ def solve_single_qp(
         warm_given: whether the caller passed warm sides (for `Stats.warm_sides_given`; with no
             group they are empty, and the QP they fix is this one).
         t0: `time.perf_counter` at the start of the solve (`Solution.time` counts from it).
+        engine: where the active-set solve runs (`bnb.dual_active_set.ENGINES`).
 
     Returns:
         an OPTIMAL `Solution` (gap from the verified dual bound), an INFEASIBLE one (a verified
@@ -61,7 +62,7 @@ def solve_single_qp(
         if prob.violation(x) <= feas_tol:
             obj = prob.objective(x)
             return _solution(prob, x, obj, obj, Status.OPTIMAL, warm_given, t0)
-        das = DualActiveSet(P, prob.q, prob.A)
+        das = DualActiveSet(P, prob.q, prob.A, engine)
     except np.linalg.LinAlgError:
         return None
     rows = np.arange(prob.m)

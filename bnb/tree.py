@@ -15,7 +15,7 @@ import numpy as np
 from .bounds import ChildBounds, proves_infeasible
 from .branching import Branching, argmin_per_group
 from .dive import LinkedDive
-from .dual_active_set import ActiveSetStatus, DualActiveSet
+from .dual_active_set import ENGINES, ActiveSetStatus, DualActiveSet
 from .node_stages import NodeStages, Outcome, Warm
 from .polish import polish
 from .presolve import Reduced
@@ -67,7 +67,7 @@ class Tree(LinkedDive, NodeStages):
         self.das = None  # the dual active-set method needs P ≻ 0; else the polish settles nodes
         if self.est.ok and active_set:
             try:
-                self.das = DualActiveSet(P, prob.q, prob.A)
+                self.das = DualActiveSet(P, prob.q, prob.A, ENGINES[0] if active_set is True else active_set)
             except np.linalg.LinAlgError:
                 self.das = None
         self.relax = Relaxation(
@@ -198,7 +198,8 @@ class Tree(LinkedDive, NodeStages):
         if self.das is not None:
             prob = self.prob
             basis = warm.basis if isinstance(warm, Warm) else None
-            out = self.das.solve(l, u, prob.lb, prob.ub, rows, None if warm is None else warm[1], basis)
+            z0 = None if warm is None else warm[1]
+            out = self.das.solve(l, u, prob.lb, prob.ub, rows, z0, basis, certify=False)
             if out.status is ActiveSetStatus.SOLVED:
                 return QPResult(QPStatus.SOLVED, out.x, out.z, 0, 0.0, exact=True)
             if out.status is ActiveSetStatus.INFEASIBLE:

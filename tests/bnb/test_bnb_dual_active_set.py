@@ -1,17 +1,20 @@
-"""The dual active-set method (`bnb.dual_active_set`) on random strictly convex QPs, against an
-independent QP solver (DAQP when installed), a numpy check of the KKT conditions, HiGHS for
-infeasibility and the Farkas algebra recomputed here; warm starts from a basis and cut-offs."""
+"""The dual active-set method (`bnb.dual_active_set`), both engines (DAQP's C solver with the
+elastic-QP certificates, and the Python method), on random strictly convex QPs: against an
+independent QP solver (DAQP through qpsolvers for the Python method; ProxQP cold with tight
+tolerances for the DAQP engine), a numpy check of the KKT conditions, HiGHS for infeasibility and
+the Farkas algebra recomputed here; warm starts from a basis and cut-offs."""
 
 import math
 
 import numpy as np
+import pytest
 import qpsolvers
 from bnb_references import QP_SOLVER
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from bnb.bounds import dual_bound, proves_infeasible
-from bnb.dual_active_set import ActiveSetStatus, DualActiveSet
+from bnb.dual_active_set import ENGINES, ActiveSetStatus, DualActiveSet
 from bnb.relaxation import lp_feasible
 
 
@@ -32,13 +35,23 @@ def _qp(seed: int):
     return P, q, A, l, u, -2.0 * np.ones(n), 2.0 * np.ones(n)
 
 
-def _reference(P, q, A, l, u, lb, ub) -> float:
+def _reference(P, q, A, l, u, lb, ub, engine: str = "python") -> float:
+    """The optimum by a solver that is not the engine under test (ProxQP for DAQP's)."""
     up, dn = np.isfinite(u), np.isfinite(l)
     G = np.vstack([A[up], -A[dn]])
     h = np.concatenate([u[up], -l[dn]])
-    kwargs = {"eps_abs": 1e-11, "eps_rel": 0.0} if QP_SOLVER == "proxqp" else {}
-    x = qpsolvers.solve_qp(P, q, G, h, lb=lb, ub=ub, solver=QP_SOLVER, **kwargs)
-    return math.inf if x is None else 0.5 * x @ P @ x + q @ x
+    solver = "proxqp" if engine == "daqp" else QP_SOLVER
+    kwargs = {"eps_abs": 1e-11, "eps_rel": 0.0} if solver == "proxqp" else {}
+    x = qpsolvers.solve_qp(P, q, G, h, lb=lb, ub=ub, solver=solver, **kwargs)
+    if x is None or (A[up] @ x > u[up] + 1e-6).any() or (A[dn] @ x < l[dn] - 1e-6).any():
+        return math.inf
+    return 0.5 * x @ P @ x + q @ x
+
+
+def _ref_tol(engine: str) -> float:
+    """Relative agreement with the reference: DAQP's optimum is exact to round-off, ProxQP's
+    (the reference of the DAQP engine) to about 1e-7; the KKT check is the exact test."""
+    return 1e-6 if engine == "daqp" else 1e-7
 
 
 def _check_kkt(P, q, A, l, u, lb, ub, x, z):
@@ -54,20 +67,26 @@ def _check_kkt(P, q, A, l, u, lb, ub, x, z):
     assert z.shape == (m + len(q),)
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1))
-def test_cold_solve_matches_a_qp_solver_or_proves_infeasibility(seed):
+@example(seed=437307)  # ProxQP, the DAQP engine's reference, fails on this feasible problem
+def test_cold_solve_matches_a_qp_solver_or_proves_infeasibility(engine, seed):
     P, q, A, l, u, lb, ub = _qp(seed)
     m = A.shape[0]
     rows = np.arange(m)
-    out = DualActiveSet(P, q, A).solve(l, u, lb, ub, rows)
-    ref = _reference(P, q, A, l, u, lb, ub)
+    out = DualActiveSet(P, q, A, engine).solve(l, u, lb, ub, rows)
+    ref = _reference(P, q, A, l, u, lb, ub, engine)
     assert out.status in (ActiveSetStatus.SOLVED, ActiveSetStatus.INFEASIBLE), out.status
     if out.status is ActiveSetStatus.SOLVED:
-        assert math.isfinite(ref)
+        _check_kkt(P, q, A, l, u, lb, ub, out.x, out.z)  # the exact certificate of optimality
         value = 0.5 * out.x @ P @ out.x + q @ out.x
-        assert abs(value - ref) <= 1e-7 * max(1.0, abs(ref)), (value, ref)
-        _check_kkt(P, q, A, l, u, lb, ub, out.x, out.z)
+        if engine == "daqp" and not math.isfinite(ref):
+            # ProxQP gives up on some feasible problems (seed 437307): HiGHS confirms feasibility
+            assert lp_feasible(A, l, u, lb, ub) is True
+            return
+        assert math.isfinite(ref)
+        assert abs(value - ref) <= _ref_tol(engine) * max(1.0, abs(ref)), (value, ref)
         lam = float(np.linalg.eigvalsh(P)[0])
         assert abs(dual_bound(P, q, A, l, u, lb, ub, lam, out.x, out.z[:m]) - value) <= 1e-7 * max(
             1.0, abs(value)
@@ -85,15 +104,16 @@ def test_cold_solve_matches_a_qp_solver_or_proves_infeasibility(seed):
     assert y_up[y_up > 0] @ U[y_up > 0] - y_lo[y_lo > 0] @ L[y_lo > 0] < 0
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1), tighten=st.integers(0, 2**31 - 1))
-def test_a_child_from_its_parents_basis_matches_the_cold_solve(seed, tighten):
+def test_a_child_from_its_parents_basis_matches_the_cold_solve(engine, seed, tighten):
     """Tighten one row of a solved QP (a branch-and-bound child): resuming from the parent's
     basis gives what a cold solve and the reference give."""
     P, q, A, l, u, lb, ub = _qp(seed)
     m = A.shape[0]
     rows = np.arange(m)
-    das = DualActiveSet(P, q, A)
+    das = DualActiveSet(P, q, A, engine)
     parent = das.solve(l, u, lb, ub, rows)
     if parent.status is not ActiveSetStatus.SOLVED:
         return
@@ -104,12 +124,15 @@ def test_a_child_from_its_parents_basis_matches_the_cold_solve(seed, tighten):
     u2[r] = max(u2[r], l2[r])
     child = das.solve(l2, u2, lb, ub, rows, parent.z, parent.basis)
     cold = das.solve(l2, u2, lb, ub, rows)
-    ref = _reference(P, q, A, l2, u2, lb, ub)
+    ref = _reference(P, q, A, l2, u2, lb, ub, engine)
     assert child.status is cold.status
     if child.status is ActiveSetStatus.SOLVED:
-        value = 0.5 * child.x @ P @ child.x + q @ child.x
-        assert abs(value - ref) <= 1e-7 * max(1.0, abs(ref)), (value, ref)
         _check_kkt(P, q, A, l2, u2, lb, ub, child.x, child.z)
+        value = 0.5 * child.x @ P @ child.x + q @ child.x
+        if engine == "daqp" and not math.isfinite(ref):
+            assert lp_feasible(A, l2, u2, lb, ub) is True  # ProxQP gave up on a feasible problem
+        else:
+            assert abs(value - ref) <= _ref_tol(engine) * max(1.0, abs(ref)), (value, ref)
     else:
         assert math.isinf(ref) and proves_infeasible(A, l2, u2, lb, ub, child.z[:m])
     # the multipliers alone (no basis) start it too
@@ -139,3 +162,47 @@ def test_a_cutoff_stops_with_a_valid_bound(seed, frac):
         assert out.bound >= cutoff
         lam = float(np.linalg.eigvalsh(P)[0])
         assert dual_bound(P, q, A, l, u, lb, ub, lam, out.x, out.z[:m]) <= opt + 1e-9 * max(1.0, abs(opt))
+
+
+def test_the_daqp_engine_certifies_infeasibility_without_the_python_method(monkeypatch):
+    """x₁ + x₂ ≥ 3 in the box [-1, 1]²: DAQP reports it infeasible and its elastic QP gives the
+    ray (the Python method, the other source of rays, is not called); with ``certify=False``
+    the report comes back without a ray."""
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the Python method ran")
+
+    monkeypatch.setattr(DualActiveSet, "_python_solve", forbidden)
+    P, q, A = np.eye(2), np.zeros(2), np.array([[1.0, 1.0], [1.0, -1.0]])
+    l, u = np.array([3.0, -np.inf]), np.array([np.inf, 0.5])
+    lb, ub = -np.ones(2), np.ones(2)
+    das = DualActiveSet(P, q, A, "daqp")
+    out = das.solve(l, u, lb, ub, np.arange(2))
+    assert out.status is ActiveSetStatus.INFEASIBLE
+    assert proves_infeasible(A, l, u, lb, ub, out.z[:2])
+    G = np.vstack([A, np.eye(2)])
+    assert np.abs(G.T @ out.z).max() <= 1e-9 * np.abs(out.z).max()  # an exact ray of [A; I]
+    quick = das.solve(l, u, lb, ub, np.arange(2), certify=False)
+    assert quick.status is ActiveSetStatus.INFEASIBLE and not quick.z.any()
+    # the second row alone is feasible: solved by DAQP, KKT-checked here
+    sol = das.solve(l, u, lb, ub, np.array([1]))
+    assert sol.status is ActiveSetStatus.SOLVED
+    _check_kkt(P, q, A[[1]], l[[1]], u[[1]], lb, ub, sol.x, np.r_[sol.z[1], sol.z[2:]])
+
+
+def test_read_only_problem_data_are_accepted():
+    """`bnb.DisjunctiveQP` holds read-only arrays; DAQP's workspace needs writable buffers, so
+    the engine copies them (a read-only P once raised inside DAQP's setup)."""
+    P, q, A, l, u, lb, ub = _qp(3)
+    for arr in (P, q, A):
+        arr.setflags(write=False)
+    out = DualActiveSet(P, q, A, "daqp").solve(l, u, lb, ub, np.arange(A.shape[0]))
+    ref = DualActiveSet(P, q, A, "python").solve(l, u, lb, ub, np.arange(A.shape[0]))
+    assert out.status is ref.status
+    if out.status is ActiveSetStatus.SOLVED:
+        assert np.allclose(out.x, ref.x, atol=1e-7)
+
+
+def test_an_unknown_engine_is_refused():
+    with pytest.raises(ValueError, match="engine"):
+        DualActiveSet(np.eye(1), np.zeros(1), np.ones((1, 1)), "fortran")

@@ -81,6 +81,8 @@ def test_warm_sides_presolve_and_selection_never_change_the_optimum(prob, data):
         dict(branching="most_violated"),
         dict(heuristics=False),
         dict(active_set=False),
+        dict(active_set="python"),
+        dict(active_set="daqp"),
         dict(warm_sides=warm, presolve=False, node_selection="depth_first"),
     ):
         sol = bnb.solve(prob, **kw)
@@ -265,6 +267,12 @@ def test_priorities_are_validated():
         bnb.solve(prob, priorities=np.zeros(prob.n_groups + 1, np.int64))
     with pytest.raises(bnb.BnBError, match="priorities"):
         bnb.solve(prob, priorities=np.zeros(prob.n_groups))
+
+
+def test_the_active_set_engine_is_validated():
+    prob = mpc_instance(N=4, n_neighbours=2, seed=0)
+    with pytest.raises(bnb.BnBError, match="active_set"):
+        bnb.solve(prob, active_set="fortran")
 
 
 def test_a_problem_without_warm_preferences_solves_its_root_once(monkeypatch):
