@@ -171,7 +171,8 @@ class NodeStages:
         t = time.perf_counter()
         if self.das is not None:
             basis = warm.basis if isinstance(warm, Warm) else None
-            out = self.das.solve(l, u, prob.lb, prob.ub, rows, None if warm is None else warm[1], basis)
+            z0 = None if warm is None else warm[1]
+            out = self.das.solve(l, u, prob.lb, prob.ub, rows, z0, basis, certify=False)
             if out.status is ActiveSetStatus.SOLVED or warm is None:
                 self.polish_time += time.perf_counter() - t
                 ok = out.status is ActiveSetStatus.SOLVED
