@@ -48,10 +48,15 @@ def _reference(P, q, A, l, u, lb, ub, engine: str = "python") -> float:
     return 0.5 * x @ P @ x + q @ x
 
 
-def _ref_tol(engine: str) -> float:
-    """Relative agreement with the reference: DAQP's optimum is exact to round-off, ProxQP's
-    (the reference of the DAQP engine) to about 1e-7; the KKT check is the exact test."""
-    return 1e-6 if engine == "daqp" else 1e-7
+def _agrees(value: float, ref: float, engine: str) -> bool:
+    """The optimum against the reference's. DAQP's (the Python method's reference) is exact to
+    round-off: 1e-7 relative both ways. ProxQP's (the DAQP engine's) can sit a few 1e-6 above the
+    optimum and slightly outside the rows: the engine's value must not be above it (1e-7) and not
+    far below it (1e-4); the KKT check is the exact test of optimality."""
+    scale = max(1.0, abs(ref))
+    if engine == "daqp":
+        return -1e-4 * scale <= value - ref <= 1e-7 * scale
+    return abs(value - ref) <= 1e-7 * scale
 
 
 def _check_kkt(P, q, A, l, u, lb, ub, x, z):
@@ -71,6 +76,7 @@ def _check_kkt(P, q, A, l, u, lb, ub, x, z):
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1))
 @example(seed=437307)  # ProxQP, the DAQP engine's reference, fails on this feasible problem
+@example(seed=25432227)  # ProxQP's optimum 2.7e-6 (relative) above the exact one
 def test_cold_solve_matches_a_qp_solver_or_proves_infeasibility(engine, seed):
     P, q, A, l, u, lb, ub = _qp(seed)
     m = A.shape[0]
@@ -86,7 +92,7 @@ def test_cold_solve_matches_a_qp_solver_or_proves_infeasibility(engine, seed):
             assert lp_feasible(A, l, u, lb, ub) is True
             return
         assert math.isfinite(ref)
-        assert abs(value - ref) <= _ref_tol(engine) * max(1.0, abs(ref)), (value, ref)
+        assert _agrees(value, ref, engine), (value, ref)
         lam = float(np.linalg.eigvalsh(P)[0])
         assert abs(dual_bound(P, q, A, l, u, lb, ub, lam, out.x, out.z[:m]) - value) <= 1e-7 * max(
             1.0, abs(value)
@@ -132,7 +138,7 @@ def test_a_child_from_its_parents_basis_matches_the_cold_solve(engine, seed, tig
         if engine == "daqp" and not math.isfinite(ref):
             assert lp_feasible(A, l2, u2, lb, ub) is True  # ProxQP gave up on a feasible problem
         else:
-            assert abs(value - ref) <= _ref_tol(engine) * max(1.0, abs(ref)), (value, ref)
+            assert _agrees(value, ref, engine), (value, ref)
     else:
         assert math.isinf(ref) and proves_infeasible(A, l2, u2, lb, ub, child.z[:m])
     # the multipliers alone (no basis) start it too
