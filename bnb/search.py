@@ -99,6 +99,7 @@ def solve(
     dive_qp_limit: int = 8,
     clock=time.perf_counter,
     active_set: bool | str = True,
+    incumbent_time_limit: float = math.inf,
 ) -> Solution:
     """Solve a disjunctive QP to global optimality by branch-and-bound.
 
@@ -151,6 +152,10 @@ def solve(
             wall time); ``time.thread_time`` counts this thread's CPU time only, so that a
             limited search does the same work on a loaded machine as on an idle one.
             `Solution.time` is wall time either way.
+        incumbent_time_limit: seconds (on ``clock``) after which a search that has an
+            incumbent returns it with `Status.TIME_LIMIT` instead of going on to prove it
+            optimal (an anytime search: ``time_limit`` still bounds the search for a first
+            one). Default: no such limit.
         active_set: settle node relaxations by the dual active-set method first (P ≻ 0):
             True or ``"daqp"`` runs it in DAQP's C solver, warm-started from the parent's active
             set, with the Python method of `bnb.dual_active_set` for what DAQP leaves and the
@@ -200,6 +205,7 @@ def solve(
             dive_qp_limit=dive_qp_limit,
             clock=clock,
             active_set=active_set,
+            incumbent_time_limit=incumbent_time_limit,
         )
 
 
@@ -236,6 +242,7 @@ def _solve(
     dive_qp_limit=8,
     clock=time.perf_counter,
     active_set=True,
+    incumbent_time_limit=math.inf,
 ):
     t0 = time.perf_counter()
     start = clock()
@@ -244,6 +251,8 @@ def _solve(
     )
     priorities = _check_priorities(prob, priorities)
     links = check_links(prob, links)
+    if not incumbent_time_limit > 0:
+        raise BnBError(f"incumbent_time_limit must be positive seconds, got {incumbent_time_limit!r}")
     if active_set not in (True, False) + ENGINES:
         raise BnBError(f"active_set must be True, False or one of {ENGINES}, got {active_set!r}")
     if incumbent_node_limit is not None and not (
@@ -302,7 +311,8 @@ def _solve(
         ):
             status = Status.NODE_LIMIT
             break
-        if clock() > tree.deadline:
+        now = clock()
+        if now > tree.deadline or (tree.has_incumbent and now > start + incumbent_time_limit):
             status = Status.TIME_LIMIT
             break
         if dive is not None:

@@ -140,7 +140,7 @@ class Params:
     **Solver**:
 
     - `solver`: B&B limits and the real-time budget (`SolverOptions`: ``node_limit``,
-      ``time_limit``, ``time_budget``, ``branch_by_step``, ``fallback_node_limit``, and the
+      ``time_limit``, ``time_budget``, ``settle_share``, ``branch_by_step``, ``fallback_node_limit``, and the
       pure-VO baseline's ``soft_node_limit``, ``soft_weight``); a mapping of its fields is
       accepted as for ``neighbours``.
 

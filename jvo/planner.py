@@ -263,6 +263,7 @@ class Planner:
                 warm_sides=warm,
                 node_limit=opt.node_limit,
                 time_limit=min(opt.time_limit, max(0.5 * left, 1e-4)),
+                incumbent_time_limit=opt.settle_share * opt.time_budget,
                 priorities=prob.group_step if opt.branch_by_step else None,
                 links=prob.links if opt.linked_dive else None,
                 dive_qp_limit=opt.linked_dive,

@@ -243,6 +243,34 @@ def test_incumbent_node_limit_stops_only_searches_without_a_feasible_point():
         bnb.solve(prob, incumbent_node_limit=0)
 
 
+def test_incumbent_time_limit_returns_the_incumbent_and_never_stops_a_search_without_one():
+    """A clock that advances 1 s per reading: with an incumbent the search stops once the clock
+    passes the incumbent limit and returns that (feasible) incumbent; without one it goes on to
+    its time limit."""
+    prob = mpc_instance(N=12, n_neighbours=4, seed=0)
+    full = bnb.solve(prob)
+    assert full.status is bnb.Status.OPTIMAL and full.nodes > full.stats.nodes_to_first_incumbent + 2
+
+    def ticking():
+        ticks = iter(range(10**9))
+        return lambda: float(next(ticks))
+
+    ample = bnb.solve(prob, clock=ticking(), time_limit=1e6)
+    assert ample.status is bnb.Status.OPTIMAL and ample.nodes == full.nodes
+    cut = bnb.solve(prob, clock=ticking(), time_limit=1e6, incumbent_time_limit=3.0)
+    assert cut.status is bnb.Status.TIME_LIMIT and cut.x is not None
+    assert cut.nodes < full.nodes and prob.violation(cut.x) <= 1e-6
+    assert cut.objective >= full.objective - 1e-9 * abs(full.objective)
+    # an infeasible problem: no incumbent ever, so the incumbent limit never ends the proof
+    l = prob.l.copy()
+    l[prob.groups[0]] = 50.0
+    bad = bnb.DisjunctiveQP(prob.P, prob.q, prob.A, l, prob.u, prob.groups, prob.lb, prob.ub)
+    proof = bnb.solve(bad, presolve=False, clock=ticking(), time_limit=1e6, incumbent_time_limit=1.0)
+    assert proof.status is bnb.Status.INFEASIBLE
+    with pytest.raises(bnb.BnBError, match="incumbent_time_limit"):
+        bnb.solve(prob, incumbent_time_limit=0.0)
+
+
 DATA = Path(__file__).resolve().parent / "data"
 
 

@@ -97,6 +97,28 @@ def test_the_searches_keep_a_reserve_of_the_budget(monkeypatch):
         assert max(limits) > 0.5 * (budget - reserve) - 0.25 * budget
 
 
+def test_the_hard_search_returns_its_plan_after_the_settle_share(monkeypatch):
+    """The hard B&B gets ``settle_share · time_budget`` as its incumbent limit (it returns a
+    plan it has then); values outside (0, 1] are refused."""
+    seen = []
+    solve = bnb.solve
+
+    def spy(prob, *args, **kw):
+        if "first_feasible" not in kw:
+            seen.append(kw["incumbent_time_limit"])
+        return solve(prob, *args, **kw)
+
+    monkeypatch.setattr(bnb, "solve", spy)
+    scen = jvo.scenarios.antipodal_circle(6, 2.0, 0.2)
+    opts = jvo.SolverOptions(time_budget=0.05, settle_share=0.2)
+    planner = jvo.Planner(jvo.Params(solver=opts), scen)
+    planner.plan_all(_crossing_states(scen))
+    assert seen and all(v == pytest.approx(0.01) for v in seen)
+    for bad in (0.0, -0.1, 1.5):
+        with pytest.raises(jvo.ParamsError, match="settle_share"):
+            jvo.SolverOptions(settle_share=bad)
+
+
 def test_the_garbage_collector_never_runs_inside_a_timed_solve(monkeypatch):
     """A full collection (tens of ms with JAX loaded) would land on one agent's timed solve:
     the collector is off inside every solve, of `plan_all` and of `plan`, and on again after."""
