@@ -154,11 +154,14 @@ class SolverOptions:
             the plan's assessment; `bench/suite.py` reports the steps that still overrun.
         settle_share: once the hard B&B has a plan, it returns it (status budget) when this share
             of ``time_budget`` has passed since it started, instead of going on to prove it
-            optimal (0.15: 3 ms of the default 20 ms). Any plan it returns meets every hard row; only
-            its cost may be above the optimum. On the 132 recorded budget-ended searches of the
-            6-agent circle (CPU clock): the same 102 with a plan as with the whole half of the
-            budget, 70 against 78 at the optimum, cost 2.9 against 1.8 % above it on average,
-            4.7 against 8.2 ms. 0.5 or more: the hard search keeps its whole half.
+            optimal. Any plan it returns meets every hard row; only its cost may be above the
+            optimum. Default 1.0: off (the hard search keeps its whole half of the budget; any
+            value ≥ 0.5 is the same). Measured at 0.15 (3 ms of 20 ms): on the 132 recorded
+            budget-ended searches of the 6-agent circle (CPU clock) the same 102 with a plan,
+            70 against 78 at the optimum, cost 2.9 against 1.8 % above it on average, 4.7
+            against 8.2 ms; Table II in 14.3 against 17.7 min with no collision; but in the
+            suite one colliding pair in the door (0.031 m) and 39 against 47 of 48 agents
+            reached in the tight block field (`docs/hard-path.md`), so it is not the default.
         clock: what the budget and the B&B time limits count: ``"wall"`` (default) the
             elapsed time, the real-time contract; ``"cpu"`` the CPU time of the solving
             thread (`time.thread_time`), so that a solve does the same work whatever else
@@ -183,7 +186,7 @@ class SolverOptions:
     node_limit: int = 5000
     time_limit: float = 1.0
     time_budget: float = 0.02
-    settle_share: float = 0.15
+    settle_share: float = 1.0
     clock: str = "wall"
     branch_by_step: bool = True
     fallback_node_limit: int = 200
