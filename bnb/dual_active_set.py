@@ -317,19 +317,7 @@ class DualActiveSet:
             self._model = model
         return self._model
 
-    def _python_solve(
-        self,
-        l: np.ndarray,
-        u: np.ndarray,
-        lb: np.ndarray,
-        ub: np.ndarray,
-        rows: np.ndarray,
-        warm_z: np.ndarray | None = None,
-        warm_basis: Basis | None = None,
-        cutoff: float = np.inf,
-        max_steps: int = 200,
-        tol: float = 1e-9,
-    ) -> ActiveSetResult:
+    def _python_solve(self, l, u, lb, ub, rows, warm_z, warm_basis, cutoff, max_steps, tol):
         """The Python method (`solve`; module docstring), the only one that returns Farkas rays,
         cut-offs and a `Basis`."""
         n = self.n
