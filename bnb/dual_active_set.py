@@ -68,6 +68,13 @@ _DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL, _DAQP_INFEASIBLE = 1, 2, -1  # DAQP's exit fl
 _ACTIVE, _LOWER, _SOFT = 1, 2, 8  # DAQP's sense bits: a warm-start active row, on its lower bound; soft
 
 
+def _limits(lo: np.ndarray, hi: np.ndarray, tol: float) -> np.ndarray:
+    """The largest violation accepted on each row with bounds lo, hi (K,): tol (1 + |L| + |U|),
+    infinite bounds counting 0."""
+    lo0, hi0 = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
+    return tol * (1.0 + np.abs(lo0) + np.abs(hi0))
+
+
 class ActiveSetStatus(Enum):
     """How a dual active-set solve ended."""
 
@@ -132,6 +139,7 @@ class DualActiveSet:
         self.box = np.arange(m, m + n)
         self.engine = engine if _daqp is not None else "python"
         self._model = None  # the DAQP workspace, set up at the first solve
+        self._iter_limit = None  # its iteration limit as last set
 
     # The rows of the Python method, computed at its first solve (most solves never need them).
     @functools.cached_property
@@ -220,8 +228,9 @@ class DualActiveSet:
         if (lo_r == np.inf).any() or (hi_r == -np.inf).any() or (lb == np.inf).any() or (ub == -np.inf).any():
             return None
         model = self._workspace()
-        if model.settings["iter_limit"] != max_steps:
+        if self._iter_limit != max_steps:  # (reading model.settings builds a dict)
             model.settings = {"iter_limit": int(max_steps)}
+            self._iter_limit = max_steps
         bu, bl = self._daqp_bounds(l, u, lb, ub, rows)
         sense = np.zeros(n + m, np.intc)
         if warm_basis is not None:
@@ -246,9 +255,8 @@ class DualActiveSet:
             return None
         lo = np.concatenate([lo_r, lb])
         hi = np.concatenate([hi_r, ub])
-        scale = 1.0 + np.abs(np.where(np.isfinite(lo), lo, 0.0)) + np.abs(np.where(np.isfinite(hi), hi, 0.0))
         v = np.concatenate([self.A[rows] @ x, x])
-        if (np.maximum(v - hi, lo - v) > tol * scale).any():
+        if (np.maximum(v - hi, lo - v) > _limits(lo, hi, tol)).any():
             return None
         lam = info["lam"]
         z = np.zeros(m + n)  # ProxQP's order and sign: the rows of A, then the box; + on upper
@@ -329,8 +337,7 @@ class DualActiveSet:
         hi = np.concatenate([u[rows], ub])
         if (lo == np.inf).any() or (hi == -np.inf).any():
             return self._result(ActiveSetStatus.FAILED, self.w0, None, idx, -np.inf, 0)
-        scale = 1.0 + np.abs(np.where(np.isfinite(lo), lo, 0.0)) + np.abs(np.where(np.isfinite(hi), hi, 0.0))
-        limit = tol * scale
+        limit = _limits(lo, hi, tol)
         nrm = self.norms[idx]
         d2 = np.concatenate([hi, -lo])  # right-hand sides of the signed rows
         c2 = d2 + np.concatenate([limit, limit])
