@@ -14,16 +14,26 @@ are optimal. The same algebra along a ray (z → ∞) proves infeasibility (Fark
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .factors import cholesky_factors
 
 
 def _split(z: np.ndarray, l: np.ndarray, u: np.ndarray):
-    zp = np.where(np.isfinite(u), np.maximum(z, 0.0), 0.0)
-    zn = np.where(np.isfinite(l), np.maximum(-z, 0.0), 0.0)
+    """(z⁺ − z⁻, h(z), whether every bound is finite), with z⁺ kept only where u is finite and
+    z⁻ only where l is."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        zp = np.maximum(z, 0.0)
+        zn = z - zp  # min(z, 0)
+        h = float(zp @ u + zn @ l)
+    if math.isfinite(h):  # every bound finite (an infinite one gives inf or nan): z as it is
+        return z, h, True
+    zp = np.where(np.isfinite(u), zp, 0.0)
+    zn = np.where(np.isfinite(l), -zn, 0.0)
     h = zp @ np.where(zp > 0, u, 0.0) - zn @ np.where(zn > 0, l, 0.0)
-    return zp - zn, h
+    return zp - zn, h, False
 
 
 def dual_bound(P, q, A, l, u, lb, ub, lam: float, x: np.ndarray, z: np.ndarray) -> float:
@@ -32,19 +42,18 @@ def dual_bound(P, q, A, l, u, lb, ub, lam: float, x: np.ndarray, z: np.ndarray) 
     P (n, n), q (n,), A (m, n), l, u (m,), lb, ub (n,), lam ≥ 0 a lower bound on P's eigenvalues.
     Returns -inf when the box is unbounded along a direction the bound cannot control.
     """
-    zz, h = _split(z, l, u)
-    xb = np.clip(x, lb, ub)
+    zz, h, _ = _split(z, l, u)
+    xb = np.minimum(np.maximum(x, lb), ub)  # x clipped to the box
     Px = P @ xb
     c = q + A.T @ zz
     g = Px + c
     phi = 0.5 * (xb @ Px) + c @ xb
-    lo, hi = lb - xb, ub - xb
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         if lam > 0.0:
-            d = np.clip(-g / lam, lo, hi)
+            d = np.minimum(np.maximum(-g / lam, lb - xb), ub - xb)
             rest = g @ d + 0.5 * lam * (d @ d)
         else:
-            d = np.where(g > 0, lo, np.where(g < 0, hi, 0.0))
+            d = np.where(g > 0, lb - xb, np.where(g < 0, ub - xb, 0.0))
             rest = np.where(g != 0, g * d, 0.0).sum()
     value = phi + rest - h
     return float(value) if np.isfinite(value) else -np.inf
@@ -56,18 +65,22 @@ def proves_infeasible(A, l, u, lb, ub, z: np.ndarray, rtol: float = 1e-9) -> boo
     It does when min over the box of (Aᵀz)ᵀx exceeds h(z) = z⁺ᵀu − z⁻ᵀl (a Farkas certificate),
     by more than `rtol` times the size of the terms (to stay clear of round-off).
     """
-    zz, h = _split(z, l, u)
+    zz, h, finite = _split(z, l, u)
     c = A.T @ zz
     with np.errstate(invalid="ignore"):
-        terms = np.where(c > 0, c * lb, np.where(c < 0, c * ub, 0.0))
-    lo = terms.sum()
-    if not np.isfinite(lo):
+        terms = np.maximum(c, 0.0) * lb + np.minimum(c, 0.0) * ub
+        lo = float(terms.sum())
+        if not math.isfinite(lo):  # an infinite end of the box where c is 0 (0·inf): skip it
+            terms = np.where(c > 0, c * lb, np.where(c < 0, c * ub, 0.0))
+            lo = float(terms.sum())
+    if not math.isfinite(lo):
         return False
-    scale = (
-        np.abs(terms).sum()
-        + np.abs(zz) @ np.where(np.isfinite(l), np.abs(l), 0.0)
-        + np.abs(zz) @ np.where(np.isfinite(u), np.abs(u), 0.0)
-    )
+    az = np.abs(zz)
+    if finite:
+        bounds = az @ (np.abs(l) + np.abs(u))
+    else:
+        bounds = az @ np.where(np.isfinite(l), np.abs(l), 0.0) + az @ np.where(np.isfinite(u), np.abs(u), 0.0)
+    scale = np.abs(terms).sum() + bounds
     return bool(lo - h > rtol * max(scale, 1e-300))
 
 
@@ -102,15 +115,19 @@ class ChildBounds:
         """(d(z), x₀ (n,)) for the parent with linear cost q (n,), row bounds l, u (m,), box
         lb, ub (n,) and multipliers z (m + n,)."""
         L, U = np.concatenate([l, lb]), np.concatenate([u, ub])
-        zz, h = _split(z, L, U)
+        zz, h, _ = _split(z, L, U)
         c = q + self.G.T @ zz
         x0 = -(self.Pinv @ c)
         return float(0.5 * (c @ x0) - h), x0
 
-    def gain(self, x0: np.ndarray, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(k,) bound increase of each child adding row idx[i] (index into `rows`, idx (k,)) with
-        lo ≤ a x ≤ hi (lo, hi (k,)), from the parent's unconstrained minimiser x0 (n,) of
-        `parent`."""
-        a = self.Ar[idx] @ x0
+    def gain(self, a: np.ndarray, lo: np.ndarray, hi: np.ndarray, idx: np.ndarray | None = None):
+        """(k,) bound increase of each child adding one row with lo ≤ a x ≤ hi (lo, hi (k,)).
+
+        Args:
+            a: (k,) the rows' values aᵀx₀ at the parent's unconstrained minimiser x₀ of `parent`
+                (``Ar @ x0``, or its entries ``idx``).
+            lo, hi: (k,) the child's bounds on each row.
+            idx: (k,) indices into `rows` of the rows (None: all of them, in order).
+        """
         delta = np.maximum(np.maximum(lo - a, a - hi), 0.0)
-        return 0.5 * delta * delta / self.w[idx]
+        return 0.5 * delta * delta / (self.w if idx is None else self.w[idx])

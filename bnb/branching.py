@@ -68,21 +68,22 @@ class Branching:
         # bounds of an excluded row (the closed complement of the row's one-sided constraint)
         self.ex_l = np.where(lo_only, rl[self.gr], self.Ug)
         self.ex_u = np.where(lo_only, self.Lg, ru[self.gr])
-        self.all_rows = np.arange(self.gr.size)
 
     def row_violation(self, x: np.ndarray) -> np.ndarray:
         """(n_group_rows,) float64 violation of each kept group row at x (n,), in the problem's units."""
         a = self.Ag @ x
         return np.maximum(np.maximum(self.Lg - a, a - self.Ug), 0.0)
 
-    def group_violation(self, x: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+    def group_violation(self, x: np.ndarray, fixed: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
         """(n_kept_groups,) float64 violation of each free group at x (min over its rows); 0 when fixed.
 
         Args:
             x: (n,) float64 the point.
             fixed: (n_fixed,) int64 the node's fixed rows (indices into group_rows).
+            v: (n_group_rows,) float64 `row_violation` at x, when the caller has it.
         """
-        v = self.row_violation(x)
+        if v is None:
+            v = self.row_violation(x)
         gv = np.minimum.reduceat(v, self.gp[:-1]) if v.size else np.zeros(0)
         gv[self.row_group[fixed]] = 0.0
         return gv
@@ -96,33 +97,48 @@ class Branching:
             order: (k,) int64 the group's rows, in the order to explore them.
 
         Returns:
-            k pairs ``(fixed, excluded)`` of int64 arrays, one per row of `order`.
+            k pairs ``(fixed, excluded)`` of int64 arrays, one per row of `order`: child i fixes
+            order[i] and excludes the excludable rows among order[:i].
         """
         out = []
-        for i, j in enumerate(order):
-            ex = order[:i][self.excludable[order[:i]]]
-            ex = np.concatenate([excluded, ex]) if ex.size else excluded
-            out.append((np.append(fixed, j), ex))
+        ex = excluded
+        nf = fixed.size
+        for j, excludable in zip(order.tolist(), self.excludable[order].tolist(), strict=True):
+            f = np.empty(nf + 1, np.int64)
+            f[:nf] = fixed
+            f[nf] = j
+            out.append((f, ex))
+            if excludable:
+                e = np.empty(ex.size + 1, np.int64)
+                e[: ex.size] = ex
+                e[ex.size] = j
+                ex = e
         return out
 
-    def order(self, g: int, x) -> np.ndarray:
+    def order(self, g: int, x, v: np.ndarray | None = None) -> np.ndarray:
         """(k,) int64 rows (indices into group_rows) of kept group g, warm side first, then least violated.
 
         Args:
             g: the kept group.
             x: (n,) float64 the node's point, or None (then the order is by index after the warm side).
+            v: (n_group_rows,) float64 `row_violation` at x, when the caller has it.
         """
-        idx = np.arange(self.gp[g], self.gp[g + 1])
-        idx = idx[self.can_hold[idx]]
+        lo, hi = int(self.gp[g]), int(self.gp[g + 1])
+        idx = np.arange(lo, hi)
+        hold = self.can_hold[lo:hi]
+        if not hold.all():
+            idx = idx[hold]
         if x is None:
-            v = np.zeros(idx.size)
+            vi = np.zeros(idx.size)
+        elif v is not None:
+            vi = v[idx]
         else:
             a = self.Ag[idx] @ x
-            v = np.maximum(np.maximum(self.Lg[idx] - a, a - self.Ug[idx]), 0.0)
+            vi = np.maximum(np.maximum(self.Lg[idx] - a, a - self.Ug[idx]), 0.0)
         not_warm = np.ones(idx.size)
         if self.warm_row is not None and self.warm_row[g] >= 0:
             not_warm[idx == self.warm_row[g]] = 0.0
-        return idx[np.lexsort((v, not_warm))]
+        return idx[np.lexsort((vi, not_warm))]
 
     def candidates(self, gv, has_incumbent: bool):
         """Violated groups branching may pick: all, or (priorities, no incumbent yet) those of
@@ -143,7 +159,7 @@ class Branching:
         top = self.priorities[violated].min()
         return np.where(violated & (self.priorities == top), gv, 0.0)
 
-    def branch(self, prob, fixed, excluded, x, gv, key, has_incumbent, l=None, u=None, z=None) -> list:
+    def branch(self, prob, fixed, excluded, x, gv, key, has_incumbent, l=None, u=None, z=None, v=None):
         """Children ((fixed, excluded), key) of the node, preferred first (see module docstring).
 
         With P ≻ 0 and multipliers z, each child's key is raised to the closed-form bound of
@@ -161,30 +177,33 @@ class Branching:
             l: (m,) float64 the node's row lower bounds, or None.
             u: (m,) float64 the node's row upper bounds, or None.
             z: (m + n,) float64 the node's multipliers (rows, then box), or None.
+            v: (n_group_rows,) float64 `row_violation` at x, or None.
 
         Returns:
             ``((fixed, excluded), key)`` per child, preferred first.
         """
         est = self.est
-        d = x0 = None
+        d = a0 = None
         if est.ok and z is not None:
             d, x0 = est.parent(prob.q, l, u, prob.lb, prob.ub, z)
             d += prob.const
+            a0 = est.Ar @ x0  # every kept group row at the parent's unconstrained minimiser
         gv = self.candidates(gv, has_incumbent)
         g = int(np.argmax(gv))
-        if x0 is not None and self.rule == "bound_gain":
-            gain = est.gain(x0, self.all_rows, self.Lg, self.Ug)
+        if a0 is not None and self.rule == "bound_gain":
+            gain = est.gain(a0, self.Lg, self.Ug)
             score = np.minimum.reduceat(gain, self.gp[:-1])
             score[gv <= self.feas_tol] = -1.0
             if score.max() > 0.0:
                 g = int(np.argmax(score))
-        order = self.order(g, x)
+        order = self.order(g, x, v)
         children = self.children(fixed, excluded, order)
-        if x0 is None:
+        if a0 is None:
             return [(c, key) for c in children]
-        fix_gain = est.gain(x0, order, self.Lg[order], self.Ug[order])
-        ex_gain = est.gain(x0, order, self.ex_l[order], self.ex_u[order])
+        a = a0[order]
+        fix_gain = est.gain(a, self.Lg[order], self.Ug[order], order)
+        ex_gain = est.gain(a, self.ex_l[order], self.ex_u[order], order)
         ex_gain[~self.excludable[order]] = 0.0
         best_ex = np.concatenate([[0.0], np.maximum.accumulate(ex_gain)[:-1]])
         keys = np.maximum(key, d + np.maximum(fix_gain, best_ex))
-        return [(c, float(k)) for c, k in zip(children, keys, strict=True)]
+        return [(c, float(k)) for c, k in zip(children, keys.tolist(), strict=True)]

@@ -224,14 +224,13 @@ class DualActiveSet:
         """The node QP by DAQP (`solve`): SOLVED (checked here: finite, every kept row and the
         box within ``tol``), INFEASIBLE as DAQP reports it (no ray), or None (anything else)."""
         n, m = self.n, self.m
-        lo_r, hi_r = l[rows], u[rows]
-        if (lo_r == np.inf).any() or (hi_r == -np.inf).any() or (lb == np.inf).any() or (ub == -np.inf).any():
+        bu, bl = self._daqp_bounds(l, u, lb, ub, rows)
+        if bl.max() == np.inf or bu.min() == -np.inf:  # a kept row or the box holds nowhere
             return None
         model = self._workspace()
         if self._iter_limit != max_steps:  # (reading model.settings builds a dict)
             model.settings = {"iter_limit": int(max_steps)}
             self._iter_limit = max_steps
-        bu, bl = self._daqp_bounds(l, u, lb, ub, rows)
         sense = np.zeros(n + m, np.intc)
         if warm_basis is not None:
             start, sgn = warm_basis.rows, warm_basis.sgn
@@ -251,18 +250,29 @@ class DualActiveSet:
         steps = int(info["iterations"])
         if flag == _DAQP_INFEASIBLE:
             return ActiveSetResult(ActiveSetStatus.INFEASIBLE, x, np.zeros(m + n), np.inf, steps)
-        if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
+        if flag != _DAQP_OPTIMAL or not np.isfinite(fval) or not np.isfinite(x).all():
             return None
-        lo = np.concatenate([lo_r, lb])
-        hi = np.concatenate([hi_r, ub])
-        v = np.concatenate([self.A[rows] @ x, x])
-        if (np.maximum(v - hi, lo - v) > _limits(lo, hi, tol)).any():
+        # every kept row and the box within tol (DAQP's order: the box, then the rows of A)
+        v = np.empty(n + m)
+        v[:n] = x
+        np.matmul(self.A, x, out=v[n:])
+        if (np.maximum(v - bu, bl - v) > self._daqp_limits(bu, bl, tol)).any():
             return None
         lam = info["lam"]
-        z = np.zeros(m + n)  # ProxQP's order and sign: the rows of A, then the box; + on upper
+        z = np.empty(m + n)  # ProxQP's order and sign: the rows of A, then the box; + on upper
         z[:m] = lam[n:]
         z[m:] = lam[:n]
         return ActiveSetResult(ActiveSetStatus.SOLVED, x, z, float(fval), steps)
+
+    def _daqp_limits(self, bu, bl, tol) -> np.ndarray:
+        """`_limits` of the bounds in DAQP's form (n + m,): absent sides (±`_DAQP_INF`) count 0."""
+        a, b = np.abs(bu), np.abs(bl)
+        a[a >= _DAQP_INF] = 0.0
+        b[b >= _DAQP_INF] = 0.0
+        a += b
+        a += 1.0
+        a *= tol
+        return a
 
     def _daqp_ray(self, l, u, lb, ub, rows) -> np.ndarray | None:
         """A Farkas ray (m + n,) for the rows `rows` and the box, from the elastic QP, or None.
@@ -296,13 +306,16 @@ class DualActiveSet:
     def _daqp_bounds(self, l, u, lb, ub, rows):
         """(bupper, blower) (n + m,) in DAQP's order: the box first, then the rows of A (those not
         in ``rows`` unbounded), infinities as DAQP's."""
-        n, m = self.n, self.m
-        bu = np.full(n + m, _DAQP_INF)
-        bl = np.full(n + m, -_DAQP_INF)
-        bu[:n] = np.minimum(ub, _DAQP_INF)
-        bl[:n] = np.maximum(lb, -_DAQP_INF)
-        bu[n + rows] = np.minimum(u[rows], _DAQP_INF)
-        bl[n + rows] = np.maximum(l[rows], -_DAQP_INF)
+        n = self.n
+        k = rows + n
+        bu = np.full(n + self.m, _DAQP_INF)
+        bl = np.full(n + self.m, -_DAQP_INF)
+        bu[:n] = ub
+        bl[:n] = lb
+        bu[k] = u[rows]
+        bl[k] = l[rows]
+        np.minimum(bu, _DAQP_INF, out=bu)
+        np.maximum(bl, -_DAQP_INF, out=bl)
         return bu, bl
 
     def _workspace(self):

@@ -115,8 +115,7 @@ def presolve(prob: DisjunctiveQP) -> Reduced:
         return Reduced(**{**base.__dict__, "report": report})
     rows, ptr = prob.group_rows, prob.group_ptr
     gid = np.repeat(np.arange(prob.n_groups), np.diff(ptr))
-    hold_any = np.zeros(prob.n_groups, bool)
-    np.logical_or.at(hold_any, gid, everywhere[rows])
+    hold_any = np.bincount(gid, weights=everywhere[rows], minlength=prob.n_groups) > 0
     keep_row = ~nowhere[rows] & ~hold_any[gid]
     n_left = np.bincount(gid[keep_row], minlength=prob.n_groups)
     empty = np.flatnonzero((n_left == 0) & ~hold_any)
@@ -130,9 +129,9 @@ def presolve(prob: DisjunctiveQP) -> Reduced:
     branch_row = keep_row & (n_left[gid] >= 2)
     kept = np.flatnonzero(n_left >= 2)
     report = PresolveReport(
-        groups_always_hold=tuple(int(g) for g in np.flatnonzero(hold_any)),
-        rows_never_hold=tuple(int(r) for r in rows[nowhere[rows] & ~hold_any[gid]]),
-        groups_made_always_on=tuple(int(g) for g in promoted),
+        groups_always_hold=tuple(np.flatnonzero(hold_any).tolist()),
+        rows_never_hold=tuple(rows[nowhere[rows] & ~hold_any[gid]].tolist()),
+        groups_made_always_on=tuple(promoted.tolist()),
         infeasible=infeasible,
         n_groups_before=prob.n_groups,
         n_groups_after=int(kept.size),

@@ -63,7 +63,6 @@ class Tree(LinkedDive, NodeStages):
         self.can_hold = self.br.can_hold
         self.is_always = np.zeros(prob.m, bool)
         self.is_always[ar] = True
-        self.G = np.vstack([prob.A, np.eye(prob.n)])
         self.das = None  # the dual active-set method needs P ≻ 0; else the polish settles nodes
         if self.est.ok and active_set:
             try:
@@ -299,13 +298,15 @@ class Tree(LinkedDive, NodeStages):
         return Outcome(key, [], unresolved=True)
 
     def _leaf_or_branch(self, fixed, excluded, res, t0, branch=True, key=-math.inf, l=None, u=None):
-        gv = self.br.group_violation(res.x, fixed)
+        v = self.br.row_violation(res.x)
+        gv = self.br.group_violation(res.x, fixed, v)
         if gv.size and gv.max() > self.feas_tol:
             if not branch:
                 return []
-            return self.br.branch(self.prob, fixed, excluded, res.x, gv, key, self.has_incumbent, l, u, res.z)
+            return self.br.branch(
+                self.prob, fixed, excluded, res.x, gv, key, self.has_incumbent, l, u, res.z, v
+            )
         self.leaves += 1
-        v = self.br.row_violation(res.x)
         free = np.ones(self.gp.size - 1, bool)
         free[self.row_group[fixed]] = False
         pick = argmin_per_group(v, self.gp)[free] if v.size else np.zeros(0, np.int64)
@@ -325,7 +326,7 @@ class Tree(LinkedDive, NodeStages):
             x = res.x
         else:
             GL, GU = np.concatenate([l, prob.lb]), np.concatenate([u, prob.ub])
-            pol = polish(prob.P, prob.q, self.G, GL, GU, res.z, res.x)
+            pol = polish(prob.P, prob.q, np.vstack([prob.A, np.eye(prob.n)]), GL, GU, res.z, res.x)
             x = pol.x if pol is not None else None
         if x is None:
             self.polish_failures += 1

@@ -11,21 +11,41 @@ def _blas_threads():
     return [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
 
 
+def _count_sets(monkeypatch):
+    """Record every set_num_threads call on bnb's BLAS controllers."""
+    calls = []
+    for lib in _threads._blas():
+        original = lib.set_num_threads
+        monkeypatch.setattr(lib, "set_num_threads", lambda n, f=original: calls.append(n) or f(n))
+    return calls
+
+
 def test_nested_blocks_keep_one_thread_and_only_the_outer_restores(monkeypatch):
-    before = _blas_threads()
-    if not before:
+    if not _blas_threads() or not _threads._blas():
         pytest.skip("no BLAS library found by threadpoolctl")
-    ctl = _threads._controller()
-    limits = []
-    limit = ctl.limit
-    monkeypatch.setattr(ctl, "limit", lambda **kw: limits.append(kw) or limit(**kw))
-    with _threads.single_threaded_blas():
-        assert set(_blas_threads()) == {1}
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        before = _blas_threads()
+        calls = _count_sets(monkeypatch)
         with _threads.single_threaded_blas():
             assert set(_blas_threads()) == {1}
-        assert set(_blas_threads()) == {1}  # the inner block did not restore
-    assert _blas_threads() == before
-    assert len(limits) == 1  # the nested block called threadpoolctl not at all
+            with _threads.single_threaded_blas():
+                assert set(_blas_threads()) == {1}
+            assert set(_blas_threads()) == {1}  # the inner block did not restore
+        assert _blas_threads() == before
+        n_libs = sum(b != 1 for b in before)
+        # the outer block set each library once and restored it once; the nested one did nothing
+        assert calls == [1] * n_libs + [b for b in before if b != 1]
+
+
+def test_a_library_already_on_one_thread_is_left_alone(monkeypatch):
+    if not _threads._blas():
+        pytest.skip("no BLAS library found by threadpoolctl")
+    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
+        calls = _count_sets(monkeypatch)
+        with _threads.single_threaded_blas():
+            assert set(_blas_threads()) == {1}
+        assert calls == []
+        assert set(_blas_threads()) == {1}
 
 
 def test_an_exception_inside_restores_the_limit_and_the_depth():
