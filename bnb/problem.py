@@ -67,27 +67,22 @@ def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(groups, Groups):
         rows = np.asarray(groups.rows)
         ptr = np.asarray(groups.ptr)
-        if (
-            rows.ndim != 1
-            or ptr.ndim != 1
-            or ptr.size < 1
-            or not (np.issubdtype(rows.dtype, np.integer) and np.issubdtype(ptr.dtype, np.integer))
-        ):
+        integer = rows.dtype.kind in "iu" and ptr.dtype.kind in "iu"
+        if rows.ndim != 1 or ptr.ndim != 1 or ptr.size < 1 or not integer:
             raise BnBError("Groups(rows, ptr) needs 1-D integer arrays with ptr of size >= 1")
-        if ptr[0] != 0 or ptr[-1] != rows.size or np.any(np.diff(ptr) <= 0):
+        if ptr[0] != 0 or ptr[-1] != rows.size or (ptr[1:] <= ptr[:-1]).any():
             raise BnBError(
                 f"Groups.ptr must start at 0, end at len(rows) = {rows.size} and increase strictly "
                 f"(no empty group), got {ptr.tolist()[:10]}..."
             )
-        out = (rows < 0) | (rows >= m)
-        if out.any():
-            k = int(np.flatnonzero(out)[0])
+        if rows.size and (rows.min() < 0 or rows.max() >= m):
+            k = int(np.flatnonzero((rows < 0) | (rows >= m))[0])
             g = int(np.searchsorted(ptr, k, side="right") - 1)
             raise BnBError(
                 f"group {g} holds row index {int(rows[k])}, out of range: A has {m} rows "
                 f"(valid indices 0..{m - 1})"
             )
-        return _check_disjoint(rows.astype(np.int64), ptr.astype(np.int64).tolist())
+        return _check_disjoint(rows.astype(np.int64), ptr.astype(np.int64))
     if (
         isinstance(groups, np.ndarray)
         and groups.ndim == 2
@@ -131,18 +126,20 @@ def _groups_csr(groups, m: int) -> tuple[np.ndarray, np.ndarray]:
     return _check_disjoint(group_rows, ptr)
 
 
-def _check_disjoint(group_rows: np.ndarray, ptr: list) -> tuple[np.ndarray, np.ndarray]:
+def _check_disjoint(group_rows: np.ndarray, ptr) -> tuple[np.ndarray, np.ndarray]:
+    """(group_rows, ptr as int64) once no row is in two groups; ptr: list or int array."""
+    ptr = np.asarray(ptr, dtype=np.int64)
     if group_rows.size < 2 or bool((group_rows[1:] > group_rows[:-1]).all()):  # increasing: disjoint
-        return group_rows, np.asarray(ptr, dtype=np.int64)
+        return group_rows, ptr
     uniq, counts = np.unique(group_rows, return_counts=True)
     if (counts > 1).any():
         r = int(uniq[counts > 1][0])
-        owners = [g for g in range(len(ptr) - 1) if r in group_rows[ptr[g] : ptr[g + 1]]]
+        owners = [g for g in range(ptr.size - 1) if r in group_rows[ptr[g] : ptr[g + 1]]]
         raise BnBError(
             f"row {r} appears more than once in groups (groups {owners}): groups must be disjoint "
             "and hold each row once"
         )
-    return group_rows, np.asarray(ptr, dtype=np.int64)
+    return group_rows, ptr
 
 
 def row_ranges(A: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -150,6 +147,9 @@ def row_ranges(A: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarra
 
     A (m, n), lb, ub (n,) → amin, amax (m,); ±inf where the box is unbounded along A[r].
     """
+    if np.isfinite(lb).all() and np.isfinite(ub).all():
+        Ap, An = np.maximum(A, 0.0), np.minimum(A, 0.0)
+        return Ap @ lb + An @ ub, Ap @ ub + An @ lb
     pos, neg = A > 0, A < 0
     with np.errstate(invalid="ignore"):
         amin = np.where(pos, A * lb, 0.0).sum(1) + np.where(neg, A * ub, 0.0).sum(1)

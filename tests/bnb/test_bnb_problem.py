@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 from bnb_instances import mpc_instance, random_small
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import bnb
 
@@ -212,3 +214,33 @@ def test_groups_are_a_read_only_view_equal_to_the_split_arrays():
     np.testing.assert_array_equal(again.group_ptr, prob.group_ptr)
     empty = bnb.DisjunctiveQP(P, np.zeros(2), A, -np.ones(6), np.ones(6), [])
     assert len(empty.groups) == 0 and empty.groups == ()
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), open_box=st.booleans())
+def test_row_ranges_are_the_extremes_over_the_box_corners(seed, open_box):
+    """Against every corner of the box (finite), and entry by entry with ±inf ends (open)."""
+    import itertools
+
+    from bnb.problem import row_ranges
+
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(1, 5)), int(rng.integers(1, 6))
+    A = rng.normal(size=(m, n)) * (rng.uniform(size=(m, n)) < 0.8)  # some exact zeros
+    lb = -rng.uniform(0, 3, n)
+    ub = lb + rng.uniform(0, 3, n)
+    if open_box:
+        lb[rng.uniform(size=n) < 0.4] = -np.inf
+        ub[rng.uniform(size=n) < 0.4] = np.inf
+    amin, amax = row_ranges(A, lb, ub)
+    if not open_box:
+        corners = np.array(list(itertools.product(*zip(lb, ub, strict=True))))
+        values = corners @ A.T
+        assert np.allclose(amin, values.min(0), rtol=1e-12, atol=1e-12)
+        assert np.allclose(amax, values.max(0), rtol=1e-12, atol=1e-12)
+        return
+    for r in range(m):
+        lo = sum(a * (lb[j] if a > 0 else ub[j]) for j, a in enumerate(A[r]) if a != 0)
+        hi = sum(a * (ub[j] if a > 0 else lb[j]) for j, a in enumerate(A[r]) if a != 0)
+        assert np.isclose(amin[r], lo, rtol=1e-12) or amin[r] == lo
+        assert np.isclose(amax[r], hi, rtol=1e-12) or amax[r] == hi
