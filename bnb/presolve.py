@@ -96,52 +96,58 @@ def identity(prob: DisjunctiveQP) -> Reduced:
 def presolve(prob: DisjunctiveQP) -> Reduced:
     """Reduce `prob` on its box (see module docstring)."""
     amin, amax = prob.box_ranges
-    everywhere = (prob.l <= amin) & (amax <= prob.u)
+    l, u = prob.l, prob.u
     # A row within round-off of its box's extreme is kept: the QP solver decides it with its own
     # tolerance (a row tight at the box corner must not be "proved" impossible by 1e-16).
     with np.errstate(invalid="ignore"):
-        slack_l = ROUNDOFF * (1.0 + np.abs(prob.l))
-        slack_u = ROUNDOFF * (1.0 + np.abs(prob.u))
-        nowhere = (amax < prob.l - slack_l) | (amin > prob.u + slack_u) | holds_nowhere(prob)
-    base = identity(prob)
+        nowhere = (amax < l - ROUNDOFF * (1.0 + np.abs(l))) | (amin > u + ROUNDOFF * (1.0 + np.abs(u)))
+    nowhere |= holds_nowhere(prob)
     bad = prob.always_on[nowhere[prob.always_on]]
     if bad.size:
         report = PresolveReport(
             infeasible=f"always-on row {int(bad[0])} can hold nowhere in the box "
-            f"(A·x ∈ [{amin[bad[0]]:.6g}, {amax[bad[0]]:.6g}] vs [{prob.l[bad[0]]:.6g}, "
-            f"{prob.u[bad[0]]:.6g}])",
+            f"(A·x ∈ [{amin[bad[0]]:.6g}, {amax[bad[0]]:.6g}] vs [{l[bad[0]]:.6g}, "
+            f"{u[bad[0]]:.6g}])",
             n_groups_before=prob.n_groups,
         )
-        return Reduced(**{**base.__dict__, "report": report})
-    rows, ptr = prob.group_rows, prob.group_ptr
-    gid = np.repeat(np.arange(prob.n_groups), np.diff(ptr))
-    hold_any = np.bincount(gid, weights=everywhere[rows], minlength=prob.n_groups) > 0
-    keep_row = ~nowhere[rows] & ~hold_any[gid]
-    n_left = np.bincount(gid[keep_row], minlength=prob.n_groups)
+        return Reduced(**{**identity(prob).__dict__, "report": report})
+    rows, ptr, G = prob.group_rows, prob.group_ptr, prob.n_groups
+    sizes = np.diff(ptr)
+    gid = np.repeat(np.arange(G), sizes)
+    group_pos = np.arange(rows.size) - np.repeat(ptr[:-1], sizes)
+    everywhere = (l[rows] <= amin[rows]) & (amax[rows] <= u[rows])
+    hold_any = np.bincount(gid, weights=everywhere, minlength=G) > 0
+    never = nowhere[rows]
+    keep_row = ~never & ~hold_any[gid]
+    n_left = np.bincount(gid[keep_row], minlength=G)
     empty = np.flatnonzero((n_left == 0) & ~hold_any)
     infeasible = None
     if empty.size:
         infeasible = f"every row of group {int(empty[0])} can hold nowhere in the box"
     promoted = np.flatnonzero(n_left == 1)
-    fixed_pos = np.full(prob.n_groups, -1)
-    single = keep_row & (n_left[gid] == 1)
-    fixed_pos[gid[single]] = base.group_pos[single]
-    branch_row = keep_row & (n_left[gid] >= 2)
+    fixed_pos = np.full(G, -1)
+    left = n_left[gid]
+    single = keep_row & (left == 1)
+    fixed_pos[gid[single]] = group_pos[single]
+    branch_row = keep_row & (left >= 2)
     kept = np.flatnonzero(n_left >= 2)
     report = PresolveReport(
         groups_always_hold=tuple(np.flatnonzero(hold_any).tolist()),
-        rows_never_hold=tuple(rows[nowhere[rows] & ~hold_any[gid]].tolist()),
+        rows_never_hold=tuple(rows[never & ~hold_any[gid]].tolist()),
         groups_made_always_on=tuple(promoted.tolist()),
         infeasible=infeasible,
-        n_groups_before=prob.n_groups,
+        n_groups_before=G,
         n_groups_after=int(kept.size),
     )
+    ptr_kept = np.zeros(kept.size + 1, np.int64)
+    np.cumsum(n_left[kept], out=ptr_kept[1:])
+    always = prob.always_on if not promoted.size else np.sort(np.concatenate([prob.always_on, rows[single]]))
     return Reduced(
-        always_rows=np.sort(np.concatenate([prob.always_on, rows[single]])),
+        always_rows=always,
         group_rows=rows[branch_row],
-        group_ptr=np.concatenate([[0], np.cumsum(n_left[kept])]).astype(np.int64),
+        group_ptr=ptr_kept,
         group_ids=kept,
-        group_pos=base.group_pos[branch_row],
+        group_pos=group_pos[branch_row],
         fixed_pos=fixed_pos,
         report=report,
     )
