@@ -10,7 +10,9 @@ mean of times (shift 10 ms) and its ratio to the best solver, median / p90 nodes
 objective within 1e-6 relative of the best known, and bnb's speed-up over each reference by median
 and by shifted geometric mean), writes them to ``OUT/bnb-<tag>-<date>.md`` with the date, machine,
 versions and command, and the per-instance records to the ``.json`` next to it. Every solver runs
-on one thread, in an order that rotates from one instance to the next. Times are the solvers' own
+on one thread, in an order that rotates from one instance to the next, after one untimed solve
+of the first instance by each (first-call costs: imports, licence checks; ``--no-warmup`` times
+it cold). Times are the solvers' own
 solve calls (model building excluded for SCIP, Gurobi and DAQP; everything included for bnb). MIQP
 solvers' objectives are re-solved as a QP at the sides they chose, so their tolerances do not count
 against them. A solve that is not correct counts as ``--time-limit`` in the time statistics.
@@ -316,6 +318,12 @@ def main(argv=None) -> int:
         default=None,
         help="skip DAQP above this many binaries (default 120 small, 200 full)",
     )
+    ap.add_argument(
+        "--no-warmup",
+        dest="warmup",
+        action="store_false",
+        help="time the first instance cold (default: every solver solves it once, untimed, first)",
+    )
     ap.add_argument("--out", default=str(_HERE / "results" / "bnb"))
     argv = sys.argv[1:] if argv is None else list(argv)
     args = ap.parse_args(argv)
@@ -327,6 +335,15 @@ def main(argv=None) -> int:
     refs = {"scip": scip_big_m, "gurobi": gurobi_big_m, "daqp": daqp_big_m}
     rows, sets = {}, {}
     for i, (set_name, name, prob, structure, options) in enumerate(instances(args)):
+        if i == 0 and args.warmup:  # first-call costs (imports, licence check, caches), untimed
+            twin = bnb.DisjunctiveQP(
+                prob.P, prob.q, prob.A, prob.l, prob.u, prob.groups, prob.lb, prob.ub, prob.const
+            )  # a copy: the timed solve finds nothing of this one cached
+            for s in wanted:
+                if s in ("bnb", "bnb+warm"):
+                    run_bnb(s, twin, structure, options, args)
+                elif s in refs:
+                    run_reference(s, refs[s], prob, args)
         order = wanted[i % len(wanted) :] + wanted[: i % len(wanted)]  # rotate: spread the noise
         res = {}
         for s in order:
