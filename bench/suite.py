@@ -25,7 +25,8 @@ row per scene and planner, aggregated over seeds, and one overall row per planne
 PB-MPC and VO have no obstacle support: their cells on maps read "n/a". A run that raises is
 reported in its row (notes) and the bench goes on. Writes ``OUT/suite.md`` and ``OUT/suite.json``
 (every run's summary) under ``--out`` (default bench/results/suite); ``--save-runs`` also writes
-``OUT/runs/<scene>/<planner>-s<seed>.npz``.
+``OUT/runs/<scene>/<planner>-s<seed>.npz``, and ``--save-failing`` writes only the runs with a
+colliding pair or an obstacle penetration (a rare failure can then be replayed: ``jvo.Run.load``).
 """
 
 from __future__ import annotations
@@ -96,8 +97,12 @@ def run_one(
     steps: int | None,
     save_dir: Path | None,
     overrides: dict | None = None,
+    save_failing: bool = False,
 ) -> dict:
     """One closed loop; returns its record (summary, per-agent safety, pooled arrays).
+
+    The run is written to ``save_dir/<planner>-s<seed>.npz`` when ``save_dir`` is given, always,
+    or (``save_failing``) only when a pair collided or an agent entered an obstacle.
 
     ``status`` is "ok", "n/a" (the planner rejects the scene's obstacles) or "error" (``error``
     holds the exception); the bench never stops on one run.
@@ -152,9 +157,11 @@ def run_one(
             fallback_levels=_levels(run.status),
         )
         rec["_solve_ms"] = 1e3 * np.asarray(run.solve_time, dtype=np.float64).ravel()
-        if save_dir is not None:
+        failed = rec["colliding_pairs"] > 0 or penetrations > 0
+        if save_dir is not None and (failed or not save_failing):
             save_dir.mkdir(parents=True, exist_ok=True)
             run.save(save_dir / f"{planner_name}-s{seed}.npz")
+            rec["saved_run"] = str(save_dir / f"{planner_name}-s{seed}.npz")
     except Exception as exc:  # noqa: BLE001 - one failing run must not stop the bench
         rec.update(status="error", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
         print(f"\n{scen.name} / {planner_name} / seed {seed} failed:\n{rec['traceback']}", file=sys.stderr)
@@ -320,6 +327,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--save-runs", action="store_true", help="write OUT/runs/<scene>/<planner>-s<seed>.npz")
     ap.add_argument(
+        "--save-failing",
+        action="store_true",
+        help="write a run to OUT/runs/ only when a pair collides or an agent enters an obstacle",
+    )
+    ap.add_argument(
         "--set",
         action="append",
         default=[],
@@ -361,14 +373,15 @@ def main(argv=None) -> int:
     with tqdm(total=len(jobs), unit="run", desc="suite") as bar:
         for scen, p, seed in jobs:
             bar.set_postfix_str(f"{scen.name} {p} s{seed}")
-            save_dir = args.out / "runs" / scen.name if args.save_runs else None
+            save_dir = args.out / "runs" / scen.name if args.save_runs or args.save_failing else None
             dump = contextlib.nullcontext()
             if args.dump_problems is not None:
                 import bnb
 
                 dump = bnb.record(args.dump_problems / scen.name, max_problems=args.dump_max, spread=True)
+            only_failing = args.save_failing and not args.save_runs
             with dump:
-                recs.append(run_one(scen, p, seed, args.steps, save_dir, overrides))
+                recs.append(run_one(scen, p, seed, args.steps, save_dir, overrides, only_failing))
             bar.update()
     total_s = time.perf_counter() - t0
 

@@ -124,3 +124,32 @@ def test_suite_bench_reports_a_failing_run_and_goes_on(tmp_path, monkeypatch):
     assert suite.main(argv) == 0
     md = (tmp_path / "suite.md").read_text()
     assert "RuntimeError: boom" in md and "| streams_perpendicular | ours | 10 | 1 |" in md
+
+
+def test_save_failing_keeps_only_the_runs_with_a_collision(tmp_path, monkeypatch):
+    """`--save-failing`: a run whose continuous check finds an overlapping pair is written, a
+    clean one is not (the check is made to fail for seed 1 only)."""
+    import dataclasses
+
+    suite = _bench("suite")
+    real = suite.metrics.pairwise_min_distance
+    calls = []
+
+    def one_collision(states, radii, tau):
+        out = real(states, radii, tau)
+        calls.append(out)
+        if len(calls) == 2:  # the second run (seed 1): a pair 1 cm deep
+            gaps = out.gaps.copy()
+            gaps[0, 1] = gaps[1, 0] = -0.01
+            out = dataclasses.replace(out, gap=-0.01, gap_pair=(0, 1), gaps=gaps)
+        return out
+
+    monkeypatch.setattr(suite.metrics, "pairwise_min_distance", one_collision)
+    argv = ["--scenes", "streams_perpendicular", "--planners", "ours", "--seeds", "0,1", "--steps", "3"]
+    assert suite.main([*argv, "--save-failing", "--out", str(tmp_path)]) == 0
+    saved = sorted(p.name for p in (tmp_path / "runs" / "streams_perpendicular").iterdir())
+    assert saved == ["ours-s1.npz"]
+    data = json.loads((tmp_path / "suite.json").read_text())
+    by_seed = {r["seed"]: r for r in data["runs"]}
+    assert by_seed[1]["colliding_pairs"] == 1 and by_seed[1]["saved_run"].endswith("ours-s1.npz")
+    assert by_seed[0]["colliding_pairs"] == 0 and "saved_run" not in by_seed[0]
