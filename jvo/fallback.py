@@ -108,13 +108,16 @@ class FallbackReport:
 @dataclasses.dataclass(frozen=True, eq=False)
 class FallbackPlan:
     """U (nU,) the plan; sides (G,) the row chosen in every group of the full problem;
-    report: `FallbackReport`; nodes, qp_solves: B&B work of all the solves."""
+    report: `FallbackReport`; nodes, qp_solves: B&B work of all the solves; shift (R,) the
+    relaxation of each grouped row's geometric bound that the later levels kept [m/s for VO rows,
+    m for edges], nonzero at the first step only."""
 
     U: np.ndarray
     sides: np.ndarray
     report: FallbackReport
     nodes: int
     qp_solves: int
+    shift: np.ndarray
 
 
 # ------------------------------------------------------------------------------ rows of a problem
@@ -324,4 +327,6 @@ def fallback(
         vo_tightened_steps=int(K4v),
         stop_penetration=float(t1s),
     )
-    return FallbackPlan(U=U, sides=sides, report=report, nodes=s.nodes, qp_solves=s.qp_solves)
+    return FallbackPlan(
+        U=U, sides=sides, report=report, nodes=s.nodes, qp_solves=s.qp_solves, shift=s.shift.copy()
+    )

@@ -110,11 +110,30 @@ def _grid_penetration(prob, lower, groups_mask, held=None, base=0.0, h=0.02):
     return float(pen[ok].min()), h * 10 * np.sqrt(2) / 2
 
 
+def _grid_vo_penetration(prob, lower, vo_first, held, base, h=0.02):
+    """Brute force over a grid of u_0: the least worst penetration of the first step's VO
+    groups, the ``held`` groups' rows relaxed by ``base`` (R,) holding; and the grid's
+    resolution [m/s]."""
+    grid = np.arange(-10.0, 10.0 + 1e-9, h)
+    pts = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)
+    first = np.flatnonzero(prob.group_step == 0)
+    rows = first_step_rows(prob, 2, lower=lower)
+    sizes = np.diff(prob.group_ptr)
+    base_first = base[np.repeat(prob.group_step == 0, sizes)]
+    # A row's margin moves by at most |a_r| h/√2 between the optimum and its nearest grid point.
+    reach = np.linalg.norm(rows.a, axis=1) * h / np.sqrt(2)
+    ok = rows.hard_margin(pts) >= -1e-9
+    ok &= np.all(rows.group_margin(pts, base_first + reach)[:, held[first]] >= 0.0, axis=1)
+    margins = rows.group_margin(pts)[:, vo_first[first]]
+    pen = np.maximum(-margins.min(axis=1, initial=np.inf), 0.0)
+    return float(pen[ok].min()), float(reach.max())
+
+
 @pytest.mark.parametrize("with_block", [False, True], ids=["open", "block"])
 def test_each_level_is_the_best_given_the_levels_above(with_block):
     cases = _problems(with_block, seed=3, want=3)
     assert len(cases) == 3
-    seen_poly = seen_stop = 0
+    seen_poly = seen_stop = seen_vo = 0
     for prob, _ in cases:
         G = prob.group_step.size
         first_ok = feasible_point(first_step_rows(prob, 2)) is not None
@@ -147,13 +166,21 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
             assert rep.stop_penetration <= ts_grid + 1e-6
             assert ts_grid <= rep.stop_penetration + res
             seen_stop += 1
-        shift = np.where(
-            step == 0,
-            np.where(
-                poly, np.where(stop[owner], rep.stop_penetration, rep.polygon_penetration), rep.vo_penetration
-            ),
-            0.0,
-        )
+        poly_shift = np.where(stop[owner], rep.stop_penetration, rep.polygon_penetration)
+        shift = np.where(step == 0, np.where(poly, poly_shift, fb.shift), 0.0)
+        np.testing.assert_array_equal(fb.shift[step > 0], 0.0)
+        np.testing.assert_allclose(fb.shift[poly], np.where(step[poly] == 0, poly_shift[poly], 0.0))
+        vo_first = ~group_poly & (prob.group_step == 0)
+        if rep.vo_steps >= 1 and vo_first.any():
+            # Level 2: every VO row of the first step is relaxed by t_2 (plus a common extra when
+            # the later polygon rows needed it), t_2 the least worst penetration of a grid with
+            # the polygons held.
+            held = group_poly & (prob.group_step == 0)
+            t2_grid, res = _grid_vo_penetration(prob, geom, vo_first, held, np.where(poly, poly_shift, 0.0))
+            vo_rows = vo_first[owner]
+            np.testing.assert_allclose(fb.shift[vo_rows], rep.vo_penetration)
+            assert min(abs(rep.vo_penetration - t2_grid - e) for e in (0.0, 0.5, 2.0)) <= res + 1e-6
+            seen_vo += rep.vo_penetration > 1e-6
         # Each prefix holds, and one step more does not (the levels above unchanged).
         K1, K3 = rep.polygon_steps, rep.vo_steps
         K4p, K4v = rep.polygon_tightened_steps, rep.vo_tightened_steps
@@ -180,6 +207,7 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
         assert level <= Level.GEOMETRY  # the hard problem is infeasible
     assert seen_poly == (3 if with_block else 0)
     assert seen_stop == (3 if with_block else 0)
+    assert seen_vo >= 1  # some case had a first-step VO penetration to check
 
 
 def test_the_planner_applies_the_fallback_with_the_reason_and_level():
