@@ -15,7 +15,7 @@ import math
 import os
 import zipfile
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -239,6 +239,50 @@ class DisjunctiveQP:
                 value.flags.writeable = False
             object.__setattr__(self, name, value)
         object.__setattr__(self, "groups", GroupView(group_rows, group_ptr))
+
+    def with_vectors(self, *, q=None, l=None, u=None, lb=None, ub=None, const=None) -> DisjunctiveQP:
+        """This problem with new vectors, sharing its checked P, A and groups.
+
+        For a caller that solves a sequence of problems whose matrices do not change (an agent
+        with no disjunction, step after step): P's eigenvalue check, A's finiteness check and
+        the groups' validation are not redone.
+
+        Args:
+            q: (n,) new linear cost; l, u: (m,) new row bounds; lb, ub: (n,) new box; const: new
+                constant. None keeps the current value. Each is checked as the constructor
+                checks it (shape, NaN, finite q and const, l ≤ u, lb ≤ ub).
+
+        Returns:
+            A new `DisjunctiveQP` (this one is unchanged).
+
+        Raises:
+            BnBError: a new value fails its check.
+        """
+        n, m = self.n, self.m
+        new = {
+            "q": self.q if q is None else _vector("q", q, n),
+            "l": self.l if l is None else _vector("l", l, m),
+            "u": self.u if u is None else _vector("u", u, m),
+            "lb": self.lb if lb is None else _vector("lb", lb, n),
+            "ub": self.ub if ub is None else _vector("ub", ub, n),
+        }
+        if q is not None:
+            _finite("q", new["q"])
+        for lo, hi, name in (("l", "u", "l > u"), ("lb", "ub", "lb > ub")):
+            bad = new[lo] > new[hi]
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise BnBError(f"{name} at index {i}: {new[lo][i]} > {new[hi][i]}")
+        new["const"] = self.const if const is None else float(const)
+        if not np.isfinite(new["const"]):
+            raise BnBError(f"const must be finite, got {new['const']}")
+        out = object.__new__(DisjunctiveQP)
+        for f in fields(self):  # the checked fields; cached properties are not copied
+            value = new.get(f.name, getattr(self, f.name))
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+            object.__setattr__(out, f.name, value)
+        return out
 
     # -- sizes --------------------------------------------------------------------------------
     @property

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -124,8 +125,13 @@ class TeamProblems(NamedTuple):
     obs_stop_usable: jax.Array
 
 
+@functools.lru_cache(maxsize=16)
 def qp_matrices(params: Params) -> QPMatrices:
-    """The shared matrices of `QPMatrices` for ``params`` (float64)."""
+    """The shared matrices of `QPMatrices` for ``params`` (float64).
+
+    Cached by ``params`` (`jvo.Params` hashes every field, the matrices by their bytes): a study
+    builds a planner per run, and the matrices are immutable JAX arrays.
+    """
     m = params.model
     N = params.horizon
     A, B = jnp.asarray(m.A), jnp.asarray(m.B)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import numpy as np
 
 import bnb
@@ -121,7 +120,9 @@ def to_numpy(tree: TeamProblems) -> TeamProblems:
             "jvo needs float64 for solver-facing arrays but got "
             f"{tree.vo_lower.dtype}; call jax.config.update('jax_enable_x64', True) first."
         )
-    out = TeamProblems(*jax.device_get(tuple(tree)))
+    # np.asarray per leaf: the CPU buffers as read-only numpy views, a fifth of device_get's cost
+    # on a tuple of 25 arrays (it dispatches an asynchronous copy per leaf first).
+    out = TeamProblems(*(np.asarray(a) for a in tree))
     if np.any(out.overflow):
         need = np.asarray(out.layout_need).reshape(-1, 2).max(axis=0)
         raise ResourceError(
@@ -146,6 +147,8 @@ class AgentRows:
         ub: (n, nU) the upper input bounds [m/s²].
         horizon: N.
         n_sides: M, rows of a VO group.
+        without_groups: agent i ↦ its checked problem without groups, whose vectors each such
+            step replaces (filled by `assemble`).
     """
 
     H: np.ndarray
@@ -156,6 +159,7 @@ class AgentRows:
     ub: np.ndarray
     horizon: int
     n_sides: int
+    without_groups: dict = dataclasses.field(default_factory=dict, repr=False)
 
 
 def assemble(team: TeamProblems, agent: int, rows: AgentRows) -> AgentProblem:
@@ -250,18 +254,27 @@ _NO_GROUPS = bnb.Groups(_NO_INT, np.zeros(1, np.int64))
 
 def _without_groups(team: TeamProblems, i: int, rows: AgentRows) -> AgentProblem:
     """`assemble` for an agent with no neighbour and no polygon in range: the velocity rows only
-    (most agent-steps in open space; the general path gives the same problem)."""
-    qp = bnb.DisjunctiveQP(
-        rows.H,
-        team.q[i],
-        rows.vel_rows,
-        team.vel_lower[i],
-        team.vel_upper[i],
-        _NO_GROUPS,
-        lb=rows.lb[i],
-        ub=rows.ub[i],
-        const=float(team.const[i]),
-    )
+    (most agent-steps in open space; the general path gives the same problem). Its matrices are
+    the same at every step, so the checked problem of the agent's first such step is reused with
+    the new vectors (`bnb.DisjunctiveQP.with_vectors`)."""
+    base = rows.without_groups.get(i)
+    if base is None:
+        base = rows.without_groups[i] = bnb.DisjunctiveQP(
+            rows.H,
+            team.q[i],
+            rows.vel_rows,
+            team.vel_lower[i],
+            team.vel_upper[i],
+            _NO_GROUPS,
+            lb=rows.lb[i],
+            ub=rows.ub[i],
+            const=float(team.const[i]),
+        )
+        qp = base
+    else:
+        qp = base.with_vectors(
+            q=team.q[i], l=team.vel_lower[i], u=team.vel_upper[i], const=float(team.const[i])
+        )
     return AgentProblem(
         qp=qp,
         group_neighbour=_NO_INT,

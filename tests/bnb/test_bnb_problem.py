@@ -244,3 +244,66 @@ def test_row_ranges_are_the_extremes_over_the_box_corners(seed, open_box):
         hi = sum(a * (ub[j] if a > 0 else lb[j]) for j, a in enumerate(A[r]) if a != 0)
         assert np.isclose(amin[r], lo, rtol=1e-12) or amin[r] == lo
         assert np.isclose(amax[r], hi, rtol=1e-12) or amax[r] == hi
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), groups=st.integers(0, 3))
+def test_with_vectors_equals_a_fresh_problem(seed, groups):
+    """A problem with new vectors from `with_vectors` is the problem built from scratch: same
+    fields, same optimum, and the original is unchanged (a stale cached row range would show)."""
+    rng = np.random.default_rng(seed)
+    base = random_small(rng, n=3, n_groups=groups, rows_per_group=2, n_always=2)
+    _ = base.box_ranges  # cached on the original: must not leak into the copy
+    m, n = base.m, base.n
+    lo = rng.uniform(-3.0, 0.0, m)
+    new = dict(
+        q=rng.standard_normal(n),
+        l=lo,
+        u=lo + rng.uniform(0.0, 3.0, m),
+        lb=-rng.uniform(0.5, 2.0, n),
+        ub=rng.uniform(0.5, 2.0, n),
+        const=float(rng.standard_normal()),
+    )
+    copy = base.with_vectors(**new)
+    fresh = bnb.DisjunctiveQP(
+        base.P,
+        new["q"],
+        base.A,
+        new["l"],
+        new["u"],
+        list(base.groups),
+        lb=new["lb"],
+        ub=new["ub"],
+        const=new["const"],
+    )
+    for name in ("P", "q", "A", "l", "u", "lb", "ub", "group_rows", "group_ptr", "always_on"):
+        np.testing.assert_array_equal(getattr(copy, name), getattr(fresh, name))
+        assert not getattr(copy, name).flags.writeable
+    assert copy.const == fresh.const and copy.lambda_min == fresh.lambda_min
+    for a, b in zip(copy.box_ranges, fresh.box_ranges, strict=True):
+        np.testing.assert_array_equal(a, b)
+    s1, s2 = bnb.solve(copy), bnb.solve(fresh)
+    assert s1.status == s2.status
+    if s1.x is not None:
+        assert s1.objective == pytest.approx(s2.objective, rel=1e-9, abs=1e-9)
+    keep = base.with_vectors(q=new["q"])  # None keeps a field
+    np.testing.assert_array_equal(keep.l, base.l)
+    np.testing.assert_array_equal(keep.ub, base.ub)
+    assert keep.const == base.const
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(q=np.ones(2)), r"q must have shape \(3,\)"),
+        (dict(q=np.array([1.0, np.inf, 0])), r"q must be finite"),
+        (dict(l=np.array([-1.0, 2.0, -1, -1])), r"l > u at index 1"),
+        (dict(u=np.array([1.0, 1.0, np.nan, 1.0])), r"u contains NaN at index 2"),
+        (dict(lb=np.ones(3), ub=np.zeros(3)), r"lb > ub at index 0"),
+        (dict(const=np.inf), r"const must be finite"),
+    ],
+)
+def test_with_vectors_checks_what_it_replaces(change, match):
+    base = bnb.DisjunctiveQP(**_data())
+    with pytest.raises(bnb.BnBError, match=match):
+        base.with_vectors(**change)

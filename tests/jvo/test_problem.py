@@ -130,7 +130,6 @@ def test_cost_data_reproduces_the_true_cost():
 def test_an_agent_without_groups_gets_the_general_assembly():
     """`assemble`'s shortcut for an agent with no neighbour and no polygon in range gives the
     same problem, field by field, as the general path."""
-    from jvo import agent_problem as ap
 
     angles = np.linspace(0.0, 2 * np.pi, 6, endpoint=False)
     starts = 20.0 * np.stack([np.cos(angles), np.sin(angles)], 1)  # far apart: no neighbours
@@ -139,7 +138,15 @@ def test_an_agent_without_groups_gets_the_general_assembly():
         starts, -starts, np.full(6, 0.2), obstacles=[square + [20.0, 2.5], square + [0.0, 50.0]]
     )
     planner = jvo.Planner(jvo.Params(horizon=6), scen)
-    team = planner.team(scen.initial_states)
+    moving = scen.initial_states + np.concatenate([np.full((6, 2), 0.3), -0.1 * starts], 1)
+    # The second step reuses each agent's checked problem with new vectors (`with_vectors`).
+    for states in (scen.initial_states, moving):
+        _check_without_groups(planner, planner.team(states))
+
+
+def _check_without_groups(planner, team):
+    from jvo import agent_problem as ap
+
     fast = [a for a in range(6) if not team.mask[a].any() and not team.obs_active[a].any()]
     assert fast, "the scene should give agents without groups"
     for a in fast:
