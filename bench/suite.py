@@ -13,7 +13,9 @@ row per scene and planner, aggregated over seeds, and one overall row per planne
 
 - runs: completed runs (seeds; over scenes in the overall row), "k/m" when some failed.
 - safe: agents never in a collision (agent-agent overlap or obstacle penetration, continuous time)
-  over all agents of all seeds; pairs / pen.: colliding agent pairs / (agent, obstacle) penetrations.
+  over all agents of all seeds; pairs / pen.: colliding agent pairs / (agent, obstacle) penetrations;
+  collided runs: the runs with a colliding pair or a penetration, with the 95 % Wilson interval
+  of that rate (a rare failure's rate over many seeds: ``--seeds`` 0,1,…,59).
 - min gap: smallest ``distance - r_i - r_j`` [m]; min clear.: smallest obstacle clearance [m].
 - reached: agents that came within 0.1 m of their goal; soft %: agent-steps on the soft fallback;
   brake %: agent-steps whose status names the last resorts ("brake", "penetration").
@@ -54,6 +56,7 @@ from bench._machine import cpu_name  # noqa: E402
 from jvo import metrics  # noqa: E402
 from jvo.cli.study import parse_assignment  # noqa: E402
 from jvo.plans import PlanStatus  # noqa: E402
+from jvo.rollouts import wilson_interval  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITE = ROOT / "scenarios" / "suite"
@@ -188,6 +191,7 @@ def aggregate(recs: list[dict]) -> dict:
         safe_agents=sum(r["n_agents"] - sum(r["unsafe_agents"]) for r in ok),
         colliding_pairs=sum(r["colliding_pairs"] for r in ok),
         penetrations=sum(r["penetrations"] for r in ok),
+        collided_runs=sum(r["colliding_pairs"] > 0 or r["penetrations"] > 0 for r in ok),
         has_obstacles=any(r["min_clearance"] is not None for r in ok),
         min_gap=min(r["min_gap"] for r in ok),
         min_clearance=min(clears) if clears else None,
@@ -212,6 +216,7 @@ COLUMNS = (
     "runs",
     "safe",
     "pairs / pen.",
+    "collided runs (95 %)",
     "min gap [m]",
     "min clear. [m]",
     "reached",
@@ -240,6 +245,7 @@ def _cells(label: tuple[str, str], n: str, row: dict) -> list[str]:
         runs,
         f"{row['safe_agents']}/{row['agents']}",
         f"{row['colliding_pairs']} / {row['penetrations']}",
+        _rate(row["collided_runs"], row["ok"]),
         f"{row['min_gap']:.3f}",
         f"{row['min_clearance']:.3f}" if row["min_clearance"] is not None else DASH,
         f"{row['reached']}/{row['agents']}",
@@ -251,6 +257,12 @@ def _cells(label: tuple[str, str], n: str, row: dict) -> list[str]:
         str(row["deadlocked"]) if row["deadlocked"] is not None else DASH,
         notes,
     ]
+
+
+def _rate(k: int, n: int) -> str:
+    """``k/n (lo–hi %)``: a count of runs with its 95 % Wilson interval."""
+    lo, hi = wilson_interval(k, n)
+    return f"{k}/{n} ({100 * float(lo):.1f}–{100 * float(hi):.1f} %)"
 
 
 def _table(lines: list[list[str]]) -> str:

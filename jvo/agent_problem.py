@@ -120,8 +120,8 @@ def to_numpy(tree: TeamProblems) -> TeamProblems:
             "jvo needs float64 for solver-facing arrays but got "
             f"{tree.vo_lower.dtype}; call jax.config.update('jax_enable_x64', True) first."
         )
-    # np.asarray per leaf: the CPU buffers as read-only numpy views, a fifth of device_get's cost
-    # on a tuple of 25 arrays (it dispatches an asynchronous copy per leaf first).
+    # np.asarray per leaf: read-only numpy views of the CPU buffers, without device_get's
+    # asynchronous copy per leaf (33 against 226 µs of hand-off for 25 small arrays).
     out = TeamProblems(*(np.asarray(a) for a in tree))
     if np.any(out.overflow):
         need = np.asarray(out.layout_need).reshape(-1, 2).max(axis=0)

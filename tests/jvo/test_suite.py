@@ -153,3 +153,5 @@ def test_save_failing_keeps_only_the_runs_with_a_collision(tmp_path, monkeypatch
     by_seed = {r["seed"]: r for r in data["runs"]}
     assert by_seed[1]["colliding_pairs"] == 1 and by_seed[1]["saved_run"].endswith("ours-s1.npz")
     assert by_seed[0]["colliding_pairs"] == 0 and "saved_run" not in by_seed[0]
+    # one of two runs collided: the Wilson 95 % interval of 1/2 is 9.5–90.5 % (closed form)
+    assert "| 1 / 0 | 1/2 (9.5–90.5 %) |" in (tmp_path / "suite.md").read_text()
