@@ -95,36 +95,21 @@ def _feasible(qp) -> bool:
 
 def _grid_penetration(prob, lower, groups_mask, held=None, base=0.0, h=0.02):
     """Brute force over a grid of u_0: the least worst penetration of the first step's rows of
-    the masked groups, with the ``held`` groups' rows relaxed by ``base`` [m] holding."""
+    the masked groups, with the ``held`` groups' rows relaxed by ``base`` (scalar or (R,)) holding;
+    and the grid's resolution. A row's margin moves by at most |a_r| h/√2 between a point and its
+    nearest grid point, so the held rows are checked that much looser and the resolution is the
+    largest such move [m or m/s, the rows' units]."""
     grid = np.arange(-10.0, 10.0 + 1e-9, h)
     pts = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)
     rows = first_step_rows(prob, 2, lower=lower)
-    ok = rows.hard_margin(pts) >= -1e-9
     first = np.flatnonzero(prob.group_step == 0)
-    margins = rows.group_margin(pts)  # (P, G_first)
-    mine = groups_mask[first]
-    if held is not None:
-        keep = rows.group_margin(pts, base)[:, held[first]]
-        ok &= np.all(keep >= -h * 10, axis=1)  # the grid's tolerance on the held rows
-    pen = np.maximum(-margins[:, mine].min(axis=1, initial=np.inf), 0.0)
-    return float(pen[ok].min()), h * 10 * np.sqrt(2) / 2
-
-
-def _grid_vo_penetration(prob, lower, vo_first, held, base, h=0.02):
-    """Brute force over a grid of u_0: the least worst penetration of the first step's VO
-    groups, the ``held`` groups' rows relaxed by ``base`` (R,) holding; and the grid's
-    resolution [m/s]."""
-    grid = np.arange(-10.0, 10.0 + 1e-9, h)
-    pts = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)
-    first = np.flatnonzero(prob.group_step == 0)
-    rows = first_step_rows(prob, 2, lower=lower)
-    sizes = np.diff(prob.group_ptr)
-    base_first = base[np.repeat(prob.group_step == 0, sizes)]
-    # A row's margin moves by at most |a_r| h/√2 between the optimum and its nearest grid point.
     reach = np.linalg.norm(rows.a, axis=1) * h / np.sqrt(2)
     ok = rows.hard_margin(pts) >= -1e-9
-    ok &= np.all(rows.group_margin(pts, base_first + reach)[:, held[first]] >= 0.0, axis=1)
-    margins = rows.group_margin(pts)[:, vo_first[first]]
+    if held is not None:
+        if np.ndim(base):
+            base = base[np.repeat(prob.group_step == 0, np.diff(prob.group_ptr))]
+        ok &= np.all(rows.group_margin(pts, base + reach)[:, held[first]] >= 0.0, axis=1)
+    margins = rows.group_margin(pts)[:, groups_mask[first]]
     pen = np.maximum(-margins.min(axis=1, initial=np.inf), 0.0)
     return float(pen[ok].min()), float(reach.max())
 
@@ -176,7 +161,7 @@ def test_each_level_is_the_best_given_the_levels_above(with_block):
             # the later polygon rows needed it), t_2 the least worst penetration of a grid with
             # the polygons held.
             held = group_poly & (prob.group_step == 0)
-            t2_grid, res = _grid_vo_penetration(prob, geom, vo_first, held, np.where(poly, poly_shift, 0.0))
+            t2_grid, res = _grid_penetration(prob, geom, vo_first, held, np.where(poly, poly_shift, 0.0))
             vo_rows = vo_first[owner]
             np.testing.assert_allclose(fb.shift[vo_rows], rep.vo_penetration)
             assert min(abs(rep.vo_penetration - t2_grid - e) for e in (0.0, 0.5, 2.0)) <= res + 1e-6

@@ -43,10 +43,12 @@ def planar_rows(draw):
     )
 
 
-def _worst_penetration(rows: PlanarRows, points: np.ndarray, slack: float = 0.0) -> np.ndarray:
-    """(P,) the worst group penetration at each point, +inf where an always-on row fails by
-    more than ``slack``."""
-    pen = np.maximum(-rows.group_margin(points).min(axis=1), 0.0)
+def _worst_penetration(
+    rows: PlanarRows, points: np.ndarray, slack: float = 0.0, group_weights: np.ndarray | float = 1.0
+) -> np.ndarray:
+    """(P,) the worst group penetration (over ``group_weights`` (G,) when given) at each point,
+    +inf where an always-on row fails by more than ``slack``."""
+    pen = np.maximum(-(rows.group_margin(points) / group_weights).min(axis=1), 0.0)
     if rows.C.shape[0]:
         ok = np.all(points @ rows.C.T >= rows.cl - 1e-12 - slack, axis=1)
         pen = np.where(ok, pen, np.inf)
@@ -144,29 +146,21 @@ def test_the_step_one_check_never_declares_a_feasible_problem_infeasible():
 @settings(deadline=None, max_examples=100, suppress_health_check=[HealthCheck.too_slow])
 @given(rows=planar_rows(), data=st.data())
 def test_weighted_least_penetration_equals_a_brute_force_grid_search(rows, data):
-    """Per-group weights w_g > 0 (the fallback's urgency weights): t* minimises the worst
+    """Per-group weights w_g > 0 (`least_penetration`'s ``weights``): t* minimises the worst
     ``penetration_g / w_g`` over the grid, to within the grid's resolution h/(√2 min w)."""
     G = rows.ptr.size - 1
     wg = np.array(data.draw(st.lists(st.floats(0.1, 4.0), min_size=G, max_size=G)))
     w = np.repeat(wg, np.diff(rows.ptr))
     h = _GRID[1] - _GRID[0]
-
-    def worst(points, slack=0.0):
-        margin = np.maximum.reduceat(points @ rows.a.T - rows.b, rows.ptr[:-1], axis=1) / wg
-        pen = np.maximum(-margin.min(axis=1), 0.0)
-        if rows.C.shape[0]:
-            ok = np.all(points @ rows.C.T >= rows.cl - 1e-12 - slack, axis=1)
-            pen = np.where(ok, pen, np.inf)
-        return pen
-
-    pen, near = worst(_POINTS), worst(_POINTS, slack=h / np.sqrt(2))
+    pen = _worst_penetration(rows, _POINTS, group_weights=wg)
+    near = _worst_penetration(rows, _POINTS, slack=h / np.sqrt(2), group_weights=wg)
     if not np.isfinite(pen).any():
         return
     t, u = least_penetration(rows, weights=w, t_tol=1e-7)
     res = h / np.sqrt(2) / wg.min()
     assert t <= pen.min() + 1e-6
     assert near.min() <= t + res + 1e-6
-    assert worst(u[None], slack=_TOL)[0] <= t + 1e-6
+    assert _worst_penetration(rows, u[None], slack=_TOL, group_weights=wg)[0] <= t + 1e-6
 
 
 @settings(deadline=None, max_examples=100, suppress_health_check=[HealthCheck.too_slow])
