@@ -14,6 +14,7 @@ are optimal. The same algebra along a ray (z → ∞) proves infeasibility (Fark
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -96,7 +97,6 @@ class ChildBounds:
     """
 
     def __init__(self, P, A, lam_min: float, rows: np.ndarray):
-        n = P.shape[0]
         self.ok = lam_min > 1e-8 * max(1.0, float(np.abs(P).max()))
         if not self.ok:
             return
@@ -105,11 +105,17 @@ class ChildBounds:
         except np.linalg.LinAlgError:
             self.ok = False
             return
-        self.G = np.vstack([A, np.eye(n)])
+        self._A = A
         Ar = A[rows]
         Y = Li @ Ar.T  # L⁻¹ aᵀ, so w = ‖L⁻¹ a‖²
         self.w = (Y * Y).sum(0)
         self.Ar = Ar
+
+    @functools.cached_property
+    def G(self) -> np.ndarray:
+        """(m + n, n) [A; I], built when a bound is first asked for (a search settled at its
+        root never needs it)."""
+        return np.vstack([self._A, np.eye(self._A.shape[1])])
 
     def parent(self, q, l, u, lb, ub, z: np.ndarray):
         """(d(z), x₀ (n,)) for the parent with linear cost q (n,), row bounds l, u (m,), box

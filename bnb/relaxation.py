@@ -16,6 +16,7 @@ most groups are free, which is what the branch-and-bound does.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from enum import Enum
@@ -74,12 +75,18 @@ class Relaxation:
         self.n, self.m = n, m
         self.lb, self.ub = lb, ub
         self._H, self._g = np.ascontiguousarray(P), np.ascontiguousarray(q)
-        self._C = np.ascontiguousarray(np.vstack([A, np.eye(n)]))
+        self._A = A
         self.eps_abs, self.max_iter, self.max_iter_in = eps_abs, max_iter, max_iter_in
         self._lC = np.concatenate([l0, lb])
         self._uC = np.concatenate([u0, ub])
         self._full = None  # the model over every row, built on the first call without `rows`
         self._sub = None  # (rows, model, l_C, u_C) of the last row subset, see `solve`
+
+    @functools.cached_property
+    def _C(self) -> np.ndarray:
+        """(m + n, n) [A; I], built at the first ProxQP solve (most searches settle every node by
+        the dual active-set method and never need it)."""
+        return np.ascontiguousarray(np.vstack([self._A, np.eye(self.n)]))
 
     def _full_model(self):
         if self._full is None:

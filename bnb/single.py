@@ -52,13 +52,13 @@ def solve_single_qp(
     if prob.n_groups:
         raise ValueError(f"solve_single_qp needs a problem without groups, got {prob.n_groups}")
     P = prob.P
-    lam = prob.lambda_min - 1e-10 * float(np.abs(P).sum(1).max())
-    if not lam > 1e-8 * max(1.0, float(np.abs(P).max())):
+    lam, Pinv = _hessian_terms(P, prob.lambda_min)
+    if Pinv is None:
         return None
     # The unconstrained minimiser of the strictly convex objective, when it meets every row,
     # is the optimum, and its objective is a lower bound on the QP's: most open-space problems.
     try:
-        x = -(cholesky_factors(P)[2] @ prob.q)
+        x = -(Pinv @ prob.q)
         if prob.violation(x) <= feas_tol:
             obj = prob.objective(x)
             return _solution(prob, x, obj, obj, Status.OPTIMAL, warm_given, t0)
@@ -82,6 +82,34 @@ def solve_single_qp(
     if obj - bound > gap_tol * max(1.0, abs(obj)):
         return None
     return _solution(prob, x, obj, min(bound, obj), Status.OPTIMAL, warm_given, t0)
+
+
+_last: tuple = (None, None)  # (P, (λ, P⁻¹)) of the last call, replaced whole (thread-safe reads)
+
+
+def _hessian_terms(P: np.ndarray, lambda_min: float) -> tuple[float, np.ndarray | None]:
+    """(λ, P⁻¹) for the single-QP path: λ = ``lambda_min`` (P's smallest eigenvalue, from the
+    problem) less a round-off margin, and P⁻¹, or None when λ does not clear
+    ``1e-8 max(1, max |P|)`` (P not safely ≻ 0).
+
+    A problem's P is read-only and is a function of P alone, as is its ``lambda_min``; a planner's
+    problems share one P object (`bnb.factors` caches the checked Hessian by its bytes, and
+    `DisjunctiveQP.with_vectors` keeps it), so the terms of the last P are kept by identity.
+    """
+    global _last
+    held = _last
+    if held[0] is P:
+        return held[1]
+    lam = lambda_min - 1e-10 * float(np.abs(P).sum(1).max())
+    Pinv = None
+    if lam > 1e-8 * max(1.0, float(np.abs(P).max())):
+        try:
+            Pinv = cholesky_factors(P)[2]
+        except np.linalg.LinAlgError:
+            Pinv = None
+    if not P.flags.writeable:
+        _last = (P, (lam, Pinv))
+    return lam, Pinv
 
 
 def _solution(prob, x, obj, bound, status, warm_given, t0) -> Solution:

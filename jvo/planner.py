@@ -121,6 +121,7 @@ class Planner:
             n_sides=params.n_sides,
         )
         self.dump_dir: Path | None = None  # when set, plan_all saves every problem (bnb npz)
+        self._empty_links: bnb.Links | None = None  # `_links_without_groups`
         self.reset()
 
     def reset(self) -> None:
@@ -228,6 +229,14 @@ class Planner:
         self._prev_obs_sides[agent, prob.group_obstacle[poly], prob.group_step[poly]] = ids[poly]
         self._prev_stop_sides[agent, prob.group_obstacle[stop]] = ids[stop]
 
+    def _links_without_groups(self, prob: AgentProblem) -> bnb.Links | None:
+        """`AgentProblem.links` of a problem without groups, built once (it is the same for all)."""
+        if prob.row_side is None:
+            return None
+        if self._empty_links is None:
+            self._empty_links = prob.links
+        return self._empty_links
+
     def _shifted(self, agent: int) -> np.ndarray | None:
         """The previous plan shifted by one step (its last input repeated), or None."""
         prev = self._prev_U[agent]
@@ -245,12 +254,13 @@ class Planner:
         reserve = min(FINISH_RESERVE * opt.time_budget, 0.002)
         left = opt.time_budget - t_assembly - reserve  # the budget counts the agent's assembly too
         deadline = clock() + max(left, 0.0)
-        warm = self._warm_sides(agent, prob)
+        G = prob.group_step.size  # an agent with nothing in range (most agent-steps) has no group
+        warm = self._warm_sides(agent, prob) if G else np.full(0, -1, dtype=np.int64)
         shifted = self._shifted(agent)
         # The exact first-step check: when no u_0 satisfies the first step's hard rows, neither
         # does any plan, and the B&B is skipped (without a first-step group the search decides).
         first_ok = True
-        if np.any(prob.group_step == 0):
+        if G and np.any(prob.group_step == 0):
             planar = first_step_rows(prob, nu)
             hints = np.zeros((1, nu)) if shifted is None else np.stack([shifted[:nu], np.zeros(nu)])
             first_ok = feasible_point(planar, hints=hints) is not None
@@ -265,7 +275,7 @@ class Planner:
                 time_limit=min(opt.time_limit, max(0.5 * left, 1e-4)),
                 incumbent_time_limit=opt.settle_share * opt.time_budget,
                 priorities=prob.group_step if opt.branch_by_step else None,
-                links=prob.links if opt.linked_dive else None,
+                links=(prob.links if G else self._links_without_groups(prob)) if opt.linked_dive else None,
                 dive_qp_limit=opt.linked_dive,
                 clock=clock,
             )
@@ -315,7 +325,7 @@ class Planner:
             soft=soft,
             max_slack=float(max_slack),
             gap=float(gap),
-            n_neighbours=int(np.unique(prob.group_neighbour[prob.group_neighbour >= 0]).size),
+            n_neighbours=int(np.unique(prob.group_neighbour[prob.group_neighbour >= 0]).size) if G else 0,
             n_groups=int(prob.group_step.size),
             overlaps=prob.overlaps,
             warm_optimal=warm_optimal if not soft else None,

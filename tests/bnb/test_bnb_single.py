@@ -98,3 +98,22 @@ def test_an_interior_unconstrained_minimiser_is_the_optimum_without_an_active_se
     if interior:
         np.testing.assert_allclose(sol.x, x_free, atol=1e-9)
         assert sol.bound == sol.objective
+
+
+def test_the_hessian_terms_follow_the_problem_s_p():
+    """The single-QP path keeps the last P's (λ, P⁻¹) by identity: problems that alternate
+    between two P (and a semidefinite one, which must go to the tree) each get their own, and
+    every answer equals a fresh solve of the same problem with the cache cleared."""
+    probs = [_no_groups(s) for s in (3, 4)] + [_no_groups(5, psd=True)]
+    probs += [p.with_vectors(q=-p.q) for p in probs]
+    for _ in range(2):
+        for p in probs:
+            got = single.solve_single_qp(p, 1e-6, 1e-7, False, 0.0)
+            single._last = (None, None)
+            fresh = single.solve_single_qp(p, 1e-6, 1e-7, False, 0.0)
+            assert (got is None) == (fresh is None)
+            if got is not None:
+                assert got.status is fresh.status
+                np.testing.assert_array_equal(got.x, fresh.x)
+            single.solve_single_qp(probs[0], 1e-6, 1e-7, False, 0.0)  # leave another P cached
+    assert single.solve_single_qp(probs[2], 1e-6, 1e-7, False, 0.0) is None  # P only semidefinite
