@@ -92,7 +92,7 @@ def _hessian_terms(P: np.ndarray, lambda_min: float) -> tuple[float, np.ndarray 
     problem) less a round-off margin, and P⁻¹, or None when λ does not clear
     ``1e-8 max(1, max |P|)`` (P not safely ≻ 0).
 
-    A problem's P is read-only and is a function of P alone, as is its ``lambda_min``; a planner's
+    A problem's P is read-only and its ``lambda_min`` is a function of P alone; a planner's
     problems share one P object (`bnb.factors` caches the checked Hessian by its bytes, and
     `DisjunctiveQP.with_vectors` keeps it), so the terms of the last P are kept by identity.
     """
