@@ -58,6 +58,8 @@ class AgentProblem:
         point, labelled by row); None without row ids."""
         if self.row_side is None:
             return None
+        if self.group_step.size == 0:  # most agent-steps: one shared empty family list
+            return _NO_LINKS
         # neighbour j ↦ 2j, polygon o ↦ 2o + 1
         family = np.where(self.group_neighbour >= 0, 2 * self.group_neighbour, 2 * self.group_obstacle + 1)
         return bnb.Links(family.astype(np.int64), self.row_side.astype(np.int64))
@@ -250,6 +252,7 @@ def _with_groups(team: TeamProblems, i: int, rows: AgentRows, slots: np.ndarray)
 _NO_INT = np.zeros(0, np.int64)
 _NO_INT.flags.writeable = False
 _NO_GROUPS = bnb.Groups(_NO_INT, np.zeros(1, np.int64))
+_NO_LINKS = bnb.Links(_NO_INT, _NO_INT)
 
 
 def _without_groups(team: TeamProblems, i: int, rows: AgentRows) -> AgentProblem:

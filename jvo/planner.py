@@ -121,7 +121,6 @@ class Planner:
             n_sides=params.n_sides,
         )
         self.dump_dir: Path | None = None  # when set, plan_all saves every problem (bnb npz)
-        self._empty_links: bnb.Links | None = None  # `_links_without_groups`
         self.reset()
 
     def reset(self) -> None:
@@ -200,6 +199,8 @@ class Planner:
         as positions in this step's groups (−1 where the remembered row is not in the group)."""
         N = self.params.horizon
         G = prob.group_step.size
+        if G == 0:  # nothing in range: no side to remember
+            return np.full(0, -1, dtype=np.int64)
         shifted = np.minimum(prob.group_step + 1, N - 1)
         vo = prob.group_neighbour >= 0
         stop = stop_groups(prob)
@@ -229,14 +230,6 @@ class Planner:
         self._prev_obs_sides[agent, prob.group_obstacle[poly], prob.group_step[poly]] = ids[poly]
         self._prev_stop_sides[agent, prob.group_obstacle[stop]] = ids[stop]
 
-    def _links_without_groups(self, prob: AgentProblem) -> bnb.Links | None:
-        """`AgentProblem.links` of a problem without groups, built once (it is the same for all)."""
-        if prob.row_side is None:
-            return None
-        if self._empty_links is None:
-            self._empty_links = prob.links
-        return self._empty_links
-
     def _shifted(self, agent: int) -> np.ndarray | None:
         """The previous plan shifted by one step (its last input repeated), or None."""
         prev = self._prev_U[agent]
@@ -255,7 +248,7 @@ class Planner:
         left = opt.time_budget - t_assembly - reserve  # the budget counts the agent's assembly too
         deadline = clock() + max(left, 0.0)
         G = prob.group_step.size  # an agent with nothing in range (most agent-steps) has no group
-        warm = self._warm_sides(agent, prob) if G else np.full(0, -1, dtype=np.int64)
+        warm = self._warm_sides(agent, prob)
         shifted = self._shifted(agent)
         # The exact first-step check: when no u_0 satisfies the first step's hard rows, neither
         # does any plan, and the B&B is skipped (without a first-step group the search decides).
@@ -275,7 +268,7 @@ class Planner:
                 time_limit=min(opt.time_limit, max(0.5 * left, 1e-4)),
                 incumbent_time_limit=opt.settle_share * opt.time_budget,
                 priorities=prob.group_step if opt.branch_by_step else None,
-                links=(prob.links if G else self._links_without_groups(prob)) if opt.linked_dive else None,
+                links=prob.links if opt.linked_dive else None,
                 dive_qp_limit=opt.linked_dive,
                 clock=clock,
             )
