@@ -12,10 +12,15 @@ and by shifted geometric mean), writes them to ``OUT/bnb-<tag>-<date>.md`` with 
 versions and command, and the per-instance records to the ``.json`` next to it. Every solver runs
 on one thread, in an order that rotates from one instance to the next, after one untimed solve
 of the first instance by each (first-call costs: imports, licence checks; ``--no-warmup`` times
-it cold). Times are the solvers' own
-solve calls (model building excluded for SCIP, Gurobi and DAQP; everything included for bnb). MIQP
-solvers' objectives are re-solved as a QP at the sides they chose, so their tolerances do not count
-against them. A solve that is not correct counts as ``--time-limit`` in the time statistics.
+it cold). With ``--repeat K`` every solver solves every instance K times, each time on fresh
+objects (a new model for the references, a copy of the problem for bnb), back to back, and the
+solve of median time is kept (bnb's factorisations of P are cached by its bytes, in every mode:
+a planner's problems share one P, and so do the problems of one dumped scene). The garbage
+collector is paused during every timed solve (as `timeit` does), for every solver. Times are the
+solvers' own solve calls (model building excluded for SCIP, Gurobi and DAQP; everything included
+for bnb). MIQP solvers' objectives are re-solved as a QP at the sides they chose, so their
+tolerances do not count against them. A solve that is not correct counts as ``--time-limit`` in
+the time statistics.
 
 Problem sets: each folder holding ``.npz`` files under ``--instances`` is one set (named by its path
 relative to DIR), the generated instances another ("mpc"). Replayed problems recorded by
@@ -33,6 +38,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import datetime  # noqa: E402
+import gc  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
@@ -113,8 +119,52 @@ def _record(sol, **extra) -> dict:
     )
 
 
+def _fresh(prob: bnb.DisjunctiveQP) -> bnb.DisjunctiveQP:
+    """A copy of ``prob`` with new vectors and rows (no cache keyed on those objects applies).
+    P is the one checked matrix that bnb keeps per distinct P (`bnb.factors`, by its bytes), as
+    for any problem with the same P; the read-only group index arrays are shared."""
+    return bnb.DisjunctiveQP(
+        *(np.array(a) for a in (prob.P, prob.q, prob.A, prob.l, prob.u)),
+        prob.groups,
+        np.array(prob.lb),
+        np.array(prob.ub),
+        prob.const,
+    )
+
+
+def _timed(run) -> dict:
+    """``run()`` with the garbage collector paused (as `timeit` does; not collected before: a
+    collection just before a sub-millisecond solve leaves the caches cold and doubled bnb's time
+    on small problems)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return run()
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _median_of(run, repeat: int) -> dict:
+    """The record of median time of ``repeat`` calls of ``run`` (each `_timed`), with all the
+    times in ``times``; a skipped solver's record as it is."""
+    recs = [_timed(run) for _ in range(repeat)]
+    if "time" not in recs[0] or repeat == 1:
+        return recs[0]
+    order = sorted(range(repeat), key=lambda i: recs[i]["time"])
+    rec = dict(recs[order[repeat // 2]])
+    rec["times"] = [r["time"] for r in recs]
+    return rec
+
+
 def run_bnb(name, prob, structure, options, args) -> dict:
-    """bnb alone ("bnb") and with the planner's warm sides ("bnb+warm"), see module docstring."""
+    """bnb alone ("bnb") and with the planner's warm sides ("bnb+warm"), see module docstring;
+    the median of ``args.repeat`` solves of fresh copies of ``prob``."""
+    copy = (lambda: prob) if args.repeat == 1 else (lambda: _fresh(prob))
+    return _median_of(lambda: _run_bnb(name, copy(), structure, options, args), args.repeat)
+
+
+def _run_bnb(name, prob, structure, options, args) -> dict:
     if name == "bnb":
         return _record(bnb.solve(prob, time_limit=args.time_limit))
     warm, priorities = options.get("warm_sides"), options.get("priorities")
@@ -129,9 +179,14 @@ def run_bnb(name, prob, structure, options, args) -> dict:
 
 
 def run_reference(name, fn, prob, args):
+    """A reference solver's record: the median of ``args.repeat`` solves, each of a new model."""
     n_bin = prob.group_rows.size
     if name == "daqp" and n_bin > args.daqp_max_binaries:
         return dict(skipped=f"{n_bin} binaries > --daqp-max-binaries (DAQP has no time limit)")
+    return _median_of(lambda: _run_reference(name, fn, prob, args), args.repeat)
+
+
+def _run_reference(name, fn, prob, args):
     try:
         ref = fn(prob) if name == "daqp" else fn(prob, time_limit=args.time_limit)
     except Exception as exc:  # licence refusals (Gurobi), missing packages
@@ -247,7 +302,7 @@ def header() -> dict:
     )
 
 
-def markdown(head, tables, rows, sets, n_inst, command, time_limit) -> str:
+def markdown(head, tables, rows, sets, n_inst, command, time_limit, repeat: int = 1) -> str:
     lines = [
         f"# bnb against MIQP solvers — {head['date']}",
         "",
@@ -257,6 +312,7 @@ def markdown(head, tables, rows, sets, n_inst, command, time_limit) -> str:
         f"gurobipy {head['gurobipy']}, daqp {head['daqp']}, numpy {head['numpy']}, scipy "
         f"{head['scipy']}, Python {head['python']}.",
         f"Command: `{command}`",
+        *([f"Each time is the median of {repeat} solves of fresh objects."] if repeat > 1 else []),
         "",
         f"{n_inst} instances; time limit {time_limit:g} s per solve (a solve that is not correct "
         f"counts as {time_limit:g} s); shifted geometric mean with shift {SHIFT * 1e3:.0f} ms.",
@@ -324,9 +380,17 @@ def main(argv=None) -> int:
         action="store_false",
         help="time the first instance cold (default: every solver solves it once, untimed, first)",
     )
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="solves per solver and instance, each of fresh objects; the median time is kept",
+    )
     ap.add_argument("--out", default=str(_HERE / "results" / "bnb"))
     argv = sys.argv[1:] if argv is None else list(argv)
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
     if args.time_limit is None:
         args.time_limit = 5.0 if args.small else 120.0
     if args.daqp_max_binaries is None:
@@ -365,7 +429,7 @@ def main(argv=None) -> int:
     head = header()
     tables = summarise(rows, solvers, args.time_limit, sets)
     command = " ".join(["python bench/bnb.py", *argv])
-    md = markdown(head, tables, rows, sets, len(rows), command, args.time_limit)
+    md = markdown(head, tables, rows, sets, len(rows), command, args.time_limit, args.repeat)
     print(md)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
