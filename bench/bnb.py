@@ -3,6 +3,7 @@
     python bench/bnb.py --small                 # CI smoke run (< 60 s)
     python bench/bnb.py                         # the full grid (N = 10…50, 3–19 neighbours)
     python bench/bnb.py --instances DIR         # replay DIR/**/*.npz (bnb.DisjunctiveQP.save format)
+    python bench/bnb.py --instances RUN --min-groups 1 --per-set 40   # a run's grouped problems
     python bench/bnb.py --instances out/bnb-dense --grid 20x5,30x9   # dumped and generated, one run
 
 Prints Markdown tables, per problem set and over all of them (median / p90 time, shifted geometric
@@ -81,6 +82,8 @@ def instances(args):
         files = _problem_files(root)
         if not files:
             raise SystemExit(f"--instances {root}: no .npz problem files there")
+        if args.min_groups:  # e.g. a run's `--dump-problems`: most agent-steps have no group
+            files = [f for f in files if bnb.DisjunctiveQP.load(f).n_groups >= args.min_groups]
         by_set: dict[str, list[Path]] = {}
         for path in files:
             by_set.setdefault(str(path.parent.relative_to(root)) or root.name, []).append(path)
@@ -364,6 +367,9 @@ def main(argv=None) -> int:
     ap.add_argument("--small", action="store_true", help="a few instances, for CI (< 60 s)")
     ap.add_argument("--instances", help="replay DIR/**/*.npz; each folder is one problem set")
     ap.add_argument("--per-set", type=int, default=None, help="at most this many files per set (spread)")
+    ap.add_argument(
+        "--min-groups", type=int, default=0, help="replay only problems with at least this many groups"
+    )
     ap.add_argument("--seeds", type=int, default=3, help="seeds per (N, neighbours) cell")
     ap.add_argument("--grid", help="cells NxNEIGHBOURS, e.g. 20x3,20x5 (adds to --instances)")
     ap.add_argument("--solvers", default="bnb,bnb+warm,scip,gurobi,daqp")

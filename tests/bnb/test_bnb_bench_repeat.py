@@ -47,3 +47,23 @@ def test_a_fresh_copy_shares_no_vector_and_solves_the_same():
         assert not np.shares_memory(a, b) and np.array_equal(a, b)
     one, two = bnb.solve(prob), bnb.solve(copy)
     assert one.objective == two.objective and np.array_equal(one.x, two.x)
+
+
+def test_min_groups_replays_only_the_problems_with_groups(tmp_path):
+    import shutil
+
+    import bnb
+
+    bench = _bench()
+    src = _ROOT / "tests" / "bnb" / "data" / "dense" / "blocks_swap-000000.npz"
+    runs = tmp_path / "run" / "problems"
+    runs.mkdir(parents=True)
+    shutil.copy(src, runs / "t00000_a000.npz")
+    grouped = bnb.DisjunctiveQP.load(src)
+    open_space = bnb.DisjunctiveQP(grouped.P, grouped.q, np.zeros((0, grouped.n)), [], [], [])
+    open_space.save(runs / "t00000_a001.npz")
+    out = tmp_path / "out"
+    argv = ["--instances", str(tmp_path / "run"), "--min-groups", "1", "--solvers", "bnb"]
+    assert bench.main([*argv, "--time-limit", "30", "--out", str(out)]) == 0
+    (record,) = out.glob("*.json")
+    assert list(json.loads(record.read_text())["instances"]) == ["problems/t00000_a000"]
