@@ -3,7 +3,7 @@
     python bench/bnb.py --small                 # CI smoke run (< 60 s)
     python bench/bnb.py                         # the full grid (N = 10…50, 3–19 neighbours)
     python bench/bnb.py --instances DIR         # replay DIR/**/*.npz (bnb.DisjunctiveQP.save format)
-    python bench/bnb.py --instances RUN --min-groups 1 --per-set 40   # a run's grouped problems
+    python bench/bnb.py --instances RUN/problems --min-groups 1 --per-set 40   # a run's grouped problems
     python bench/bnb.py --instances out/bnb-dense --grid 20x5,30x9   # dumped and generated, one run
 
 Prints Markdown tables, per problem set and over all of them (median / p90 time, shifted geometric
