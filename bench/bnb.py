@@ -86,7 +86,8 @@ def instances(args):
             files = [f for f in files if bnb.DisjunctiveQP.load(f).n_groups >= args.min_groups]
         by_set: dict[str, list[Path]] = {}
         for path in files:
-            by_set.setdefault(str(path.parent.relative_to(root)) or root.name, []).append(path)
+            rel = path.parent.relative_to(root)  # Path(".") for the files of DIR itself
+            by_set.setdefault(root.name if rel == Path(".") else str(rel), []).append(path)
         for name, paths in by_set.items():
             if args.per_set and len(paths) > args.per_set:
                 pick = np.unique(np.linspace(0, len(paths) - 1, args.per_set).round().astype(int))

@@ -63,7 +63,10 @@ def test_min_groups_replays_only_the_problems_with_groups(tmp_path):
     open_space = bnb.DisjunctiveQP(grouped.P, grouped.q, np.zeros((0, grouped.n)), [], [], [])
     open_space.save(runs / "t00000_a001.npz")
     out = tmp_path / "out"
-    argv = ["--instances", str(tmp_path / "run"), "--min-groups", "1", "--solvers", "bnb"]
+    argv = ["--instances", str(runs), "--min-groups", "1", "--solvers", "bnb"]
     assert bench.main([*argv, "--time-limit", "30", "--out", str(out)]) == 0
     (record,) = out.glob("*.json")
-    assert list(json.loads(record.read_text())["instances"]) == ["problems/t00000_a000"]
+    data = json.loads(record.read_text())
+    # the files of DIR itself are the set named after DIR
+    assert list(data["instances"]) == ["problems/t00000_a000"]
+    assert data["sets"] == {"problems/t00000_a000": "problems"}
