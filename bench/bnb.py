@@ -407,9 +407,7 @@ def main(argv=None) -> int:
     rows, sets = {}, {}
     for i, (set_name, name, prob, structure, options) in enumerate(instances(args)):
         if i == 0 and args.warmup:  # first-call costs (imports, licence check, caches), untimed
-            twin = bnb.DisjunctiveQP(
-                prob.P, prob.q, prob.A, prob.l, prob.u, prob.groups, prob.lb, prob.ub, prob.const
-            )  # a copy: the timed solve finds nothing of this one cached
+            twin = _fresh(prob)  # a copy: the timed solve finds nothing of this one cached
             for s in wanted:
                 if s in ("bnb", "bnb+warm"):
                     run_bnb(s, twin, structure, options, args)
