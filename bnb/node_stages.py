@@ -143,8 +143,8 @@ class NodeStages:
         if out.status is ActiveSetStatus.SOLVED:
             self.node_polishes += 1
             return Warm(out.x, out.z, out.basis)
-        if out.status is ActiveSetStatus.INFEASIBLE and proves_infeasible(
-            prob.A, l, u, prob.lb, prob.ub, out.z[: prob.m]
+        if out.status is ActiveSetStatus.INFEASIBLE and (
+            out.ray_checked or proves_infeasible(prob.A, l, u, prob.lb, prob.ub, out.z[: prob.m])
         ):
             self.node_polishes += 1
             self.pruned_infeasible += 1

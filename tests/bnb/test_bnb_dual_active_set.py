@@ -146,6 +146,39 @@ def test_a_child_from_its_parents_basis_matches_the_cold_solve(engine, seed, tig
     assert again.status is child.status
 
 
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), tighten=st.integers(0, 2**31 - 1))
+def test_the_elastic_qp_from_the_parents_active_set_gives_the_cold_ray(seed, tighten):
+    """A child that DAQP reports infeasible gets its ray from the elastic QP started at the
+    parent's active set. The elastic QP has one optimum, so the ray is the cold start's (to
+    round-off); a ray flagged as checked proves the child infeasible (checked here again)."""
+    P, q, A, l, u, lb, ub = _qp(seed)
+    m = A.shape[0]
+    rows = np.arange(m)
+    das = DualActiveSet(P, q, A, "daqp")
+    parent = das.solve(l, u, lb, ub, rows)
+    if parent.status is not ActiveSetStatus.SOLVED:
+        return
+    r = tighten % m
+    l2, u2 = l.copy(), u.copy()
+    l2[r] = float(A[r] @ parent.x) + 2.0 + (tighten % 11)  # violated at the parent, often out of reach
+    u2[r] = max(u2[r], l2[r])
+    child = das.solve(l2, u2, lb, ub, rows, parent.z)
+    if child.status is not ActiveSetStatus.INFEASIBLE:
+        return
+    assert proves_infeasible(A, l2, u2, lb, ub, child.z[:m])
+    if not child.ray_checked:  # the Python method's ray
+        return
+    bu, bl = das._daqp_bounds(l2, u2, lb, ub, rows)
+    warm = das._warm_marks(bu, bl, rows, parent.z, None)
+    warm_ray = das._daqp_ray(l2, u2, lb, ub, rows, bu, bl, warm)
+    cold_ray = das._daqp_ray(l2, u2, lb, ub, rows, bu, bl, None)
+    assert warm_ray is not None and np.array_equal(warm_ray, child.z)
+    if cold_ray is not None:
+        scale = np.abs(cold_ray).max()
+        assert np.abs(warm_ray - cold_ray).max() <= 1e-6 * scale
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1), frac=st.floats(0.0, 1.0))
 def test_a_cutoff_stops_with_a_valid_bound(seed, frac):
