@@ -24,11 +24,11 @@ from .factors import cholesky_factors
 
 def _split(z: np.ndarray, l: np.ndarray, u: np.ndarray):
     """(z⁺ − z⁻, h(z), whether every bound is finite), with z⁺ kept only where u is finite and
-    z⁻ only where l is."""
-    with np.errstate(invalid="ignore", over="ignore"):
-        zp = np.maximum(z, 0.0)
-        zn = z - zp  # min(z, 0)
-        h = float(zp @ u + zn @ l)
+    z⁻ only where l is. Call it inside ``np.errstate(invalid="ignore", over="ignore")``: an
+    infinite bound makes the first try inf or nan, which is how it is detected."""
+    zp = np.maximum(z, 0.0)
+    zn = z - zp  # min(z, 0)
+    h = float(zp @ u + zn @ l)
     if math.isfinite(h):  # every bound finite (an infinite one gives inf or nan): z as it is
         return z, h, True
     zp = np.where(np.isfinite(u), zp, 0.0)
@@ -43,13 +43,13 @@ def dual_bound(P, q, A, l, u, lb, ub, lam: float, x: np.ndarray, z: np.ndarray) 
     P (n, n), q (n,), A (m, n), l, u (m,), lb, ub (n,), lam ≥ 0 a lower bound on P's eigenvalues.
     Returns -inf when the box is unbounded along a direction the bound cannot control.
     """
-    zz, h, _ = _split(z, l, u)
-    xb = np.minimum(np.maximum(x, lb), ub)  # x clipped to the box
-    Px = P @ xb
-    c = q + A.T @ zz
-    g = Px + c
-    phi = 0.5 * (xb @ Px) + c @ xb
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        zz, h, _ = _split(z, l, u)
+        xb = np.minimum(np.maximum(x, lb), ub)  # x clipped to the box
+        Px = P @ xb
+        c = q + A.T @ zz
+        g = Px + c
+        phi = 0.5 * (xb @ Px) + c @ xb
         if lam > 0.0:
             d = np.minimum(np.maximum(-g / lam, lb - xb), ub - xb)
             rest = g @ d + 0.5 * lam * (d @ d)
@@ -66,9 +66,9 @@ def proves_infeasible(A, l, u, lb, ub, z: np.ndarray, rtol: float = 1e-9) -> boo
     It does when min over the box of (Aᵀz)ᵀx exceeds h(z) = z⁺ᵀu − z⁻ᵀl (a Farkas certificate),
     by more than `rtol` times the size of the terms (to stay clear of round-off).
     """
-    zz, h, finite = _split(z, l, u)
-    c = A.T @ zz
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", over="ignore"):
+        zz, h, finite = _split(z, l, u)
+        c = A.T @ zz
         terms = np.maximum(c, 0.0) * lb + np.minimum(c, 0.0) * ub
         lo = float(terms.sum())
         if not math.isfinite(lo):  # an infinite end of the box where c is 0 (0·inf): skip it
@@ -121,7 +121,8 @@ class ChildBounds:
         """(d(z), x₀ (n,)) for the parent with linear cost q (n,), row bounds l, u (m,), box
         lb, ub (n,) and multipliers z (m + n,)."""
         L, U = np.concatenate([l, lb]), np.concatenate([u, ub])
-        zz, h, _ = _split(z, L, U)
+        with np.errstate(invalid="ignore", over="ignore"):
+            zz, h, _ = _split(z, L, U)
         c = q + self.G.T @ zz
         x0 = -(self.Pinv @ c)
         return float(0.5 * (c @ x0) - h), x0

@@ -135,9 +135,10 @@ class Branching:
         else:
             a = self.Ag[idx] @ x
             vi = np.maximum(np.maximum(self.Lg[idx] - a, a - self.Ug[idx]), 0.0)
+        if self.warm_row is None or self.warm_row[g] < 0:
+            return idx[np.argsort(vi, kind="stable")]
         not_warm = np.ones(idx.size)
-        if self.warm_row is not None and self.warm_row[g] >= 0:
-            not_warm[idx == self.warm_row[g]] = 0.0
+        not_warm[idx == self.warm_row[g]] = 0.0
         return idx[np.lexsort((vi, not_warm))]
 
     def candidates(self, gv, has_incumbent: bool):
@@ -189,13 +190,13 @@ class Branching:
             d += prob.const
             a0 = est.Ar @ x0  # every kept group row at the parent's unconstrained minimiser
         gv = self.candidates(gv, has_incumbent)
-        g = int(np.argmax(gv))
+        g = int(gv.argmax())
         if a0 is not None and self.rule == "bound_gain":
             gain = est.gain(a0, self.Lg, self.Ug)
             score = np.minimum.reduceat(gain, self.gp[:-1])
             score[gv <= self.feas_tol] = -1.0
             if score.max() > 0.0:
-                g = int(np.argmax(score))
+                g = int(score.argmax())
         order = self.order(g, x, v)
         children = self.children(fixed, excluded, order)
         if a0 is None:

@@ -66,6 +66,7 @@ _DAQP_PRIMAL_TOL = 1e-9  # DAQP adds a row violated by more; the answer is check
 _DAQP_RHO_SOFT = 1e-9  # the weight 1/ρ of a soft row's squared violation (`_daqp_ray`)
 _DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL, _DAQP_INFEASIBLE = 1, 2, -1  # DAQP's exit flags
 _ACTIVE, _LOWER, _SOFT = 1, 2, 8  # DAQP's sense bits: a warm-start active row, on its lower bound; soft
+_WARM_BITS = np.array([_ACTIVE | _LOWER, _ACTIVE], np.intc)  # a warm row's sense, by "on its upper bound"
 
 
 def _limits(lo: np.ndarray, hi: np.ndarray, tol: float) -> np.ndarray:
@@ -142,6 +143,7 @@ class DualActiveSet:
         self.box = np.arange(m, m + n)
         self.engine = engine if _daqp is not None else "python"
         self._model = None  # the DAQP workspace, set up at the first solve
+        self._free_bounds = None  # (n + m,) DAQP's infinity, the template of `_daqp_bounds`
         self._iter_limit = None  # its iteration limit as last set
 
     # The rows of the Python method, computed at its first solve (most solves never need them).
@@ -273,10 +275,10 @@ class DualActiveSet:
             start, up = warm_basis.rows, warm_basis.sgn > 0
         elif warm_z is not None:
             a = np.abs(warm_z)
-            zmax = float(a.max(initial=0.0))
+            zmax = float(np.maximum.reduce(a)) if a.size else 0.0
             if not zmax > 0.0:
                 return None
-            start = np.flatnonzero(a > 1e-9 * zmax)
+            start = (a > 1e-9 * zmax).nonzero()[0]
             up = warm_z[start] > 0.0
         else:
             return None
@@ -286,10 +288,9 @@ class DualActiveSet:
         j[start >= m] -= n + m  # [A; I] indices → DAQP's (the box first)
         side = np.where(up, bu[j], -bl[j])  # the bound the row is active on, as an upper one
         ok = side < _DAQP_INF  # a kept row, that side finite
-        j, up = j[ok], up[ok]
-        bits = np.full(j.size, _ACTIVE | _LOWER, np.intc)
-        bits[up] = _ACTIVE
-        return j, bits
+        if not ok.all():
+            j, up = j[ok], up[ok]
+        return j, _WARM_BITS[up.view(np.uint8)]
 
     def _daqp_limits(self, bu, bl, tol) -> np.ndarray:
         """`_limits` of the bounds in DAQP's form (n + m,): absent sides (±`_DAQP_INF`) count 0."""
@@ -341,8 +342,10 @@ class DualActiveSet:
         in ``rows`` unbounded), infinities as DAQP's."""
         n = self.n
         k = rows + n
-        bu = np.full(n + self.m, _DAQP_INF)
-        bl = np.full(n + self.m, -_DAQP_INF)
+        if self._free_bounds is None:
+            self._free_bounds = np.full(n + self.m, _DAQP_INF)
+        bu = self._free_bounds.copy()
+        bl = -self._free_bounds
         bu[:n] = ub
         bl[:n] = lb
         bu[k] = u[rows]
