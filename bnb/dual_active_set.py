@@ -217,7 +217,7 @@ class DualActiveSet:
         """
         if self.engine == "daqp":
             bu, bl = self._daqp_bounds(l, u, lb, ub, rows)
-            warm = self._warm_marks(bu, bl, rows, warm_z, warm_basis)
+            warm = self._warm_marks(bu, bl, warm_z, warm_basis)
             out = self._daqp_solve(bu, bl, warm, max_steps, tol)
             if out is not None and (out.status is ActiveSetStatus.SOLVED or not certify):
                 return out
@@ -264,7 +264,7 @@ class DualActiveSet:
         z[m:] = lam[:n]
         return ActiveSetResult(ActiveSetStatus.SOLVED, x, z, float(fval), steps)
 
-    def _warm_marks(self, bu, bl, rows, warm_z, warm_basis):
+    def _warm_marks(self, bu, bl, warm_z, warm_basis):
         """The warm start's active set in DAQP's terms: (indices into DAQP's n + m constraints,
         their ``sense`` bits), or None without a warm start. The rows of ``warm_basis``, else
         the entries of ``warm_z`` (m + n, ProxQP's order) that are nonzero relative to its

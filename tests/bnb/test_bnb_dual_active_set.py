@@ -170,7 +170,7 @@ def test_the_elastic_qp_from_the_parents_active_set_gives_the_cold_ray(seed, tig
     if not child.ray_checked:  # the Python method's ray
         return
     bu, bl = das._daqp_bounds(l2, u2, lb, ub, rows)
-    warm = das._warm_marks(bu, bl, rows, parent.z, None)
+    warm = das._warm_marks(bu, bl, parent.z, None)
     warm_ray = das._daqp_ray(l2, u2, lb, ub, rows, bu, bl, warm)
     cold_ray = das._daqp_ray(l2, u2, lb, ub, rows, bu, bl, None)
     assert warm_ray is not None and np.array_equal(warm_ray, child.z)
